@@ -1,0 +1,5 @@
+//! The `uibo` command-line tool (in progress).
+
+fn main() {
+    println!("uibo {}", env!("CARGO_PKG_VERSION"));
+}

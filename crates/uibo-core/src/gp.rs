@@ -1,0 +1,722 @@
+//! Gaussian-process regression on Gaussian (uncertain) inputs (METHOD.md §2).
+//!
+//! Three types, in the order a user meets them: [`GpParams`] (plain, unchecked settings) →
+//! [`Gp`] (checked configuration, the prior) → [`FittedGp`] (the posterior, which stores its
+//! Cholesky factor and extends it in O(n²) per new observation).
+//!
+//! With training inputs `P_i = N(u_i, S_i)`, `K_ij = k_p(P_i, P_j)`, `K_y = K + sn² I = L Lᵀ`,
+//! residuals `r = z - m0` and `α = K_y⁻¹ r`, the prediction at a query `P* = N(u*, S*)` is
+//!
+//! `m(P*) = m0 + k*ᵀ α`, `v(P*) = k_p(P*, P*) - k*ᵀ K_y⁻¹ k*`, `k*_i = k_p(P*, P_i)`.
+//!
+//! `v` is the variance of the latent function; the noisy variance adds `sn²`.
+
+use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
+
+use crate::error::{Error, Result, check_dim, check_finite, check_positive};
+use crate::input::{GaussianInput, InputRef, Inputs};
+use crate::kernel::{Diagonal, ExpectedKernelGradient};
+use crate::linalg;
+
+/// How the constant prior mean `m0` is chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub enum MeanPolicy {
+    /// `m0` is the configured value.
+    #[default]
+    Fixed,
+    /// `m0` is re-estimated at every fit by generalised least squares,
+    /// `m0* = 1ᵀ K_y⁻¹ z / 1ᵀ K_y⁻¹ 1`, which maximises the marginal likelihood for fixed
+    /// kernel hyperparameters.
+    Optimal,
+}
+
+/// Unchecked GP settings. Build with [`GpParams::new`] and the `with_*` methods, then call
+/// [`GpParams::check`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct GpParams<K> {
+    /// The kernel (its hyperparameters included).
+    pub kernel: K,
+    /// Observation noise std `sn` (> 0).
+    pub noise_std: f64,
+    /// Constant prior mean `m0`.
+    pub mean: f64,
+    /// Whether `m0` is fixed or estimated.
+    pub mean_policy: MeanPolicy,
+    /// The diagonal convention of the expected kernel.
+    pub diagonal: Diagonal,
+}
+
+impl<K: ExpectedKernelGradient> GpParams<K> {
+    /// Settings with prior mean 0 (fixed) and the paper's same-input diagonal.
+    pub fn new(kernel: K, noise_std: f64) -> Self {
+        GpParams {
+            kernel,
+            noise_std,
+            mean: 0.0,
+            mean_policy: MeanPolicy::Fixed,
+            diagonal: Diagonal::SameInput,
+        }
+    }
+
+    /// Sets the constant prior mean `m0`.
+    pub fn with_mean(mut self, mean: f64) -> Self {
+        self.mean = mean;
+        self
+    }
+
+    /// Sets the mean policy.
+    pub fn with_mean_policy(mut self, policy: MeanPolicy) -> Self {
+        self.mean_policy = policy;
+        self
+    }
+
+    /// Sets the diagonal convention.
+    pub fn with_diagonal(mut self, diagonal: Diagonal) -> Self {
+        self.diagonal = diagonal;
+        self
+    }
+
+    /// Validates the settings: `noise_std` finite and > 0, `mean` finite.
+    pub fn check(self) -> Result<Gp<K>> {
+        check_positive("noise_std", None, self.noise_std)?;
+        check_finite("mean", None, self.mean)?;
+        Ok(Gp {
+            kernel: self.kernel,
+            noise_std: self.noise_std,
+            mean: self.mean,
+            mean_policy: self.mean_policy,
+            diagonal: self.diagonal,
+        })
+    }
+}
+
+/// A checked GP prior: kernel, noise, constant mean and diagonal convention.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Gp<K> {
+    kernel: K,
+    noise_std: f64,
+    mean: f64,
+    mean_policy: MeanPolicy,
+    diagonal: Diagonal,
+}
+
+/// The posterior summary at a batch of queries.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prediction {
+    /// Posterior mean `m(P*)`.
+    pub mean: DVector<f64>,
+    /// Latent variance `v(P*)` (no observation noise), clamped to `[0, k_p(P*, P*)]`.
+    pub latent_variance: DVector<f64>,
+    /// Noisy variance `v(P*) + sn²`.
+    pub noisy_variance: DVector<f64>,
+    /// Full latent covariance between the queries, when asked for.
+    pub covariance: Option<DMatrix<f64>>,
+}
+
+impl Prediction {
+    /// Latent standard deviation `sqrt(v)`.
+    pub fn latent_std(&self) -> DVector<f64> {
+        self.latent_variance.map(f64::sqrt)
+    }
+}
+
+/// The posterior at one query with gradients with respect to the query mean `u*`:
+/// `∂m/∂u* = Jᵀ α`, `∂v/∂u* = -2 Jᵀ K_y⁻¹ k*`, `J = ∂k*/∂u*`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PointPrediction {
+    /// Posterior mean.
+    pub mean: f64,
+    /// Latent variance (clamped to `[0, prior]`).
+    pub latent_variance: f64,
+    /// `∂m/∂u*`.
+    pub mean_grad: Vec<f64>,
+    /// `∂v/∂u*` (zero where the variance was clamped).
+    pub variance_grad: Vec<f64>,
+}
+
+/// The log marginal likelihood and its gradient with respect to the log-hyperparameters
+/// `θ = (kernel log-parameters…, log sn)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LogLikelihood {
+    /// `L(θ) = -½ rᵀα - Σ log L_ii - (n/2) log 2π`.
+    pub value: f64,
+    /// `∂L/∂θ_p = ½ tr[(ααᵀ - K_y⁻¹) ∂K_y/∂θ_p]`.
+    pub gradient: Vec<f64>,
+}
+
+impl<K: ExpectedKernelGradient> Gp<K> {
+    /// The kernel.
+    pub fn kernel(&self) -> &K {
+        &self.kernel
+    }
+
+    /// Observation noise std `sn`.
+    pub fn noise_std(&self) -> f64 {
+        self.noise_std
+    }
+
+    /// The configured prior mean `m0`.
+    pub fn mean(&self) -> f64 {
+        self.mean
+    }
+
+    /// The mean policy.
+    pub fn mean_policy(&self) -> MeanPolicy {
+        self.mean_policy
+    }
+
+    /// The diagonal convention.
+    pub fn diagonal(&self) -> Diagonal {
+        self.diagonal
+    }
+
+    /// Input dimension `D`.
+    pub fn dim(&self) -> usize {
+        self.kernel.dim()
+    }
+
+    /// All log-hyperparameters `θ = (kernel log-parameters…, log sn)`.
+    pub fn log_params(&self) -> Vec<f64> {
+        let mut p = self.kernel.log_params();
+        p.push(self.noise_std.ln());
+        p
+    }
+
+    /// Names of [`Gp::log_params`] entries (without the `log`).
+    pub fn param_names(&self) -> Vec<String> {
+        let mut n = self.kernel.param_names();
+        n.push("noise_std".into());
+        n
+    }
+
+    /// The same prior with new log-hyperparameters.
+    pub fn with_log_params(&self, log_params: &[f64]) -> Result<Gp<K>> {
+        let nk = self.kernel.log_params().len();
+        check_dim("hyperparameters", nk + 1, log_params.len())?;
+        for (i, &v) in log_params.iter().enumerate() {
+            check_finite("log hyperparameter", Some(i), v)?;
+        }
+        let kernel = self.kernel.with_log_params(&log_params[..nk])?;
+        let noise_std = log_params[nk].exp();
+        check_positive("noise_std", None, noise_std)?;
+        Ok(Gp {
+            kernel,
+            noise_std,
+            ..self.clone()
+        })
+    }
+
+    /// The same prior with another constant mean.
+    pub fn with_mean(&self, mean: f64) -> Result<Gp<K>> {
+        check_finite("mean", None, mean)?;
+        Ok(Gp {
+            mean,
+            ..self.clone()
+        })
+    }
+
+    /// The prior variance `k_p(P*, P*)` at a query under this GP's diagonal convention.
+    pub fn prior_variance(&self, query: InputRef<'_>) -> f64 {
+        self.kernel.expected_diag(query, self.diagonal)
+    }
+
+    /// `K_y = K + sn² I`, the lower triangle filled (upper too, by symmetry).
+    pub fn gram(&self, inputs: &Inputs) -> DMatrix<f64> {
+        let n = inputs.len();
+        let sn2 = self.noise_std * self.noise_std;
+        let mut k = DMatrix::zeros(n, n);
+        k.as_mut_slice()
+            .par_chunks_mut(n.max(1))
+            .enumerate()
+            .for_each(|(j, col)| {
+                let xj = inputs.get(j);
+                col[j] = self.kernel.expected_diag(xj, self.diagonal) + sn2;
+                for (i, v) in col.iter_mut().enumerate().skip(j + 1) {
+                    *v = self.kernel.expected(inputs.get(i), xj);
+                }
+            });
+        for c in 1..n {
+            for r in 0..c {
+                k[(r, c)] = k[(c, r)];
+            }
+        }
+        k
+    }
+
+    /// Fits the GP to `targets[i]` observed at `inputs[i]`.
+    ///
+    /// Errors on empty data, mismatched lengths or dimensions, non-finite targets, and a Gram
+    /// matrix that stays indefinite with the largest jitter.
+    pub fn fit(&self, inputs: &Inputs, targets: &[f64]) -> Result<FittedGp<K>> {
+        if inputs.is_empty() {
+            return Err(Error::Empty {
+                what: "training inputs".into(),
+            });
+        }
+        check_dim("input dimension", self.dim(), inputs.dim())?;
+        check_dim("number of targets", inputs.len(), targets.len())?;
+        for (i, &z) in targets.iter().enumerate() {
+            check_finite("target", Some(i), z)?;
+        }
+        let k = self.gram(inputs);
+        let (l, jitter) = linalg::cholesky_jittered(&k, self.kernel.variance())?;
+        let mut fitted = FittedGp {
+            gp: self.clone(),
+            inputs: inputs.clone(),
+            targets: targets.to_vec(),
+            l,
+            alpha: DVector::zeros(0),
+            mean: self.mean,
+            jitter,
+        };
+        fitted.update_alpha()?;
+        Ok(fitted)
+    }
+}
+
+/// A fitted GP posterior. Holds the training data, the Cholesky factor `L` of `K_y` (jitter
+/// included), `α = K_y⁻¹ (z - m0)` and the effective prior mean `m0`.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct FittedGp<K> {
+    gp: Gp<K>,
+    inputs: Inputs,
+    targets: Vec<f64>,
+    l: DMatrix<f64>,
+    alpha: DVector<f64>,
+    mean: f64,
+    jitter: f64,
+}
+
+/// Queries are processed in blocks of this many, bounding memory at `n × QUERY_BLOCK` floats.
+const QUERY_BLOCK: usize = 2048;
+
+impl<K: ExpectedKernelGradient> FittedGp<K> {
+    /// The prior this posterior was fitted with.
+    pub fn gp(&self) -> &Gp<K> {
+        &self.gp
+    }
+
+    /// The training inputs.
+    pub fn inputs(&self) -> &Inputs {
+        &self.inputs
+    }
+
+    /// The training targets.
+    pub fn targets(&self) -> &[f64] {
+        &self.targets
+    }
+
+    /// Number of observations `n`.
+    pub fn len(&self) -> usize {
+        self.targets.len()
+    }
+
+    /// Always false: a fitted GP has at least one observation.
+    pub fn is_empty(&self) -> bool {
+        self.targets.is_empty()
+    }
+
+    /// The effective prior mean `m0` (the estimate under [`MeanPolicy::Optimal`]).
+    pub fn mean(&self) -> f64 {
+        self.mean
+    }
+
+    /// The jitter added to the diagonal of `K_y` to factorise it (0 when none was needed).
+    pub fn jitter(&self) -> f64 {
+        self.jitter
+    }
+
+    /// The lower Cholesky factor `L` of `K_y + jitter·I`.
+    pub fn cholesky_factor(&self) -> &DMatrix<f64> {
+        &self.l
+    }
+
+    /// `α = K_y⁻¹ (z - m0)`.
+    pub fn alpha(&self) -> &DVector<f64> {
+        &self.alpha
+    }
+
+    /// Solves `K_y x = b` through `L`.
+    fn solve(&self, b: DVector<f64>) -> DVector<f64> {
+        let mut m = DMatrix::from_column_slice(b.len(), 1, b.as_slice());
+        linalg::solve_lower_in_place(&self.l, &mut m);
+        linalg::solve_lower_transpose_in_place(&self.l, &mut m);
+        DVector::from_column_slice(m.as_slice())
+    }
+
+    /// Recomputes `m0` (under the optimal policy) and `α` from `L` in O(n²).
+    fn update_alpha(&mut self) -> Result<()> {
+        let n = self.targets.len();
+        let z = DVector::from_column_slice(&self.targets);
+        if self.gp.mean_policy == MeanPolicy::Optimal {
+            let kz = self.solve(z.clone());
+            let k1 = self.solve(DVector::from_element(n, 1.0));
+            let m0 = kz.sum() / k1.sum();
+            if !m0.is_finite() {
+                return Err(Error::Numerical {
+                    what: "closed-form prior mean".into(),
+                });
+            }
+            self.mean = m0;
+        }
+        let r = z.add_scalar(-self.mean);
+        self.alpha = self.solve(r);
+        if self.alpha.iter().any(|v| !v.is_finite()) {
+            return Err(Error::Numerical {
+                what: "GP weights α".into(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Cross-covariances `k_p(P*_j, P_i)`: an `n × m` matrix, column `j` for query `j`.
+    fn cross(&self, queries: &Inputs, start: usize, end: usize) -> DMatrix<f64> {
+        let n = self.len();
+        let mut ks = DMatrix::zeros(n, end - start);
+        ks.as_mut_slice()
+            .par_chunks_mut(n)
+            .enumerate()
+            .for_each(|(j, col)| {
+                let q = queries.get(start + j);
+                for (i, v) in col.iter_mut().enumerate() {
+                    *v = self.gp.kernel.expected(q, self.inputs.get(i));
+                }
+            });
+        ks
+    }
+
+    /// Posterior mean and latent/noisy variance at each query (points or Gaussian queries), and
+    /// the full latent covariance between them when `full_covariance` is set.
+    pub fn predict(&self, queries: &Inputs, full_covariance: bool) -> Result<Prediction> {
+        check_dim("query dimension", self.gp.dim(), queries.dim())?;
+        let m = queries.len();
+        let sn2 = self.gp.noise_std * self.gp.noise_std;
+        let mut mean = DVector::zeros(m);
+        let mut var = DVector::zeros(m);
+        let mut vs = Vec::new();
+        let block = if full_covariance {
+            m.max(1)
+        } else {
+            QUERY_BLOCK
+        };
+        let mut start = 0;
+        while start < m {
+            let end = (start + block).min(m);
+            let mut ks = self.cross(queries, start, end);
+            let mu = ks.tr_mul(&self.alpha);
+            linalg::solve_lower_in_place(&self.l, &mut ks);
+            for j in 0..(end - start) {
+                let prior = self.gp.prior_variance(queries.get(start + j));
+                let explained = ks.column(j).norm_squared();
+                mean[start + j] = self.mean + mu[j];
+                var[start + j] = (prior - explained).clamp(0.0, prior);
+            }
+            if full_covariance {
+                vs.push(ks);
+            }
+            start = end;
+        }
+        let covariance = if full_covariance {
+            let v = vs.pop().unwrap_or_else(|| DMatrix::zeros(self.len(), 0));
+            let mut c = linalg::mul_tn(&v, &v);
+            let prior = self.gp.gram(queries);
+            for col in 0..m {
+                for row in 0..m {
+                    let p = if row == col {
+                        prior[(row, col)] - sn2
+                    } else {
+                        prior[(row, col)]
+                    };
+                    c[(row, col)] = p - c[(row, col)];
+                }
+                c[(col, col)] = var[col];
+            }
+            Some(c)
+        } else {
+            None
+        };
+        if mean.iter().chain(var.iter()).any(|v| !v.is_finite()) {
+            return Err(Error::Numerical {
+                what: "prediction".into(),
+            });
+        }
+        let noisy_variance = var.add_scalar(sn2);
+        Ok(Prediction {
+            mean,
+            latent_variance: var,
+            noisy_variance,
+            covariance,
+        })
+    }
+
+    /// Posterior mean and latent variance at one query with their gradients with respect to
+    /// the query mean (O(n²)): `∂m/∂u* = Jᵀα`, `∂v/∂u* = -2 Jᵀ K_y⁻¹ k*`.
+    pub fn predict_with_gradient(&self, query: InputRef<'_>) -> Result<PointPrediction> {
+        let d = self.gp.dim();
+        check_dim("query dimension", d, query.mean.len())?;
+        let n = self.len();
+        let mut ks = DVector::zeros(n);
+        let mut jac = DMatrix::zeros(n, d);
+        let mut g = vec![0.0; d];
+        for i in 0..n {
+            ks[i] = self
+                .gp
+                .kernel
+                .expected_mean_grad(query, self.inputs.get(i), &mut g);
+            for q in 0..d {
+                jac[(i, q)] = g[q];
+            }
+        }
+        let prior = self.gp.prior_variance(query);
+        let w = self.solve(ks.clone());
+        let mean = self.mean + ks.dot(&self.alpha);
+        let raw = prior - ks.dot(&w);
+        let latent_variance = raw.clamp(0.0, prior);
+        let mean_grad = jac.tr_mul(&self.alpha).as_slice().to_vec();
+        let variance_grad = if raw > 0.0 && raw < prior {
+            (jac.tr_mul(&w) * -2.0).as_slice().to_vec()
+        } else {
+            vec![0.0; d]
+        };
+        if !mean.is_finite() || !latent_variance.is_finite() {
+            return Err(Error::Numerical {
+                what: "prediction".into(),
+            });
+        }
+        Ok(PointPrediction {
+            mean,
+            latent_variance,
+            mean_grad,
+            variance_grad,
+        })
+    }
+
+    /// Adds one observation in O(n²) by extending the Cholesky factor by one row:
+    /// `L l = k_new`, `l_nn = sqrt(k_nn + sn² + jitter - lᵀl)`.
+    ///
+    /// Gives the same posterior as a refit (to rounding) as long as no extra jitter is needed;
+    /// if the new pivot is not positive, falls back to a full refit with jitter escalation.
+    pub fn add(&mut self, input: &GaussianInput, target: f64) -> Result<()> {
+        check_dim("input dimension", self.gp.dim(), input.dim())?;
+        check_finite("target", Some(self.len()), target)?;
+        let n = self.len();
+        let x = input.as_ref();
+        let mut kn = DMatrix::zeros(n, 1);
+        for i in 0..n {
+            kn[(i, 0)] = self.gp.kernel.expected(self.inputs.get(i), x);
+        }
+        let sn2 = self.gp.noise_std * self.gp.noise_std;
+        let knn = self.gp.kernel.expected_diag(x, self.gp.diagonal) + sn2 + self.jitter;
+        linalg::solve_lower_in_place(&self.l, &mut kn);
+        let pivot = knn - kn.column(0).norm_squared();
+        if !(pivot > 0.0 && pivot.is_finite()) || pivot < 1e-12 * knn {
+            let mut inputs = self.inputs.clone();
+            inputs.push(input)?;
+            let mut targets = self.targets.clone();
+            targets.push(target);
+            *self = self.gp.fit(&inputs, &targets)?;
+            return Ok(());
+        }
+        self.inputs.push(input)?;
+        self.targets.push(target);
+        let mut l = DMatrix::zeros(n + 1, n + 1);
+        l.view_mut((0, 0), (n, n)).copy_from(&self.l);
+        for i in 0..n {
+            l[(n, i)] = kn[(i, 0)];
+        }
+        l[(n, n)] = pivot.sqrt();
+        self.l = l;
+        self.update_alpha()
+    }
+
+    /// The log marginal likelihood `L(θ) = -½ rᵀα - Σ log L_ii - (n/2) log 2π`.
+    pub fn log_marginal_likelihood(&self) -> f64 {
+        let r = DVector::from_column_slice(&self.targets).add_scalar(-self.mean);
+        let log_det_half: f64 = (0..self.len()).map(|i| self.l[(i, i)].ln()).sum();
+        -0.5 * r.dot(&self.alpha)
+            - log_det_half
+            - 0.5 * self.len() as f64 * (2.0 * std::f64::consts::PI).ln()
+    }
+
+    /// The log marginal likelihood and its analytic gradient with respect to
+    /// `θ = (kernel log-parameters…, log sn)`:
+    /// `∂L/∂θ_p = ½ tr[(ααᵀ - K_y⁻¹) ∂K_y/∂θ_p]`, with `∂K_y/∂log sn = 2 sn² I`.
+    ///
+    /// Under [`MeanPolicy::Optimal`] this is also the total derivative, since `∂L/∂m0 = 0` at
+    /// `m0*`. Costs one O(n³) inverse plus O(n² D) kernel gradients.
+    pub fn log_marginal_likelihood_with_gradient(&self) -> LogLikelihood {
+        let n = self.len();
+        let kinv = linalg::cholesky_inverse(&self.l);
+        let np = self.gp.kernel.log_params().len();
+        let diagonal = self.gp.diagonal;
+        let kernel = &self.gp.kernel;
+        let alpha = &self.alpha;
+        // Per-column partial sums, then a sequential sum in column order: deterministic for
+        // any number of threads.
+        let partial: Vec<Vec<f64>> = (0..n)
+            .into_par_iter()
+            .map(|j| {
+                let mut acc = vec![0.0; np];
+                let mut g = vec![0.0; np];
+                let xj = self.inputs.get(j);
+                kernel.expected_diag_param_grad(xj, diagonal, &mut g);
+                let qjj = alpha[j] * alpha[j] - kinv[(j, j)];
+                for p in 0..np {
+                    acc[p] += 0.5 * qjj * g[p];
+                }
+                for i in (j + 1)..n {
+                    kernel.expected_param_grad(self.inputs.get(i), xj, &mut g);
+                    let qij = alpha[i] * alpha[j] - kinv[(i, j)];
+                    for p in 0..np {
+                        acc[p] += qij * g[p];
+                    }
+                }
+                acc
+            })
+            .collect();
+        let mut gradient = vec![0.0; np + 1];
+        for acc in &partial {
+            for p in 0..np {
+                gradient[p] += acc[p];
+            }
+        }
+        let sn2 = self.gp.noise_std * self.gp.noise_std;
+        let trace_q: f64 = (0..n).map(|i| alpha[i] * alpha[i] - kinv[(i, i)]).sum();
+        gradient[np] = sn2 * trace_q;
+        LogLikelihood {
+            value: self.log_marginal_likelihood(),
+            gradient,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kernel::SquaredExponential;
+    use rand::{RngExt, SeedableRng};
+
+    fn random_inputs(n: usize, seed: u64, with_cov: bool) -> (Inputs, Vec<f64>) {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut inputs = Inputs::empty(2).unwrap();
+        let mut z = Vec::new();
+        for _ in 0..n {
+            let u = [rng.random::<f64>(), rng.random::<f64>()];
+            let g = if with_cov {
+                let a = rng.random::<f64>() * 0.01;
+                let b = rng.random::<f64>() * 0.01;
+                let c = (rng.random::<f64>() - 0.5) * (a * b).sqrt();
+                GaussianInput::new(
+                    &DVector::from_column_slice(&u),
+                    &DMatrix::from_row_slice(2, 2, &[a, c, c, b]),
+                )
+                .unwrap()
+            } else {
+                GaussianInput::point(&u).unwrap()
+            };
+            inputs.push(&g).unwrap();
+            z.push((6.0 * u[0]).sin() + u[1]);
+        }
+        (inputs, z)
+    }
+
+    fn gp() -> Gp<SquaredExponential> {
+        GpParams::new(SquaredExponential::new(&[0.2, 0.3], 1.1).unwrap(), 0.1)
+            .with_mean(0.3)
+            .check()
+            .unwrap()
+    }
+
+    #[test]
+    fn incremental_add_equals_a_refit() {
+        let (inputs, z) = random_inputs(40, 1, true);
+        let gp = gp();
+        let first = Inputs::from_gaussians(
+            &(0..30)
+                .map(|i| inputs.gaussian(i).unwrap())
+                .collect::<Vec<_>>(),
+        )
+        .unwrap();
+        let mut fitted = gp.fit(&first, &z[..30]).unwrap();
+        for i in 30..40 {
+            fitted.add(&inputs.gaussian(i).unwrap(), z[i]).unwrap();
+        }
+        let refit = gp.fit(&inputs, &z).unwrap();
+        let (q, _) = random_inputs(25, 9, true);
+        let a = fitted.predict(&q, true).unwrap();
+        let b = refit.predict(&q, true).unwrap();
+        assert!((&a.mean - &b.mean).abs().max() < 1e-9);
+        assert!((&a.latent_variance - &b.latent_variance).abs().max() < 1e-9);
+        assert!((a.covariance.unwrap() - b.covariance.unwrap()).abs().max() < 1e-9);
+        assert!((fitted.log_marginal_likelihood() - refit.log_marginal_likelihood()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn full_covariance_diagonal_equals_the_latent_variance_and_is_psd() {
+        let (inputs, z) = random_inputs(30, 2, true);
+        let fitted = gp().fit(&inputs, &z).unwrap();
+        let (q, _) = random_inputs(20, 3, false);
+        let p = fitted.predict(&q, true).unwrap();
+        let c = p.covariance.unwrap();
+        for j in 0..20 {
+            assert!((c[(j, j)] - p.latent_variance[j]).abs() < 1e-12);
+        }
+        let min_eig = c.symmetric_eigenvalues().min();
+        assert!(min_eig > -1e-10, "{min_eig}");
+    }
+
+    #[test]
+    fn empty_data_and_nan_targets_are_rejected() {
+        let gp = gp();
+        assert!(matches!(
+            gp.fit(&Inputs::empty(2).unwrap(), &[]),
+            Err(Error::Empty { .. })
+        ));
+        let (inputs, mut z) = random_inputs(5, 4, false);
+        z[3] = f64::NAN;
+        assert!(matches!(
+            gp.fit(&inputs, &z),
+            Err(Error::NotFinite { index: Some(3), .. })
+        ));
+        let (inputs, z) = random_inputs(5, 4, false);
+        assert!(matches!(
+            gp.fit(&inputs, &z[..4]),
+            Err(Error::DimensionMismatch { .. })
+        ));
+        let three = Inputs::from_points(&DMatrix::zeros(5, 3)).unwrap();
+        assert!(matches!(
+            gp.fit(&three, &z),
+            Err(Error::DimensionMismatch { .. })
+        ));
+        assert!(matches!(
+            GpParams::new(SquaredExponential::isotropic(2, 0.1, 1.0).unwrap(), -0.1).check(),
+            Err(Error::NotPositive { .. })
+        ));
+    }
+
+    #[test]
+    fn optimal_mean_is_the_generalised_least_squares_estimate() {
+        let (inputs, z) = random_inputs(30, 5, true);
+        let g = gp();
+        let opt = GpParams::new(g.kernel().clone(), 0.1)
+            .with_mean_policy(MeanPolicy::Optimal)
+            .check()
+            .unwrap();
+        let fitted = opt.fit(&inputs, &z).unwrap();
+        // the LML is maximised in m0: nudging it either way lowers it
+        let at = |m0: f64| {
+            g.with_mean(m0)
+                .unwrap()
+                .fit(&inputs, &z)
+                .unwrap()
+                .log_marginal_likelihood()
+        };
+        let best = at(fitted.mean());
+        assert!((best - fitted.log_marginal_likelihood()).abs() < 1e-10);
+        assert!(at(fitted.mean() + 1e-3) < best && at(fitted.mean() - 1e-3) < best);
+    }
+}

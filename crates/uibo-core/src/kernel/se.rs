@@ -1,0 +1,410 @@
+//! The squared-exponential (SE) kernel with ARD lengthscales and its expectation under
+//! Gaussian inputs.
+
+use super::{Diagonal, ExpectedKernel, ExpectedKernelGradient, Kernel};
+use crate::error::{Error, Result, check_dim, check_positive};
+use crate::input::{CovRef, InputRef};
+
+/// Squared exponential with ARD lengthscales `l_q` and signal std `sf`:
+///
+/// `k(x, x') = sf² exp(-½ (x-x')ᵀ W⁻¹ (x-x'))`, `W = diag(l_1², …, l_D²)`.
+///
+/// Its expectation between Gaussian inputs `P_i = N(u_i, S_i)`, `P_j = N(u_j, S_j)` (Girard
+/// 2004; Dallaire et al. 2011), with `d = u_i - u_j`, `C = S_i + S_j`, `A = W + C`:
+///
+/// `k_p(P_i, P_j) = sf² exp(-½ dᵀ A⁻¹ d) / |I + W⁻¹ C|^½`.
+///
+/// Log-hyperparameters are `θ = (log l_1, …, log l_D, log sf)`.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct SquaredExponential {
+    lengthscales: Vec<f64>,
+    signal_std: f64,
+}
+
+/// Largest dimension for which per-pair work stays on the stack.
+const STACK_DIM: usize = 8;
+
+impl SquaredExponential {
+    /// ARD kernel: one lengthscale per dimension (each finite and > 0), `signal_std > 0`.
+    pub fn new(lengthscales: &[f64], signal_std: f64) -> Result<Self> {
+        if lengthscales.is_empty() {
+            return Err(Error::Empty {
+                what: "lengthscales".into(),
+            });
+        }
+        for (q, &l) in lengthscales.iter().enumerate() {
+            check_positive("lengthscale", Some(q), l)?;
+        }
+        check_positive("signal_std", None, signal_std)?;
+        Ok(SquaredExponential {
+            lengthscales: lengthscales.to_vec(),
+            signal_std,
+        })
+    }
+
+    /// Isotropic kernel: the same lengthscale in every one of `dim` dimensions.
+    pub fn isotropic(dim: usize, lengthscale: f64, signal_std: f64) -> Result<Self> {
+        Self::new(&vec![lengthscale; dim], signal_std)
+    }
+
+    /// The lengthscales `l_q`.
+    pub fn lengthscales(&self) -> &[f64] {
+        &self.lengthscales
+    }
+
+    /// The signal std `sf`.
+    pub fn signal_std(&self) -> f64 {
+        self.signal_std
+    }
+
+    /// Core of every expected-kernel evaluation. Returns `k_p` and, when asked, fills
+    /// `∂k_p/∂log l_q` (`lgrad`, length D) and `∂k_p/∂u_a = -k_p A⁻¹ d` (`mgrad`, length D).
+    fn pair(
+        &self,
+        ua: &[f64],
+        ub: &[f64],
+        sa: CovRef<'_>,
+        sb: CovRef<'_>,
+        lgrad: Option<&mut [f64]>,
+        mgrad: Option<&mut [f64]>,
+    ) -> f64 {
+        let dim = self.lengthscales.len();
+        let sf2 = self.signal_std * self.signal_std;
+        let full = matches!(sa, CovRef::Full(_)) || matches!(sb, CovRef::Full(_));
+        if !full {
+            // A is diagonal: A_q = l_q² + c_q.
+            let mut quad = 0.0;
+            let mut log_det_ratio = 0.0; // log |I + W⁻¹ C| = Σ log(A_q / l_q²)
+            for q in 0..dim {
+                let l2 = self.lengthscales[q] * self.lengthscales[q];
+                let c = diag_entry(sa, q) + diag_entry(sb, q);
+                let d = ua[q] - ub[q];
+                let aq = l2 + c;
+                quad += d * d / aq;
+                if c != 0.0 {
+                    log_det_ratio += (c / l2).ln_1p();
+                }
+            }
+            let k = sf2 * (-0.5 * (quad + log_det_ratio)).exp();
+            if let Some(g) = lgrad {
+                for q in 0..dim {
+                    let l2 = self.lengthscales[q] * self.lengthscales[q];
+                    let aq = l2 + diag_entry(sa, q) + diag_entry(sb, q);
+                    let a = (ua[q] - ub[q]) / aq;
+                    g[q] = k * (1.0 - l2 / aq + l2 * a * a);
+                }
+            }
+            if let Some(g) = mgrad {
+                for q in 0..dim {
+                    let l2 = self.lengthscales[q] * self.lengthscales[q];
+                    let aq = l2 + diag_entry(sa, q) + diag_entry(sb, q);
+                    g[q] = -k * (ua[q] - ub[q]) / aq;
+                }
+            }
+            return k;
+        }
+        // General case: a small dense Cholesky of A = W + C.
+        let mut stack = [0.0f64; STACK_DIM * STACK_DIM + 2 * STACK_DIM];
+        let mut heap = Vec::new();
+        let buf: &mut [f64] = if dim <= STACK_DIM {
+            &mut stack[..dim * dim + 2 * dim]
+        } else {
+            heap.resize(dim * dim + 2 * dim, 0.0);
+            &mut heap
+        };
+        let (l, rest) = buf.split_at_mut(dim * dim);
+        let (a, tmp) = rest.split_at_mut(dim);
+        for c in 0..dim {
+            for r in c..dim {
+                let mut v = sa.entry(r, c, dim) + sb.entry(r, c, dim);
+                if r == c {
+                    v += self.lengthscales[r] * self.lengthscales[r];
+                }
+                l[c * dim + r] = v;
+            }
+        }
+        // In-place lower Cholesky (column-major). A ⪰ W ≻ 0, so pivots stay positive.
+        let mut log_det_a = 0.0;
+        for j in 0..dim {
+            let mut djj = l[j * dim + j];
+            for k in 0..j {
+                djj -= l[k * dim + j] * l[k * dim + j];
+            }
+            let ljj = djj.max(f64::MIN_POSITIVE).sqrt();
+            l[j * dim + j] = ljj;
+            log_det_a += 2.0 * ljj.ln();
+            for i in (j + 1)..dim {
+                let mut v = l[j * dim + i];
+                for k in 0..j {
+                    v -= l[k * dim + i] * l[k * dim + j];
+                }
+                l[j * dim + i] = v / ljj;
+            }
+        }
+        let mut log_det_w = 0.0;
+        for q in 0..dim {
+            log_det_w += 2.0 * self.lengthscales[q].ln();
+        }
+        // a = A⁻¹ d by forward then backward substitution; tmp holds L⁻¹ d.
+        for i in 0..dim {
+            let mut v = ua[i] - ub[i];
+            for k in 0..i {
+                v -= l[k * dim + i] * tmp[k];
+            }
+            tmp[i] = v / l[i * dim + i];
+        }
+        let quad: f64 = tmp.iter().map(|t| t * t).sum();
+        for i in (0..dim).rev() {
+            let mut v = tmp[i];
+            for k in (i + 1)..dim {
+                v -= l[i * dim + k] * a[k];
+            }
+            a[i] = v / l[i * dim + i];
+        }
+        let k = sf2 * (-0.5 * (quad + log_det_a - log_det_w)).exp();
+        if let Some(g) = lgrad {
+            // [A⁻¹]_qq = Σ_k (L⁻¹)_kq²: column q of L⁻¹ by forward substitution of e_q.
+            for q in 0..dim {
+                for t in tmp.iter_mut() {
+                    *t = 0.0;
+                }
+                let mut inv_qq = 0.0;
+                for i in q..dim {
+                    let mut v = if i == q { 1.0 } else { 0.0 };
+                    for kk in q..i {
+                        v -= l[kk * dim + i] * tmp[kk];
+                    }
+                    tmp[i] = v / l[i * dim + i];
+                    inv_qq += tmp[i] * tmp[i];
+                }
+                let l2 = self.lengthscales[q] * self.lengthscales[q];
+                g[q] = k * (1.0 - l2 * inv_qq + l2 * a[q] * a[q]);
+            }
+        }
+        if let Some(g) = mgrad {
+            for q in 0..dim {
+                g[q] = -k * a[q];
+            }
+        }
+        k
+    }
+}
+
+#[inline]
+fn diag_entry(s: CovRef<'_>, q: usize) -> f64 {
+    match s {
+        CovRef::Zero => 0.0,
+        CovRef::Diagonal(v) => v[q],
+        CovRef::Full(_) => f64::NAN, // not reached: full covariances take the dense path
+    }
+}
+
+impl Kernel for SquaredExponential {
+    fn dim(&self) -> usize {
+        self.lengthscales.len()
+    }
+
+    fn log_params(&self) -> Vec<f64> {
+        let mut p: Vec<f64> = self.lengthscales.iter().map(|l| l.ln()).collect();
+        p.push(self.signal_std.ln());
+        p
+    }
+
+    fn with_log_params(&self, log_params: &[f64]) -> Result<Self> {
+        check_dim("kernel hyperparameters", self.dim() + 1, log_params.len())?;
+        let (ls, sf) = log_params.split_at(self.dim());
+        let ls: Vec<f64> = ls.iter().map(|v| v.exp()).collect();
+        SquaredExponential::new(&ls, sf[0].exp())
+    }
+
+    fn param_names(&self) -> Vec<String> {
+        let mut names: Vec<String> = (0..self.dim())
+            .map(|q| format!("lengthscale[{q}]"))
+            .collect();
+        names.push("signal_std".into());
+        names
+    }
+
+    fn variance(&self) -> f64 {
+        self.signal_std * self.signal_std
+    }
+
+    fn eval(&self, x: &[f64], y: &[f64]) -> f64 {
+        let mut quad = 0.0;
+        for ((xq, yq), l) in x.iter().zip(y).zip(&self.lengthscales) {
+            let d = (xq - yq) / l;
+            quad += d * d;
+        }
+        self.variance() * (-0.5 * quad).exp()
+    }
+}
+
+impl ExpectedKernel for SquaredExponential {
+    fn expected(&self, a: InputRef<'_>, b: InputRef<'_>) -> f64 {
+        if a.cov == CovRef::Zero && b.cov == CovRef::Zero {
+            return self.eval(a.mean, b.mean);
+        }
+        self.pair(a.mean, b.mean, a.cov, b.cov, None, None)
+    }
+
+    fn expected_diag(&self, a: InputRef<'_>, diagonal: Diagonal) -> f64 {
+        match diagonal {
+            Diagonal::SameInput => self.variance(),
+            // sf² / |I + 2 W⁻¹ S|^½: the pair formula with d = 0 and C = S + S.
+            Diagonal::Embedding => self.pair(a.mean, a.mean, a.cov, a.cov, None, None),
+        }
+    }
+}
+
+impl ExpectedKernelGradient for SquaredExponential {
+    /// `∂ log k_p / ∂ log sf = 2`, `∂ log k_p / ∂ log l_q = 1 - l_q² [A⁻¹]_qq + l_q² a_q²` with
+    /// `a = A⁻¹ d`.
+    fn expected_param_grad(&self, a: InputRef<'_>, b: InputRef<'_>, grad: &mut [f64]) -> f64 {
+        let dim = self.dim();
+        let k = self.pair(a.mean, b.mean, a.cov, b.cov, Some(&mut grad[..dim]), None);
+        grad[dim] = 2.0 * k;
+        k
+    }
+
+    /// Same-input: `∂/∂ log l_q = 0`, `∂/∂ log sf = 2 sf²`. Embedding: the pair formula at
+    /// `d = 0`, `C = 2S`.
+    fn expected_diag_param_grad(
+        &self,
+        a: InputRef<'_>,
+        diagonal: Diagonal,
+        grad: &mut [f64],
+    ) -> f64 {
+        let dim = self.dim();
+        match diagonal {
+            Diagonal::SameInput => {
+                grad[..dim].iter_mut().for_each(|g| *g = 0.0);
+                grad[dim] = 2.0 * self.variance();
+                self.variance()
+            }
+            Diagonal::Embedding => self.expected_param_grad(a, a, grad),
+        }
+    }
+
+    /// `∂k_p/∂u_a = -k_p A⁻¹ d`.
+    fn expected_mean_grad(&self, a: InputRef<'_>, b: InputRef<'_>, grad: &mut [f64]) -> f64 {
+        self.pair(a.mean, b.mean, a.cov, b.cov, None, Some(grad))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::input::GaussianInput;
+    use nalgebra::{DMatrix, DVector};
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, StandardNormal};
+
+    fn full_input(mean: &[f64], cov_rows: &[f64]) -> GaussianInput {
+        let d = mean.len();
+        GaussianInput::new(
+            &DVector::from_column_slice(mean),
+            &DMatrix::from_row_slice(d, d, cov_rows),
+        )
+        .unwrap()
+    }
+
+    fn sample(input: &GaussianInput, rng: &mut rand_chacha::ChaCha8Rng) -> Vec<f64> {
+        let d = input.dim();
+        let chol = input.cov_matrix().cholesky().unwrap().l();
+        let z = DVector::from_fn(d, |_, _| StandardNormal.sample(rng));
+        (DVector::from_column_slice(input.mean()) + chol * z)
+            .as_slice()
+            .to_vec()
+    }
+
+    #[test]
+    fn expected_kernel_matches_monte_carlo_for_full_covariances_and_ard() {
+        // 400k independent pairs: the MC standard error of a mean of values ≤ sf² = 1.44 is below
+        // 1.44/sqrt(4e5) ≈ 2.3e-3, so 1e-2 is a > 4σ bound.
+        let kernel = SquaredExponential::new(&[0.3, 0.7], 1.2).unwrap();
+        let a = full_input(&[0.1, -0.2], &[0.05, 0.02, 0.02, 0.08]);
+        let b = full_input(&[0.4, 0.3], &[0.09, -0.03, -0.03, 0.04]);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let n = 400_000;
+        let mc: f64 = (0..n)
+            .map(|_| kernel.eval(&sample(&a, &mut rng), &sample(&b, &mut rng)))
+            .sum::<f64>()
+            / n as f64;
+        let closed = kernel.expected(a.as_ref(), b.as_ref());
+        assert!((mc - closed).abs() < 1e-2, "mc {mc} closed {closed}");
+        // and the closed form is far from the plain kernel at the means, so the test has teeth
+        assert!((kernel.eval(a.mean(), b.mean()) - closed).abs() > 5e-2);
+    }
+
+    #[test]
+    fn expected_kernel_equals_the_se_kernel_at_zero_covariance() {
+        let kernel = SquaredExponential::new(&[0.3, 0.7, 1.1], 0.8).unwrap();
+        let a = GaussianInput::point(&[0.1, 0.2, 0.3]).unwrap();
+        let b = GaussianInput::point(&[-0.4, 0.5, 0.0]).unwrap();
+        let direct = 0.64
+            * (-0.5f64
+                * ((0.5f64 / 0.3).powi(2) + (0.3f64 / 0.7).powi(2) + (0.3f64 / 1.1).powi(2)))
+            .exp();
+        assert_eq!(
+            kernel.expected(a.as_ref(), b.as_ref()),
+            kernel.eval(a.mean(), b.mean())
+        );
+        assert!((kernel.eval(a.mean(), b.mean()) - direct).abs() < 1e-15);
+        // the dense path with a zero block agrees with the fast path
+        let c = full_input(
+            &[-0.4, 0.5, 0.0],
+            &[0.0, 0.0, 0.0, 0.0, 1e-300, 1e-301, 0.0, 1e-301, 1e-300],
+        );
+        assert!((kernel.expected(a.as_ref(), c.as_ref()) - direct).abs() < 1e-14);
+    }
+
+    #[test]
+    fn dense_and_diagonal_paths_agree_on_diagonal_covariances() {
+        let kernel = SquaredExponential::new(&[0.3, 0.7], 1.0).unwrap();
+        let a = GaussianInput::diagonal(&[0.1, 0.2], &[0.01, 0.04]).unwrap();
+        let b = GaussianInput::diagonal(&[0.3, -0.1], &[0.02, 0.03]).unwrap();
+        let tiny = 1e-17; // a tiny off-diagonal forces the dense path
+        let bf = full_input(&[0.3, -0.1], &[0.02, tiny, tiny, 0.03]);
+        let mut g1 = [0.0; 3];
+        let mut g2 = [0.0; 3];
+        let k1 = kernel.expected_param_grad(a.as_ref(), b.as_ref(), &mut g1);
+        let k2 = kernel.expected_param_grad(a.as_ref(), bf.as_ref(), &mut g2);
+        assert!((k1 - k2).abs() < 1e-14);
+        for q in 0..3 {
+            assert!((g1[q] - g2[q]).abs() < 1e-13, "{g1:?} {g2:?}");
+        }
+    }
+
+    #[test]
+    fn embedding_diagonal_is_the_determinant_term_and_same_input_is_sf2() {
+        let kernel = SquaredExponential::new(&[0.5, 0.25], 2.0).unwrap();
+        let a = GaussianInput::diagonal(&[0.0, 0.0], &[0.1, 0.05]).unwrap();
+        let det: f64 = (1.0 + 2.0 * 0.1 / 0.25) * (1.0 + 2.0 * 0.05 / 0.0625);
+        assert!(
+            (kernel.expected_diag(a.as_ref(), Diagonal::Embedding) - 4.0 / det.sqrt()).abs()
+                < 1e-14
+        );
+        assert_eq!(kernel.expected_diag(a.as_ref(), Diagonal::SameInput), 4.0);
+    }
+
+    #[test]
+    fn bad_hyperparameters_are_rejected_with_their_index() {
+        assert!(matches!(
+            SquaredExponential::new(&[0.1, -1.0], 1.0),
+            Err(Error::NotPositive { index: Some(1), .. })
+        ));
+        assert!(matches!(
+            SquaredExponential::new(&[0.1], 0.0),
+            Err(Error::NotPositive { .. })
+        ));
+        assert!(matches!(
+            SquaredExponential::new(&[f64::NAN], 1.0),
+            Err(Error::NotFinite { .. })
+        ));
+        assert!(matches!(
+            SquaredExponential::new(&[], 1.0),
+            Err(Error::Empty { .. })
+        ));
+    }
+}

@@ -1,0 +1,1 @@
+//! Python bindings for uibo (in progress).

@@ -1,0 +1,1 @@
+//! Simulated world for uibo: terrain, robot, localisation, trials and metrics (in progress).
