@@ -28,10 +28,13 @@ pub mod error;
 pub mod gp;
 pub mod input;
 pub mod kernel;
+pub mod learn;
 mod linalg;
+pub mod optim;
 
 pub use error::{Error, Result};
 pub use gp::{FittedGp, Gp, GpParams, LogLikelihood, MeanPolicy, PointPrediction, Prediction};
 pub use input::{CovRef, Covariance, GaussianInput, InputRef, Inputs};
 pub use kernel::{Diagonal, ExpectedKernel, ExpectedKernelGradient, Kernel, SquaredExponential};
+pub use learn::{LearnOptions, LearnReport, Learner};
 pub use linalg::JITTER_SCHEDULE;
