@@ -9,6 +9,7 @@ lint:
 
 rust-test:
 	cargo test --workspace
+	cargo test -p uibo-core --features serde --test gp
 
 docs:
 	RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps
