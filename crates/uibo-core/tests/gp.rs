@@ -1,6 +1,8 @@
 //! GP regression against independent references: scikit-learn, closed forms, finite
 //! differences and invariants.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
 use uibo_core::{
