@@ -24,6 +24,7 @@
 //! # Ok::<(), uibo_core::Error>(())
 //! ```
 
+pub mod acquisition;
 pub mod error;
 pub mod gp;
 pub mod input;
@@ -31,10 +32,17 @@ pub mod kernel;
 pub mod learn;
 mod linalg;
 pub mod optim;
+mod special;
+pub mod unscented;
 
+pub use acquisition::{
+    Acquisition, Distance, ExpectedImprovement, GradientPrediction, Lcb, Objective, Partials,
+    PointAcquisition, QueryModel, Variance, normal_cdf, normal_pdf, predict_with_gradients,
+};
 pub use error::{Error, Result};
 pub use gp::{FittedGp, Gp, GpParams, LogLikelihood, MeanPolicy, PointPrediction, Prediction};
 pub use input::{CovRef, Covariance, GaussianInput, InputRef, Inputs};
 pub use kernel::{Diagonal, ExpectedKernel, ExpectedKernelGradient, Kernel, SquaredExponential};
 pub use learn::{LearnOptions, LearnReport, Learner};
 pub use linalg::JITTER_SCHEDULE;
+pub use unscented::{DEFAULT_UNSCENTED_K, SigmaOffsets, sigma_points};
