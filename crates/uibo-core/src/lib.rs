@@ -24,6 +24,7 @@
 //! # Ok::<(), uibo_core::Error>(())
 //! ```
 
+pub mod acq_optim;
 pub mod acquisition;
 pub mod error;
 pub mod gp;
@@ -35,6 +36,7 @@ pub mod optim;
 mod special;
 pub mod unscented;
 
+pub use acq_optim::{AcqOptimOptions, AcqOptimum, CandidateSet, candidates, maximize};
 pub use acquisition::{
     Acquisition, Distance, ExpectedImprovement, GradientPrediction, Lcb, Objective, Partials,
     PointAcquisition, QueryModel, Variance, normal_cdf, normal_pdf, predict_with_gradients,
