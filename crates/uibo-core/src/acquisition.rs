@@ -26,7 +26,6 @@ use crate::error::{Error, Result, check_dim, check_finite};
 use crate::gp::FittedGp;
 use crate::input::{CovRef, Covariance, InputRef, Inputs};
 use crate::kernel::ExpectedKernelGradient;
-use crate::linalg;
 use crate::unscented::SigmaOffsets;
 
 /// The value of a point acquisition and its partial derivatives with respect to the posterior
@@ -477,7 +476,7 @@ pub fn predict_with_gradients<K: ExpectedKernelGradient>(
             .collect();
         means.push((mean, mean_grad));
     }
-    linalg::solve_lower_in_place(posterior.cholesky_factor(), &mut rhs);
+    posterior.solve_lower_in_place(&mut rhs);
     for (s, (query, (mean, mean_grad))) in queries.iter().zip(means).enumerate() {
         let w = rhs.column(s * cols);
         let prior = gp.prior_variance(*query);

@@ -17,7 +17,7 @@ use rayon::prelude::*;
 use crate::error::{Error, Result, check_dim, check_finite, check_positive};
 use crate::input::{GaussianInput, InputRef, Inputs};
 use crate::kernel::{Diagonal, ExpectedKernelGradient};
-use crate::linalg;
+use crate::linalg::{self, Factor};
 
 /// How the constant prior mean `m0` is chosen.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -261,16 +261,24 @@ impl<K: ExpectedKernelGradient> Gp<K> {
         for (i, &z) in targets.iter().enumerate() {
             check_finite("target", Some(i), z)?;
         }
-        let k = self.gram(inputs);
-        let (l, jitter) = linalg::cholesky_jittered(&k, self.kernel.variance())?;
+        let sn2 = self.noise_std * self.noise_std;
+        let factor = Factor::new(inputs.len(), self.kernel.variance(), |j, col| {
+            let xj = inputs.get(j);
+            for (i, v) in col.iter_mut().enumerate() {
+                *v = match i.cmp(&j) {
+                    std::cmp::Ordering::Less => 0.0, // upper triangle: not read
+                    std::cmp::Ordering::Equal => self.kernel.expected_diag(xj, self.diagonal) + sn2,
+                    std::cmp::Ordering::Greater => self.kernel.expected(inputs.get(i), xj),
+                };
+            }
+        })?;
         let mut fitted = FittedGp {
             gp: self.clone(),
             inputs: inputs.clone(),
             targets: targets.to_vec(),
-            l,
+            factor,
             alpha: DVector::zeros(0),
             mean: self.mean,
-            jitter,
         };
         fitted.update_alpha()?;
         Ok(fitted)
@@ -285,10 +293,9 @@ pub struct FittedGp<K> {
     gp: Gp<K>,
     inputs: Inputs,
     targets: Vec<f64>,
-    l: DMatrix<f64>,
+    factor: Factor,
     alpha: DVector<f64>,
     mean: f64,
-    jitter: f64,
 }
 
 /// Queries are processed in blocks of this many, bounding memory at `n × QUERY_BLOCK` floats.
@@ -327,12 +334,12 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
 
     /// The jitter added to the diagonal of `K_y` to factorise it (0 when none was needed).
     pub fn jitter(&self) -> f64 {
-        self.jitter
+        self.factor.jitter()
     }
 
-    /// The lower Cholesky factor `L` of `K_y + jitter·I`.
-    pub fn cholesky_factor(&self) -> &DMatrix<f64> {
-        &self.l
+    /// The lower Cholesky factor `L` of `K_y + jitter·I` (a copy).
+    pub fn cholesky_factor(&self) -> DMatrix<f64> {
+        self.factor.to_matrix()
     }
 
     /// `α = K_y⁻¹ (z - m0)`.
@@ -340,11 +347,16 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
         &self.alpha
     }
 
+    /// Solves `L X = B` in place (`L` the stored Cholesky factor).
+    pub(crate) fn solve_lower_in_place(&self, b: &mut DMatrix<f64>) {
+        self.factor.solve_lower_in_place(b);
+    }
+
     /// Solves `K_y x = b` through `L`.
     fn solve(&self, b: DVector<f64>) -> DVector<f64> {
         let mut m = DMatrix::from_column_slice(b.len(), 1, b.as_slice());
-        linalg::solve_lower_in_place(&self.l, &mut m);
-        linalg::solve_lower_transpose_in_place(&self.l, &mut m);
+        self.factor.solve_lower_in_place(&mut m);
+        self.factor.solve_lower_transpose_in_place(&mut m);
         DVector::from_column_slice(m.as_slice())
     }
 
@@ -408,7 +420,7 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
             let end = (start + block).min(m);
             let mut ks = self.cross(queries, start, end);
             let mu = ks.tr_mul(&self.alpha);
-            linalg::solve_lower_in_place(&self.l, &mut ks);
+            self.factor.solve_lower_in_place(&mut ks);
             for j in 0..(end - start) {
                 let prior = self.gp.prior_variance(queries.get(start + j));
                 let explained = ks.column(j).norm_squared();
@@ -510,8 +522,8 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
             kn[(i, 0)] = self.gp.kernel.expected(self.inputs.get(i), x);
         }
         let sn2 = self.gp.noise_std * self.gp.noise_std;
-        let knn = self.gp.kernel.expected_diag(x, self.gp.diagonal) + sn2 + self.jitter;
-        linalg::solve_lower_in_place(&self.l, &mut kn);
+        let knn = self.gp.kernel.expected_diag(x, self.gp.diagonal) + sn2 + self.factor.jitter();
+        self.factor.solve_lower_in_place(&mut kn);
         let pivot = knn - kn.column(0).norm_squared();
         if !(pivot > 0.0 && pivot.is_finite()) || pivot < 1e-12 * knn {
             let mut inputs = self.inputs.clone();
@@ -523,20 +535,14 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
         }
         self.inputs.push(input)?;
         self.targets.push(target);
-        let mut l = DMatrix::zeros(n + 1, n + 1);
-        l.view_mut((0, 0), (n, n)).copy_from(&self.l);
-        for i in 0..n {
-            l[(n, i)] = kn[(i, 0)];
-        }
-        l[(n, n)] = pivot.sqrt();
-        self.l = l;
+        self.factor.push_row(kn.as_slice(), pivot.sqrt());
         self.update_alpha()
     }
 
     /// The log marginal likelihood `L(θ) = -½ rᵀα - Σ log L_ii - (n/2) log 2π`.
     pub fn log_marginal_likelihood(&self) -> f64 {
         let r = DVector::from_column_slice(&self.targets).add_scalar(-self.mean);
-        let log_det_half: f64 = (0..self.len()).map(|i| self.l[(i, i)].ln()).sum();
+        let log_det_half = self.factor.half_log_det();
         -0.5 * r.dot(&self.alpha)
             - log_det_half
             - 0.5 * self.len() as f64 * (2.0 * std::f64::consts::PI).ln()
@@ -550,7 +556,7 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
     /// `m0*`. Costs one O(n³) inverse plus O(n² D) kernel gradients.
     pub fn log_marginal_likelihood_with_gradient(&self) -> LogLikelihood {
         let n = self.len();
-        let kinv = linalg::cholesky_inverse(&self.l);
+        let kinv = self.factor.inverse();
         let np = self.gp.kernel.log_params().len();
         let diagonal = self.gp.diagonal;
         let kernel = &self.gp.kernel;

@@ -9,6 +9,7 @@ use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt;
 use faer::{Accum, MatMut, MatRef, Par};
 use nalgebra::DMatrix;
+use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 
@@ -40,80 +41,178 @@ pub(crate) fn view_mut(m: &mut DMatrix<f64>) -> MatMut<'_, f64> {
     MatMut::from_column_major_slice_mut(m.as_mut_slice(), r, c)
 }
 
-/// Lower Cholesky factor `L` of `a + jitter·I` (`a` symmetric, lower triangle read), trying the
-/// jitters `JITTER_SCHEDULE · scale` in turn. Returns `L` (upper triangle zeroed) and the jitter
-/// that was added.
-pub(crate) fn cholesky_jittered(a: &DMatrix<f64>, scale: f64) -> Result<(DMatrix<f64>, f64)> {
-    let n = a.nrows();
-    let par = par_for(n);
-    let req = llt::factor::cholesky_in_place_scratch::<f64>(n, par, Default::default());
-    let mut mem = MemBuffer::new(req);
-    for &rel in &JITTER_SCHEDULE {
-        let jitter = rel * scale;
-        let mut l = a.clone();
-        if jitter > 0.0 {
-            for i in 0..n {
-                l[(i, i)] += jitter;
+/// A lower Cholesky factor `L` (`L Lᵀ = K_y + jitter·I`) stored in the top-left `n×n` block of a
+/// larger `cap×cap` column-major buffer, so that adding an observation writes one row in place
+/// instead of copying the whole factor. Only the lower triangle of the block is meaningful.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub(crate) struct Factor {
+    buf: Vec<f64>,
+    cap: usize,
+    n: usize,
+    jitter: f64,
+}
+
+/// Spare rows reserved beyond `n` when a factor is created or grown.
+fn headroom(n: usize) -> usize {
+    64 + n / 8
+}
+
+impl Factor {
+    /// Factorises the symmetric matrix written by `fill` (which receives a column-major `n×n`
+    /// block with column stride `cap`, as `(column index, column slice of length n)`), trying
+    /// the jitters `JITTER_SCHEDULE · scale` in turn; `fill` is called again for each retry.
+    pub(crate) fn new<F>(n: usize, scale: f64, fill: F) -> Result<Self>
+    where
+        F: Fn(usize, &mut [f64]) + Sync,
+    {
+        let cap = n + headroom(n);
+        let par = par_for(n);
+        let req = llt::factor::cholesky_in_place_scratch::<f64>(n, par, Default::default());
+        let mut mem = MemBuffer::new(req);
+        let mut buf = vec![0.0; cap * cap];
+        for &rel in &JITTER_SCHEDULE {
+            let jitter = rel * scale;
+            buf.par_chunks_mut(cap)
+                .take(n)
+                .enumerate()
+                .for_each(|(j, col)| {
+                    fill(j, &mut col[..n]);
+                    col[j] += jitter;
+                });
+            let view = MatMut::from_column_major_slice_with_stride_mut(&mut buf, n, n, cap);
+            let ok = llt::factor::cholesky_in_place(
+                view,
+                Default::default(),
+                par,
+                MemStack::new(&mut mem),
+                Default::default(),
+            )
+            .is_ok();
+            let mut factor = Factor {
+                buf,
+                cap,
+                n,
+                jitter,
+            };
+            if ok && factor.lower_is_finite() {
+                factor.zero_upper();
+                return Ok(factor);
             }
+            buf = std::mem::take(&mut factor.buf);
         }
-        let ok = llt::factor::cholesky_in_place(
-            view_mut(&mut l),
-            Default::default(),
+        Err(Error::NotPositiveDefinite {
+            jitter_tried: JITTER_SCHEDULE[JITTER_SCHEDULE.len() - 1] * scale,
+        })
+    }
+
+    fn lower_is_finite(&self) -> bool {
+        (0..self.n).all(|c| {
+            self.buf[c * self.cap + c..c * self.cap + self.n]
+                .iter()
+                .all(|v| v.is_finite())
+        })
+    }
+
+    fn zero_upper(&mut self) {
+        for c in 1..self.n {
+            self.buf[c * self.cap..c * self.cap + c]
+                .iter_mut()
+                .for_each(|v| *v = 0.0);
+        }
+    }
+
+    /// The jitter that was added to the diagonal.
+    pub(crate) fn jitter(&self) -> f64 {
+        self.jitter
+    }
+
+    /// `L_ij`.
+    pub(crate) fn get(&self, i: usize, j: usize) -> f64 {
+        self.buf[j * self.cap + i]
+    }
+
+    fn view(&self) -> MatRef<'_, f64> {
+        MatRef::from_column_major_slice_with_stride(&self.buf, self.n, self.n, self.cap)
+    }
+
+    /// `L` as a dense `n×n` matrix (upper triangle zero).
+    pub(crate) fn to_matrix(&self) -> DMatrix<f64> {
+        DMatrix::from_fn(
+            self.n,
+            self.n,
+            |i, j| if i >= j { self.get(i, j) } else { 0.0 },
+        )
+    }
+
+    /// `Σ log L_ii = ½ log |K_y|`.
+    pub(crate) fn half_log_det(&self) -> f64 {
+        (0..self.n).map(|i| self.get(i, i).ln()).sum()
+    }
+
+    /// Solves `L X = B` in place.
+    pub(crate) fn solve_lower_in_place(&self, b: &mut DMatrix<f64>) {
+        let par = par_for(self.n.max(b.ncols()));
+        faer::linalg::triangular_solve::solve_lower_triangular_in_place(
+            self.view(),
+            view_mut(b),
+            par,
+        );
+    }
+
+    /// Solves `Lᵀ X = B` in place.
+    pub(crate) fn solve_lower_transpose_in_place(&self, b: &mut DMatrix<f64>) {
+        let par = par_for(self.n.max(b.ncols()));
+        faer::linalg::triangular_solve::solve_upper_triangular_in_place(
+            self.view().transpose(),
+            view_mut(b),
+            par,
+        );
+    }
+
+    /// `(L Lᵀ)⁻¹` as a full symmetric matrix.
+    pub(crate) fn inverse(&self) -> DMatrix<f64> {
+        let n = self.n;
+        let par = par_for(n);
+        let mut out = DMatrix::zeros(n, n);
+        let mut mem = MemBuffer::new(llt::inverse::inverse_scratch::<f64>(n, par));
+        llt::inverse::inverse(
+            view_mut(&mut out),
+            self.view(),
             par,
             MemStack::new(&mut mem),
-            Default::default(),
-        )
-        .is_ok();
-        if ok {
-            zero_upper(&mut l);
-            if l.iter().all(|v| v.is_finite()) {
-                return Ok((l, jitter));
+        );
+        for c in 1..n {
+            for r in 0..c {
+                out[(r, c)] = out[(c, r)];
             }
         }
+        out
     }
-    Err(Error::NotPositiveDefinite {
-        jitter_tried: JITTER_SCHEDULE[JITTER_SCHEDULE.len() - 1] * scale,
-    })
-}
 
-fn zero_upper(l: &mut DMatrix<f64>) {
-    let n = l.nrows();
-    for c in 1..n {
-        for r in 0..c {
-            l[(r, c)] = 0.0;
+    /// Appends row `n` of the factor, `[row, diagonal]`, growing the buffer when full
+    /// (amortised O(n) data movement per row).
+    pub(crate) fn push_row(&mut self, row: &[f64], diagonal: f64) {
+        let n = self.n;
+        if n == self.cap {
+            let cap = n + headroom(n).max(n);
+            let mut buf = vec![0.0; cap * cap];
+            for c in 0..n {
+                buf[c * cap..c * cap + n]
+                    .copy_from_slice(&self.buf[c * self.cap..c * self.cap + n]);
+            }
+            self.buf = buf;
+            self.cap = cap;
         }
-    }
-}
-
-/// Solves `L X = B` in place (`L` lower triangular).
-pub(crate) fn solve_lower_in_place(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
-    let par = par_for(l.nrows().max(b.ncols()));
-    faer::linalg::triangular_solve::solve_lower_triangular_in_place(view(l), view_mut(b), par);
-}
-
-/// Solves `Lᵀ X = B` in place (`L` lower triangular).
-pub(crate) fn solve_lower_transpose_in_place(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
-    let par = par_for(l.nrows().max(b.ncols()));
-    faer::linalg::triangular_solve::solve_upper_triangular_in_place(
-        view(l).transpose(),
-        view_mut(b),
-        par,
-    );
-}
-
-/// `(L Lᵀ)⁻¹` as a full symmetric matrix.
-pub(crate) fn cholesky_inverse(l: &DMatrix<f64>) -> DMatrix<f64> {
-    let n = l.nrows();
-    let par = par_for(n);
-    let mut out = DMatrix::zeros(n, n);
-    let mut mem = MemBuffer::new(llt::inverse::inverse_scratch::<f64>(n, par));
-    llt::inverse::inverse(view_mut(&mut out), view(l), par, MemStack::new(&mut mem));
-    for c in 1..n {
-        for r in 0..c {
-            out[(r, c)] = out[(c, r)];
+        for (c, &v) in row.iter().enumerate() {
+            self.buf[c * self.cap + n] = v;
         }
+        self.buf[n * self.cap..n * self.cap + n]
+            .iter_mut()
+            .for_each(|v| *v = 0.0);
+        self.buf[n * self.cap + n] = diagonal;
+        self.n = n + 1;
     }
-    out
 }
 
 /// `C = Aᵀ B`.
@@ -136,7 +235,7 @@ mod tests {
     use super::*;
 
     fn spd(n: usize) -> DMatrix<f64> {
-        // a smooth kernel matrix plus a small ridge: well conditioned, dense
+        // a smooth kernel matrix plus a ridge: well conditioned, dense
         let mut a = DMatrix::from_fn(n, n, |i, j| (-((i as f64 - j as f64) / 7.0).powi(2)).exp());
         for i in 0..n {
             a[(i, i)] += 0.5;
@@ -144,48 +243,81 @@ mod tests {
         a
     }
 
+    fn factor(a: &DMatrix<f64>) -> Result<Factor> {
+        Factor::new(a.nrows(), 1.0, |j, col| {
+            col.copy_from_slice(a.column(j).as_slice())
+        })
+    }
+
     #[test]
     fn cholesky_reproduces_the_matrix_and_its_inverse() {
         let a = spd(300);
-        let (l, jitter) = cholesky_jittered(&a, 1.0).unwrap();
-        assert_eq!(jitter, 0.0);
+        let f = factor(&a).unwrap();
+        assert_eq!(f.jitter(), 0.0);
+        let l = f.to_matrix();
         assert!((&l * l.transpose() - &a).abs().max() < 1e-12);
-        let inv = cholesky_inverse(&l);
+        let inv = f.inverse();
         assert!((&inv * &a - DMatrix::identity(300, 300)).abs().max() < 1e-10);
         let mut x = DMatrix::from_fn(300, 5, |i, j| (i * 3 + j) as f64 / 100.0);
         let b = x.clone();
-        solve_lower_in_place(&l, &mut x);
-        solve_lower_transpose_in_place(&l, &mut x);
+        f.solve_lower_in_place(&mut x);
+        f.solve_lower_transpose_in_place(&mut x);
         assert!((&a * x - b).abs().max() < 1e-10);
+        assert!(
+            (f.half_log_det() - 0.5 * a.clone().cholesky().unwrap().determinant().ln()).abs()
+                < 1e-9
+        );
+    }
+
+    #[test]
+    fn appending_rows_equals_factorising_the_bordered_matrix() {
+        // Grow a factor row by row past its capacity; it must equal the factor of the whole.
+        let a = spd(200);
+        let first = a.view((0, 0), (10, 10)).into_owned();
+        let mut f = factor(&first).unwrap();
+        for k in 10..200 {
+            let mut row = DMatrix::from_column_slice(k, 1, &a.column(k).as_slice()[..k]);
+            f.solve_lower_in_place(&mut row);
+            let d = (a[(k, k)] - row.norm_squared()).sqrt();
+            f.push_row(row.as_slice(), d);
+        }
+        let whole = factor(&a).unwrap();
+        assert!((f.to_matrix() - whole.to_matrix()).abs().max() < 1e-12);
     }
 
     #[test]
     fn results_do_not_depend_on_the_number_of_threads() {
         let a = spd(400);
-        let (l_par, _) = cholesky_jittered(&a, 1.0).unwrap();
+        let par = factor(&a).unwrap();
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(1)
             .build()
             .unwrap();
-        let (l_seq, _) = pool.install(|| cholesky_jittered(&a, 1.0).unwrap());
+        let seq = pool.install(|| factor(&a).unwrap());
         assert_eq!(
-            l_par, l_seq,
+            par.to_matrix(),
+            seq.to_matrix(),
             "parallel and sequential factors must be bitwise equal"
         );
-        let p = mul_tn(&l_par, &a);
-        let s = pool.install(|| mul_tn(&l_par, &a));
-        assert_eq!(p, s);
+        let l = par.to_matrix();
+        assert_eq!(mul_tn(&l, &a), pool.install(|| mul_tn(&l, &a)));
+        let mut x1 = DMatrix::from_fn(400, 300, |i, j| ((i + 2 * j) % 17) as f64);
+        let mut x2 = x1.clone();
+        par.solve_lower_in_place(&mut x1);
+        pool.install(|| par.solve_lower_in_place(&mut x2));
+        assert_eq!(x1, x2);
     }
 
     #[test]
     fn singular_matrix_gets_jitter_and_reports_it() {
         let ones = DMatrix::from_element(4, 4, 1.0); // rank one
-        let (l, jitter) = cholesky_jittered(&ones, 1.0).unwrap();
-        assert!(jitter > 0.0);
-        assert!((&l * l.transpose() - ones).abs().max() <= jitter * 1.0001);
+        let f = factor(&ones).unwrap();
+        assert!(f.jitter() > 0.0);
+        let l = f.to_matrix();
+        assert!((&l * l.transpose() - ones).abs().max() <= f.jitter() * 1.0001);
         let bad = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, -1.0]);
         assert!(matches!(
-            cholesky_jittered(&bad, 1.0),
+            factor(&bad),
             Err(Error::NotPositiveDefinite { .. })
         ));
     }
