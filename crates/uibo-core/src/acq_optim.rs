@@ -8,7 +8,7 @@
 //!    call (for a GP acquisition: one batched [`FittedGp::predict`](crate::FittedGp::predict)).
 //! 2. **Refine.** From the best few candidates, kept apart by at least two candidate spacings so
 //!    that they sit in different basins, bounded L-BFGS
-//!    ([`minimize_bounded`](crate::optim::minimize_bounded)) on `-h` with the analytic gradient,
+//!    ([`minimize_bounded`]) on `-h` with the analytic gradient,
 //!    projected onto the box. The best of the refined points and the scanned candidates wins, so
 //!    refinement can never make the answer worse than the scan.
 
@@ -180,20 +180,13 @@ pub fn candidates(
     }
 }
 
-/// Maximises `objective` over `bounds`: a batched scan of the candidates (plus the rows of
-/// `extra`, clipped into the box), then `options.starts` local L-BFGS refinements from the best
-/// separated candidates (see the [module docs](self)).
-///
-/// Errors if the bounds or options are invalid, or if the scan itself fails (a failed local
-/// step only ends that refinement).
-pub fn maximize(
-    objective: &dyn Objective,
+/// The scan's points: [`candidates`] followed by the rows of `extra`, clipped into the box.
+pub fn scan_points(
     bounds: &[(f64, f64)],
     extra: &[Vec<f64>],
     options: &AcqOptimOptions,
-) -> Result<AcqOptimum> {
-    let dim = objective.dim();
-    check_bounds(bounds, dim)?;
+) -> Result<DMatrix<f64>> {
+    let dim = bounds.len();
     let mut scan = candidates(
         bounds,
         options.candidates,
@@ -211,11 +204,54 @@ pub fn maximize(
             }
         }
     }
+    Ok(scan)
+}
+
+/// Maximises `objective` over `bounds`: a batched scan of the candidates (plus the rows of
+/// `extra`, clipped into the box), then `options.starts` local L-BFGS refinements from the best
+/// separated candidates (see the [module docs](self)).
+///
+/// Errors if the bounds or options are invalid, or if the scan itself fails (a failed local
+/// step only ends that refinement).
+pub fn maximize(
+    objective: &dyn Objective,
+    bounds: &[(f64, f64)],
+    extra: &[Vec<f64>],
+    options: &AcqOptimOptions,
+) -> Result<AcqOptimum> {
+    check_bounds(bounds, objective.dim())?;
+    let scan = scan_points(bounds, extra, options)?;
     let values = objective.values(&scan)?;
-    let mut order: Vec<usize> = (0..values.len()).collect();
+    refine_from_scan(objective, bounds, &scan, &values, None, options)
+}
+
+/// The refinement stage of [`maximize`] on an already evaluated scan: `values[j]` is the
+/// objective at row `j` of `scan`. When `eligible` is given, only eligible rows may be the scan's
+/// answer or a start (at least one must be eligible).
+pub fn refine_from_scan(
+    objective: &dyn Objective,
+    bounds: &[(f64, f64)],
+    scan: &DMatrix<f64>,
+    values: &[f64],
+    eligible: Option<&[bool]>,
+    options: &AcqOptimOptions,
+) -> Result<AcqOptimum> {
+    let dim = objective.dim();
+    check_bounds(bounds, dim)?;
+    check_dim("scan columns", dim, scan.ncols())?;
+    check_dim("scan values", scan.nrows(), values.len())?;
+    if let Some(e) = eligible {
+        check_dim("eligible mask", scan.nrows(), e.len())?;
+    }
+    let allowed = |j: usize| eligible.is_none_or(|e| e[j]);
+    let mut order: Vec<usize> = (0..values.len()).filter(|&j| allowed(j)).collect();
     // Descending by value, ties by index: deterministic.
     order.sort_by(|&a, &b| values[b].total_cmp(&values[a]).then(a.cmp(&b)));
-    let best = order[0];
+    let Some(&best) = order.first() else {
+        return Err(Error::Empty {
+            what: "eligible scan candidates".into(),
+        });
+    };
     let mut result = AcqOptimum {
         x: scan.row(best).iter().copied().collect(),
         value: values[best],
@@ -223,7 +259,7 @@ pub fn maximize(
         evaluations: 0,
     };
     // Starts at least two candidate spacings apart, in box-normalised coordinates.
-    let spacing = (options.candidates as f64).powf(-1.0 / dim as f64);
+    let spacing = (options.candidates.max(1) as f64).powf(-1.0 / dim as f64);
     let min_sep2 = (2.0 * spacing).powi(2);
     let normalised = |j: usize, q: usize| {
         let w = bounds[q].1 - bounds[q].0;

@@ -33,10 +33,14 @@ pub mod kernel;
 pub mod learn;
 mod linalg;
 pub mod optim;
+pub mod planner;
+pub mod safety;
 mod special;
 pub mod unscented;
 
-pub use acq_optim::{AcqOptimOptions, AcqOptimum, CandidateSet, candidates, maximize};
+pub use acq_optim::{
+    AcqOptimOptions, AcqOptimum, CandidateSet, candidates, maximize, refine_from_scan, scan_points,
+};
 pub use acquisition::{
     Acquisition, Distance, ExpectedImprovement, GradientPrediction, Lcb, Objective, Partials,
     PointAcquisition, QueryModel, Variance, normal_cdf, normal_pdf, predict_with_gradients,
@@ -47,4 +51,6 @@ pub use input::{CovRef, Covariance, GaussianInput, InputRef, Inputs};
 pub use kernel::{Diagonal, ExpectedKernel, ExpectedKernelGradient, Kernel, SquaredExponential};
 pub use learn::{LearnOptions, LearnReport, Learner};
 pub use linalg::JITTER_SCHEDULE;
+pub use planner::{AcquisitionKind, Method, Planner, PlannerConfig, RelearnPolicy, Suggestion};
+pub use safety::{PathRisk, SafeObjective, SafetyMode, SafetyOptions};
 pub use unscented::{DEFAULT_UNSCENTED_K, SigmaOffsets, sigma_points};

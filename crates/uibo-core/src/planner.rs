@@ -1,0 +1,633 @@
+//! The ask/tell planner (METHOD.md §4): it owns a GP and an acquisition, suggests where to go
+//! next and takes observations back. No I/O, no global state, an explicit seed, `Send + Sync`,
+//! so a robot stack can embed it directly.
+//!
+//! * [`Method`] chooses the model: `bo` (point GP on the input means, point queries), `ubo`
+//!   (point GP, unscented average over the query distribution) or `uibo` (GP on Gaussian inputs,
+//!   queried with the distribution `N(x, Σ_x)`).
+//! * [`AcquisitionKind`] chooses what is maximised: `ducb` (`-m + κ sqrt(v) - γ d(x̂, x)`), `es`
+//!   (the (expected) variance), `ucb` (`-m + κ sqrt(v)`, i.e. LCB on the cost) or `ei`
+//!   (expected improvement over the lowest predicted cost at the observations).
+//! * [`RelearnPolicy`] and [`PlannerConfig::learn`] choose whether and when the
+//!   hyperparameters are re-estimated.
+//!
+//! ```
+//! use uibo_core::{Gp, GpParams, Planner, PlannerConfig, SquaredExponential};
+//!
+//! // The robot's world (unknown to the planner): vibration over the unit square.
+//! let vibration = |x: &[f64]| 3.0 + (6.0 * x[0]).sin() * (4.0 * x[1]).cos();
+//! let gp = GpParams::new(SquaredExponential::isotropic(2, 0.1, 1.0)?, 0.1)
+//!     .with_mean(3.0)
+//!     .check()?;
+//! let config = PlannerConfig::new(gp, vec![(0.0, 1.0), (0.0, 1.0)])
+//!     .with_method_name("uibo")?
+//!     .with_acquisition_name("ducb")?;
+//! let mut planner = Planner::new(config)?;
+//!
+//! let mut estimate = vec![0.5, 0.5]; // from localisation
+//! let localisation_variance = 0.07 * 0.07;
+//! for _ in 0..10 {
+//!     let target = planner.suggest(&estimate)?.target;
+//!     // ... drive to `target`; localisation then reports where we think we are ...
+//!     estimate = target.clone();
+//!     let felt = vibration(&target);
+//!     let cov = nalgebra::DMatrix::from_diagonal_element(2, 2, localisation_variance);
+//!     planner.observe_with_covariance(&estimate, &cov, felt)?;
+//! }
+//! assert_eq!(planner.len(), 10);
+//! assert!(planner.posterior().is_some());
+//! # Ok::<(), uibo_core::Error>(())
+//! ```
+
+use nalgebra::DMatrix;
+
+use crate::acq_optim::{AcqOptimOptions, check_bounds, refine_from_scan, scan_points};
+use crate::acquisition::{
+    Acquisition, ExpectedImprovement, Lcb, Objective, Partials, PointAcquisition, QueryModel,
+    Variance,
+};
+use crate::error::{Error, Result, check_dim, check_finite};
+use crate::gp::{FittedGp, Gp};
+use crate::input::{Covariance, GaussianInput, Inputs};
+use crate::kernel::ExpectedKernelGradient;
+use crate::learn::{LearnOptions, LearnReport};
+use crate::safety::{PathRisk, SafeObjective, SafetyMode, SafetyOptions};
+use crate::unscented::{DEFAULT_UNSCENTED_K, SigmaOffsets};
+
+/// Which model and query the planner uses (the paper's BO, UBO and UIBO).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Method {
+    /// Standard BO: the GP sees the input means as points; point queries.
+    Bo,
+    /// Unscented BO (Nogueira et al. 2016): point GP, acquisition averaged over the sigma points
+    /// of the query distribution.
+    Ubo,
+    /// Uncertain-input BO: the GP sees Gaussian inputs and is queried with `N(x, Σ_x)`.
+    #[default]
+    Uibo,
+}
+
+impl Method {
+    /// Parses `"bo"`, `"ubo"` or `"uibo"`.
+    pub fn from_name(name: &str) -> Result<Self> {
+        match name {
+            "bo" => Ok(Method::Bo),
+            "ubo" => Ok(Method::Ubo),
+            "uibo" => Ok(Method::Uibo),
+            other => Err(Error::UnknownName {
+                what: "method".into(),
+                got: other.into(),
+                expected: "bo, ubo, uibo".into(),
+            }),
+        }
+    }
+
+    /// The name accepted by [`Method::from_name`].
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Bo => "bo",
+            Method::Ubo => "ubo",
+            Method::Uibo => "uibo",
+        }
+    }
+}
+
+/// Which acquisition the planner maximises.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum AcquisitionKind {
+    /// `-m + κ sqrt(v) - γ ‖x - x̂‖`, the paper's distance-penalised UCB.
+    #[default]
+    Ducb,
+    /// The (expected) variance, the paper's entropy-search baseline; no distance term.
+    Es,
+    /// `-m + κ sqrt(v)`: UCB on `-f`, i.e. the lower confidence bound of the cost.
+    Ucb,
+    /// Expected improvement (minimisation form) with margin `ξ`.
+    Ei,
+}
+
+impl AcquisitionKind {
+    /// Parses `"ducb"`, `"es"`, `"ucb"` (alias `"lcb"`) or `"ei"`.
+    pub fn from_name(name: &str) -> Result<Self> {
+        match name {
+            "ducb" => Ok(AcquisitionKind::Ducb),
+            "es" => Ok(AcquisitionKind::Es),
+            "ucb" | "lcb" => Ok(AcquisitionKind::Ucb),
+            "ei" => Ok(AcquisitionKind::Ei),
+            other => Err(Error::UnknownName {
+                what: "acquisition".into(),
+                got: other.into(),
+                expected: "ducb, es, ucb, lcb, ei".into(),
+            }),
+        }
+    }
+
+    /// The name accepted by [`AcquisitionKind::from_name`].
+    pub fn name(self) -> &'static str {
+        match self {
+            AcquisitionKind::Ducb => "ducb",
+            AcquisitionKind::Es => "es",
+            AcquisitionKind::Ucb => "ucb",
+            AcquisitionKind::Ei => "ei",
+        }
+    }
+}
+
+/// When hyperparameters are relearnt automatically (they can always be relearnt on demand with
+/// [`Planner::relearn`] when [`PlannerConfig::learn`] is set).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RelearnPolicy {
+    /// Only on demand.
+    #[default]
+    Never,
+    /// After every `N ≥ 1` observations.
+    Every(usize),
+}
+
+/// The planner's settings; [`PlannerConfig::new`] gives the paper's defaults
+/// (UIBO-DUCB, `κ = 10`, `γ = 1`, `Σ_x = 0.1² I`, fixed hyperparameters).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlannerConfig<K> {
+    /// The GP prior, with the initial (or fixed) hyperparameters.
+    pub gp: Gp<K>,
+    /// The box `(lower, upper)` per coordinate that targets lie in.
+    pub bounds: Vec<(f64, f64)>,
+    /// BO, UBO or UIBO.
+    pub method: Method,
+    /// The acquisition.
+    pub acquisition: AcquisitionKind,
+    /// Exploration weight `κ ≥ 0` (DUCB, UCB).
+    pub kappa: f64,
+    /// Distance weight `γ ≥ 0` (DUCB).
+    pub gamma: f64,
+    /// EI margin `ξ ≥ 0`.
+    pub xi: f64,
+    /// The query distribution covariance `Σ_x` (`D × D`, PSD) for UBO and UIBO.
+    pub query_covariance: DMatrix<f64>,
+    /// Unscented scaling `k` (`D + k > 0`) for UBO.
+    pub unscented_k: f64,
+    /// `None`: hyperparameters fixed. `Some`: how [`Planner::relearn`] learns them (its seed is
+    /// replaced by one derived from [`PlannerConfig::seed`]).
+    pub learn: Option<LearnOptions>,
+    /// When to relearn automatically.
+    pub relearn: RelearnPolicy,
+    /// The acquisition optimiser (its seed is replaced by [`PlannerConfig::seed`]).
+    pub optimiser: AcqOptimOptions,
+    /// Path-aware safety, off when `None`.
+    pub safety: Option<SafetyOptions>,
+    /// The master seed: the candidate shift uses `seed`, relearn number `r` uses `seed + 1 + r`.
+    pub seed: u64,
+}
+
+impl<K: ExpectedKernelGradient> PlannerConfig<K> {
+    /// The paper's defaults on the box `bounds`.
+    pub fn new(gp: Gp<K>, bounds: Vec<(f64, f64)>) -> Self {
+        let dim = gp.dim();
+        PlannerConfig {
+            gp,
+            bounds,
+            method: Method::Uibo,
+            acquisition: AcquisitionKind::Ducb,
+            kappa: 10.0,
+            gamma: 1.0,
+            xi: 0.01,
+            query_covariance: DMatrix::from_diagonal_element(dim, dim, 0.01),
+            unscented_k: DEFAULT_UNSCENTED_K,
+            learn: None,
+            relearn: RelearnPolicy::Never,
+            optimiser: AcqOptimOptions::default(),
+            safety: None,
+            seed: 0,
+        }
+    }
+
+    /// Sets the method.
+    pub fn with_method(mut self, method: Method) -> Self {
+        self.method = method;
+        self
+    }
+
+    /// Sets the method by name (see [`Method::from_name`]).
+    pub fn with_method_name(self, name: &str) -> Result<Self> {
+        Ok(self.with_method(Method::from_name(name)?))
+    }
+
+    /// Sets the acquisition.
+    pub fn with_acquisition(mut self, acquisition: AcquisitionKind) -> Self {
+        self.acquisition = acquisition;
+        self
+    }
+
+    /// Sets the acquisition by name (see [`AcquisitionKind::from_name`]).
+    pub fn with_acquisition_name(self, name: &str) -> Result<Self> {
+        Ok(self.with_acquisition(AcquisitionKind::from_name(name)?))
+    }
+
+    /// Sets `Σ_x = variance · I`.
+    pub fn with_query_variance(mut self, variance: f64) -> Self {
+        let dim = self.gp.dim();
+        self.query_covariance = DMatrix::from_diagonal_element(dim, dim, variance);
+        self
+    }
+
+    /// Learns hyperparameters with `options` under `policy`.
+    pub fn with_learning(mut self, options: LearnOptions, policy: RelearnPolicy) -> Self {
+        self.learn = Some(options);
+        self.relearn = policy;
+        self
+    }
+
+    /// Turns on path-aware safety.
+    pub fn with_safety(mut self, safety: SafetyOptions) -> Self {
+        self.safety = Some(safety);
+        self
+    }
+
+    /// Sets the master seed.
+    pub fn with_seed(mut self, seed: u64) -> Self {
+        self.seed = seed;
+        self
+    }
+}
+
+/// What [`Planner::suggest`] returns.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Suggestion {
+    /// Where to go next, inside the box.
+    pub target: Vec<f64>,
+    /// The acquisition `h` at the target (`NaN`-free; 0 before any observation).
+    pub value: f64,
+    /// With safety on: the path's risk `max_t (m + β sqrt(v))` to the target.
+    pub risk: Option<f64>,
+    /// `false` when safety is on and no candidate path was safe: the target is then the
+    /// candidate with the smallest risk. Always `true` without safety.
+    pub safe: bool,
+}
+
+/// The ask/tell planner (see the [module docs](self)).
+#[derive(Debug, Clone)]
+pub struct Planner<K> {
+    config: PlannerConfig<K>,
+    gp: Gp<K>,
+    query: QueryModel,
+    inputs: Inputs,
+    targets: Vec<f64>,
+    posterior: Option<FittedGp<K>>,
+    since_learn: usize,
+    relearns: u64,
+}
+
+/// Large enough that any violation dominates `h` during a forbidding refinement.
+const FORBID_WEIGHT: f64 = 1e4;
+
+impl<K: ExpectedKernelGradient> Planner<K> {
+    /// Checks `config` and starts with no observations.
+    pub fn new(config: PlannerConfig<K>) -> Result<Self> {
+        let dim = config.gp.dim();
+        check_bounds(&config.bounds, dim)?;
+        for (what, v) in [
+            ("kappa", config.kappa),
+            ("gamma", config.gamma),
+            ("xi", config.xi),
+        ] {
+            check_finite(what, None, v)?;
+            if v < 0.0 {
+                return Err(Error::OutOfRange {
+                    what: what.into(),
+                    index: None,
+                    value: v,
+                    lower: 0.0,
+                    upper: f64::INFINITY,
+                });
+            }
+        }
+        if config.optimiser.candidates == 0 {
+            return Err(Error::Invalid {
+                what: "optimiser candidates".into(),
+                reason: "must be ≥ 1".into(),
+            });
+        }
+        if let RelearnPolicy::Every(0) = config.relearn {
+            return Err(Error::Invalid {
+                what: "relearn policy".into(),
+                reason: "every 0 observations".into(),
+            });
+        }
+        if let Some(s) = &config.safety {
+            s.check()?;
+        }
+        let cov = Covariance::from_matrix(&config.query_covariance, dim, None)?;
+        let query = match config.method {
+            Method::Bo => QueryModel::Point,
+            Method::Ubo => QueryModel::Unscented(SigmaOffsets::new(&cov, dim, config.unscented_k)?),
+            Method::Uibo => QueryModel::Distribution(cov),
+        };
+        Ok(Planner {
+            gp: config.gp.clone(),
+            inputs: Inputs::empty(dim)?,
+            config,
+            query,
+            targets: Vec::new(),
+            posterior: None,
+            since_learn: 0,
+            relearns: 0,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &PlannerConfig<K> {
+        &self.config
+    }
+
+    /// The current prior (hyperparameters as last learnt).
+    pub fn gp(&self) -> &Gp<K> {
+        &self.gp
+    }
+
+    /// The posterior the acquisition reads (on the input means for BO and UBO), `None` before
+    /// the first observation.
+    pub fn posterior(&self) -> Option<&FittedGp<K>> {
+        self.posterior.as_ref()
+    }
+
+    /// The observations as given (with their covariances) and their values.
+    pub fn observations(&self) -> (&Inputs, &[f64]) {
+        (&self.inputs, &self.targets)
+    }
+
+    /// Number of observations.
+    pub fn len(&self) -> usize {
+        self.targets.len()
+    }
+
+    /// Whether there are no observations yet.
+    pub fn is_empty(&self) -> bool {
+        self.targets.is_empty()
+    }
+
+    /// The input the method's GP sees for an observation.
+    fn model_input(&self, input: &GaussianInput) -> Result<GaussianInput> {
+        match self.config.method {
+            Method::Uibo => Ok(input.clone()),
+            Method::Bo | Method::Ubo => GaussianInput::point(input.mean()),
+        }
+    }
+
+    fn model_inputs(&self) -> Inputs {
+        match self.config.method {
+            Method::Uibo => self.inputs.clone(),
+            Method::Bo | Method::Ubo => self.inputs.to_points(),
+        }
+    }
+
+    /// Adds an observation `value` at the deterministic location `mean`.
+    pub fn observe(&mut self, mean: &[f64], value: f64) -> Result<()> {
+        self.add(GaussianInput::point(mean)?, value)
+    }
+
+    /// Adds an observation `value` at the uncertain location `N(mean, covariance)`. BO and UBO
+    /// keep only the mean.
+    pub fn observe_with_covariance(
+        &mut self,
+        mean: &[f64],
+        covariance: &DMatrix<f64>,
+        value: f64,
+    ) -> Result<()> {
+        let input = GaussianInput::new(&nalgebra::DVector::from_column_slice(mean), covariance)?;
+        self.add(input, value)
+    }
+
+    /// Updates the posterior in O(n²) (a full fit for the first observation), then relearns if
+    /// the policy says so. Nothing is stored if the observation is invalid.
+    fn add(&mut self, input: GaussianInput, value: f64) -> Result<()> {
+        check_dim("observation dimension", self.gp.dim(), input.dim())?;
+        check_finite("observation", Some(self.len()), value)?;
+        let model_input = self.model_input(&input)?;
+        match &mut self.posterior {
+            Some(post) => post.add(&model_input, value)?,
+            None => {
+                let mut first = Inputs::empty(self.gp.dim())?;
+                first.push(&model_input)?;
+                self.posterior = Some(self.gp.fit(&first, &[value])?);
+            }
+        }
+        self.inputs.push(&input)?;
+        self.targets.push(value);
+        self.since_learn += 1;
+        if let RelearnPolicy::Every(n) = self.config.relearn
+            && self.since_learn >= n
+        {
+            self.relearn()?;
+        }
+        Ok(())
+    }
+
+    /// Re-estimates the hyperparameters on all observations and refits. Returns `None` (and
+    /// does nothing) when hyperparameters are fixed or there are no observations.
+    pub fn relearn(&mut self) -> Result<Option<LearnReport>> {
+        let Some(options) = &self.config.learn else {
+            return Ok(None);
+        };
+        if self.is_empty() {
+            return Ok(None);
+        }
+        let mut options = options.clone();
+        options.seed = self.config.seed.wrapping_add(1).wrapping_add(self.relearns);
+        let (posterior, report) = self
+            .gp
+            .learn(&self.model_inputs(), &self.targets, &options)?;
+        self.gp = posterior.gp().clone();
+        self.posterior = Some(posterior);
+        self.since_learn = 0;
+        self.relearns += 1;
+        Ok(Some(report))
+    }
+
+    /// The next target from the current location estimate (taken as `x̂_{t-1}`, the origin of
+    /// the DUCB distance and of the safety path).
+    pub fn suggest(&self, estimate: &[f64]) -> Result<Suggestion> {
+        self.suggest_inner(estimate, None)
+    }
+
+    /// As [`Planner::suggest`], with the estimate's covariance `Σ_e`. Only path-aware safety
+    /// under UIBO reads it (path samples are `N(p_t, (1-t) Σ_e + t Σ_x)`).
+    pub fn suggest_with_covariance(
+        &self,
+        estimate: &[f64],
+        covariance: &DMatrix<f64>,
+    ) -> Result<Suggestion> {
+        Covariance::from_matrix(covariance, self.gp.dim(), None)?;
+        self.suggest_inner(estimate, Some(covariance))
+    }
+
+    fn suggest_inner(
+        &self,
+        estimate: &[f64],
+        estimate_cov: Option<&DMatrix<f64>>,
+    ) -> Result<Suggestion> {
+        let dim = self.gp.dim();
+        check_dim("estimate dimension", dim, estimate.len())?;
+        for (q, &v) in estimate.iter().enumerate() {
+            check_finite("estimate", Some(q), v)?;
+        }
+        let here: Vec<f64> = estimate
+            .iter()
+            .zip(&self.config.bounds)
+            .map(|(v, &(lo, hi))| v.clamp(lo, hi))
+            .collect();
+        let Some(post) = &self.posterior else {
+            // No data: observe where we are (the paper's first observation).
+            return Ok(Suggestion {
+                target: here,
+                value: 0.0,
+                risk: None,
+                safe: true,
+            });
+        };
+        let point = match self.config.acquisition {
+            AcquisitionKind::Ducb | AcquisitionKind::Ucb => Chosen::Lcb(Lcb {
+                kappa: self.config.kappa,
+            }),
+            AcquisitionKind::Es => Chosen::Variance(Variance),
+            AcquisitionKind::Ei => Chosen::Ei(ExpectedImprovement {
+                incumbent: self.incumbent(post)?,
+                xi: self.config.xi,
+            }),
+        };
+        let mut acq = Acquisition::new(post, point, self.query.clone())?;
+        if self.config.acquisition == AcquisitionKind::Ducb {
+            acq = acq.with_distance(&here, self.config.gamma)?;
+        }
+        let options = AcqOptimOptions {
+            seed: self.config.seed,
+            ..self.config.optimiser.clone()
+        };
+        let extra = vec![here.clone()];
+        let bounds = &self.config.bounds;
+        let Some(safety) = &self.config.safety else {
+            let best = crate::acq_optim::maximize(&acq, bounds, &extra, &options)?;
+            return Ok(Suggestion {
+                target: best.x,
+                value: best.value,
+                risk: None,
+                safe: true,
+            });
+        };
+        let covs = match (self.config.method, estimate_cov) {
+            (Method::Uibo, Some(e)) => Some((e.clone(), self.config.query_covariance.clone())),
+            (Method::Uibo, None) => Some((
+                DMatrix::zeros(dim, dim),
+                self.config.query_covariance.clone(),
+            )),
+            _ => None,
+        };
+        let path = PathRisk::new(
+            post,
+            &here,
+            safety.samples,
+            safety.beta,
+            covs.as_ref().map(|(a, b)| (a, b)),
+        )?;
+        let weight = match safety.mode {
+            SafetyMode::Forbid => FORBID_WEIGHT,
+            SafetyMode::Penalty { weight } => weight,
+        };
+        let scan = scan_points(bounds, &extra, &options)?;
+        let risks = path.risks(&scan)?;
+        let safe_mask: Vec<bool> = risks.iter().map(|&r| r <= safety.threshold).collect();
+        if weight == 0.0 {
+            let values = acq.values(&scan)?;
+            let best = refine_from_scan(&acq, bounds, &scan, &values, None, &options)?;
+            let risk = path.risks(&DMatrix::from_row_slice(1, dim, &best.x))?[0];
+            return Ok(Suggestion {
+                target: best.x,
+                value: best.value,
+                risk: Some(risk),
+                safe: risk <= safety.threshold,
+            });
+        }
+        let safe_obj = SafeObjective::new(&acq, &path, safety.threshold, weight)?;
+        if safety.mode == SafetyMode::Forbid && !safe_mask.iter().any(|&s| s) {
+            // Nothing is safe: the least risky candidate, flagged.
+            let j = (0..risks.len())
+                .min_by(|&a, &b| risks[a].total_cmp(&risks[b]).then(a.cmp(&b)))
+                .unwrap_or(0);
+            let target: Vec<f64> = scan.row(j).iter().copied().collect();
+            return Ok(Suggestion {
+                value: acq.value(&target)?,
+                target,
+                risk: Some(risks[j]),
+                safe: false,
+            });
+        }
+        let values = safe_obj.values(&scan)?;
+        let eligible = (safety.mode == SafetyMode::Forbid).then_some(safe_mask.as_slice());
+        let best = refine_from_scan(&safe_obj, bounds, &scan, &values, eligible, &options)?;
+        let risk = path.risks(&DMatrix::from_row_slice(1, dim, &best.x))?[0];
+        if safety.mode == SafetyMode::Forbid && risk > safety.threshold {
+            // The refinement slid past the threshold: fall back to the best safe candidate.
+            let j = (0..values.len())
+                .filter(|&j| safe_mask[j])
+                .max_by(|&a, &b| values[a].total_cmp(&values[b]).then(b.cmp(&a)))
+                .unwrap_or(0);
+            let target: Vec<f64> = scan.row(j).iter().copied().collect();
+            return Ok(Suggestion {
+                value: acq.value(&target)?,
+                target,
+                risk: Some(risks[j]),
+                safe: true,
+            });
+        }
+        Ok(Suggestion {
+            value: acq.value(&best.x)?,
+            target: best.x,
+            risk: Some(risk),
+            safe: risk <= safety.threshold,
+        })
+    }
+
+    /// EI's incumbent: the lowest posterior mean, under the method's query model, at the means
+    /// of the observations.
+    fn incumbent(&self, post: &FittedGp<K>) -> Result<f64> {
+        let mean = Acquisition::new(post, PosteriorMean, self.query.clone())?;
+        let values = mean.values(&self.inputs.means())?;
+        values
+            .into_iter()
+            .reduce(f64::min)
+            .ok_or_else(|| Error::Empty {
+                what: "observations".into(),
+            })
+    }
+}
+
+/// `a(m, v) = m`, for the EI incumbent.
+#[derive(Debug, Clone, Copy)]
+struct PosteriorMean;
+
+impl PointAcquisition for PosteriorMean {
+    fn evaluate(&self, mean: f64, _variance: f64) -> Partials {
+        Partials {
+            value: mean,
+            d_mean: 1.0,
+            d_variance: 0.0,
+        }
+    }
+}
+
+/// The point acquisition chosen by value.
+#[derive(Debug, Clone, Copy)]
+enum Chosen {
+    Lcb(Lcb),
+    Variance(Variance),
+    Ei(ExpectedImprovement),
+}
+
+impl PointAcquisition for Chosen {
+    fn evaluate(&self, mean: f64, variance: f64) -> Partials {
+        match self {
+            Chosen::Lcb(a) => a.evaluate(mean, variance),
+            Chosen::Variance(a) => a.evaluate(mean, variance),
+            Chosen::Ei(a) => a.evaluate(mean, variance),
+        }
+    }
+}

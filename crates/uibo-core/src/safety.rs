@@ -1,0 +1,379 @@
+//! Path-aware safety (beyond the paper; its future work): the robot feels vibration along the
+//! whole straight path to a target, not only at the target.
+//!
+//! The path from the current estimate `e` to a target `x` is sampled at `p_t = e + t (x - e)`,
+//! `t = 1/S, 2/S, …, 1`. At each sample the upper confidence bound of the cost is
+//!
+//! `u_t(x) = m(Q_t) + β sqrt(v(Q_t))`,
+//!
+//! where `Q_t` is the point `p_t` (BO, UBO) or, for UIBO, the Gaussian
+//! `N(p_t, (1-t) Σ_e + t Σ_x)` that blends the estimate's covariance `Σ_e` into the query
+//! distribution's `Σ_x` along the path (our choice; the paper is silent). The path's *risk* is
+//! `max_t u_t(x)`, and the path is *safe* when its risk is at most the threshold `τ`.
+//!
+//! [`SafeObjective`] subtracts the smooth penalty
+//! `ρ(x) = (w / S) Σ_t max(0, u_t(x) - τ)²` from an objective, which the planner uses to score
+//! targets (`SafetyMode::Penalty`) or, with a large weight and a final feasibility check, to
+//! forbid unsafe ones (`SafetyMode::Forbid`).
+
+use nalgebra::DMatrix;
+
+use crate::acquisition::{Objective, predict_with_gradients};
+use crate::error::{Error, Result, check_dim, check_finite, check_positive};
+use crate::gp::FittedGp;
+use crate::input::{CovRef, Covariance, InputRef, Inputs};
+use crate::kernel::ExpectedKernelGradient;
+
+/// What the planner does with an unsafe target.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SafetyMode {
+    /// Unsafe targets are never returned while a safe candidate exists.
+    Forbid,
+    /// Unsafe targets are scored down by `weight · mean_t max(0, u_t - τ)²`.
+    Penalty {
+        /// The penalty weight `w ≥ 0`.
+        weight: f64,
+    },
+}
+
+/// Settings of path-aware safety.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SafetyOptions {
+    /// The threshold `τ` on the upper bound of the cost along the path.
+    pub threshold: f64,
+    /// Confidence multiplier `β ≥ 0` of the upper bound `m + β sqrt(v)`.
+    pub beta: f64,
+    /// Number of path samples `S ≥ 1`.
+    pub samples: usize,
+    /// Forbid or penalise unsafe targets.
+    pub mode: SafetyMode,
+}
+
+impl SafetyOptions {
+    /// Forbids paths whose upper bound `m + 2 sqrt(v)` exceeds `threshold` at any of 16 samples.
+    pub fn forbid(threshold: f64) -> Self {
+        SafetyOptions {
+            threshold,
+            beta: 2.0,
+            samples: 16,
+            mode: SafetyMode::Forbid,
+        }
+    }
+
+    /// Checks the settings.
+    pub fn check(&self) -> Result<()> {
+        check_finite("safety threshold", None, self.threshold)?;
+        check_finite("safety beta", None, self.beta)?;
+        if self.beta < 0.0 {
+            return Err(Error::OutOfRange {
+                what: "safety beta".into(),
+                index: None,
+                value: self.beta,
+                lower: 0.0,
+                upper: f64::INFINITY,
+            });
+        }
+        if self.samples == 0 {
+            return Err(Error::Invalid {
+                what: "safety samples".into(),
+                reason: "must be ≥ 1".into(),
+            });
+        }
+        if let SafetyMode::Penalty { weight } = self.mode {
+            check_finite("safety penalty weight", None, weight)?;
+            if weight < 0.0 {
+                return Err(Error::OutOfRange {
+                    what: "safety penalty weight".into(),
+                    index: None,
+                    value: weight,
+                    lower: 0.0,
+                    upper: f64::INFINITY,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The straight path from a start to targets, scored by the upper bound of the cost.
+#[derive(Debug, Clone)]
+pub struct PathRisk<'a, K> {
+    posterior: &'a FittedGp<K>,
+    start: Vec<f64>,
+    /// Covariance of path sample `t` (zero for point models).
+    covs: Vec<Covariance>,
+    fractions: Vec<f64>,
+    beta: f64,
+}
+
+impl<'a, K: ExpectedKernelGradient> PathRisk<'a, K> {
+    /// Path samples from `start` with `samples` points; `covariances` is `None` for point
+    /// queries (BO, UBO) or `Some((Σ_e, Σ_x))` for UIBO.
+    pub fn new(
+        posterior: &'a FittedGp<K>,
+        start: &[f64],
+        samples: usize,
+        beta: f64,
+        covariances: Option<(&DMatrix<f64>, &DMatrix<f64>)>,
+    ) -> Result<Self> {
+        let dim = posterior.gp().dim();
+        check_dim("path start", dim, start.len())?;
+        for (q, &v) in start.iter().enumerate() {
+            check_finite("path start", Some(q), v)?;
+        }
+        if samples == 0 {
+            return Err(Error::Invalid {
+                what: "path samples".into(),
+                reason: "must be ≥ 1".into(),
+            });
+        }
+        let fractions: Vec<f64> = (1..=samples).map(|s| s as f64 / samples as f64).collect();
+        let covs = match covariances {
+            None => vec![Covariance::Zero; samples],
+            Some((est, query)) => fractions
+                .iter()
+                .map(|&t| Covariance::from_matrix(&(est * (1.0 - t) + query * t), dim, None))
+                .collect::<Result<_>>()?,
+        };
+        Ok(PathRisk {
+            posterior,
+            start: start.to_vec(),
+            covs,
+            fractions,
+            beta,
+        })
+    }
+
+    fn sample_mean(&self, x: &[f64], s: usize, out: &mut [f64]) {
+        let t = self.fractions[s];
+        for q in 0..out.len() {
+            out[q] = self.start[q] + t * (x[q] - self.start[q]);
+        }
+    }
+
+    /// The upper bounds `u_t` at every sample of the paths to the rows of `targets`
+    /// (`m × S`, row per target), in one batched prediction.
+    pub fn upper_bounds(&self, targets: &DMatrix<f64>) -> Result<DMatrix<f64>> {
+        let dim = self.start.len();
+        check_dim("target dimension", dim, targets.ncols())?;
+        let m = targets.nrows();
+        let samples = self.fractions.len();
+        let mut queries = Inputs::empty(dim)?;
+        let mut x = vec![0.0; dim];
+        let mut u = vec![0.0; dim];
+        for j in 0..m {
+            for q in 0..dim {
+                x[q] = targets[(j, q)];
+            }
+            for s in 0..samples {
+                self.sample_mean(&x, s, &mut u);
+                let g = match &self.covs[s] {
+                    Covariance::Zero => crate::input::GaussianInput::point(&u)?,
+                    c => crate::input::GaussianInput::new(
+                        &nalgebra::DVector::from_column_slice(&u),
+                        &c.to_matrix(dim),
+                    )?,
+                };
+                queries.push(&g)?;
+            }
+        }
+        let p = self.posterior.predict(&queries, false)?;
+        Ok(DMatrix::from_fn(m, samples, |j, s| {
+            let i = j * samples + s;
+            p.mean[i] + self.beta * p.latent_variance[i].max(0.0).sqrt()
+        }))
+    }
+
+    /// The risk `max_t u_t` of the path to each row of `targets`.
+    pub fn risks(&self, targets: &DMatrix<f64>) -> Result<Vec<f64>> {
+        let ub = self.upper_bounds(targets)?;
+        Ok((0..ub.nrows())
+            .map(|j| ub.row(j).iter().copied().fold(f64::MIN, f64::max))
+            .collect())
+    }
+
+    /// `Σ_t max(0, u_t - τ)²` along the path to `x` with its gradient added into `grad` times
+    /// `scale`: `∂u_t/∂x = t (∂m/∂p + β/(2 sqrt(v)) ∂v/∂p)`.
+    fn excess(&self, x: &[f64], threshold: f64, grad: &mut [f64], scale: f64) -> Result<f64> {
+        let dim = self.start.len();
+        let samples = self.fractions.len();
+        let mut means = vec![0.0; samples * dim];
+        for s in 0..samples {
+            self.sample_mean(x, s, &mut means[s * dim..(s + 1) * dim]);
+        }
+        let queries: Vec<InputRef<'_>> = (0..samples)
+            .map(|s| InputRef {
+                mean: &means[s * dim..(s + 1) * dim],
+                cov: match &self.covs[s] {
+                    Covariance::Zero => CovRef::Zero,
+                    c => c.as_ref(),
+                },
+            })
+            .collect();
+        let preds = predict_with_gradients(self.posterior, &queries)?;
+        let mut total = 0.0;
+        for (s, p) in preds.iter().enumerate() {
+            let std = p.variance.sqrt();
+            let over = p.mean + self.beta * std - threshold;
+            if over <= 0.0 {
+                continue;
+            }
+            total += over * over;
+            let t = self.fractions[s];
+            let dv = if std > 0.0 {
+                0.5 * self.beta / std
+            } else {
+                0.0
+            };
+            for q in 0..dim {
+                grad[q] += scale * 2.0 * over * t * (p.mean_grad[q] + dv * p.variance_grad[q]);
+            }
+        }
+        Ok(total)
+    }
+}
+
+/// `h(x) - (w / S) Σ_t max(0, u_t(x) - τ)²`: an objective penalised by the excess of the cost's
+/// upper bound over the threshold along the path to `x`.
+pub struct SafeObjective<'a, 'b, K> {
+    inner: &'b dyn Objective,
+    path: &'b PathRisk<'a, K>,
+    threshold: f64,
+    weight: f64,
+}
+
+impl<'a, 'b, K: ExpectedKernelGradient> SafeObjective<'a, 'b, K> {
+    /// Penalises `inner` with weight `weight > 0` above `threshold`.
+    pub fn new(
+        inner: &'b dyn Objective,
+        path: &'b PathRisk<'a, K>,
+        threshold: f64,
+        weight: f64,
+    ) -> Result<Self> {
+        check_dim("path dimension", inner.dim(), path.start.len())?;
+        check_finite("safety threshold", None, threshold)?;
+        check_positive("safety penalty weight", None, weight)?;
+        Ok(SafeObjective {
+            inner,
+            path,
+            threshold,
+            weight,
+        })
+    }
+}
+
+impl<K: ExpectedKernelGradient> Objective for SafeObjective<'_, '_, K> {
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+
+    fn values(&self, points: &DMatrix<f64>) -> Result<Vec<f64>> {
+        let h = self.inner.values(points)?;
+        let ub = self.path.upper_bounds(points)?;
+        let per = self.weight / ub.ncols() as f64;
+        Ok(h.iter()
+            .enumerate()
+            .map(|(j, v)| {
+                let excess: f64 = ub
+                    .row(j)
+                    .iter()
+                    .map(|u| (u - self.threshold).max(0.0).powi(2))
+                    .sum();
+                v - per * excess
+            })
+            .collect())
+    }
+
+    fn value_and_gradient(&self, x: &[f64], grad: &mut [f64]) -> Result<f64> {
+        let h = self.inner.value_and_gradient(x, grad)?;
+        let per = self.weight / self.path.fractions.len() as f64;
+        let excess = self.path.excess(x, self.threshold, grad, -per)?;
+        Ok(h - per * excess)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::acquisition::{Acquisition, Lcb, QueryModel};
+    use crate::gp::GpParams;
+    use crate::input::GaussianInput;
+    use crate::kernel::SquaredExponential;
+    use proptest::prelude::*;
+
+    fn posterior() -> FittedGp<SquaredExponential> {
+        let mut inputs = Inputs::empty(2).unwrap();
+        let mut z = Vec::new();
+        for i in 0..12 {
+            let u = [(i as f64 * 0.37) % 1.0, (i as f64 * 0.61) % 1.0];
+            inputs
+                .push(&GaussianInput::isotropic(&u, 0.003).unwrap())
+                .unwrap();
+            z.push(3.0 + 2.0 * (6.0 * u[0]).sin());
+        }
+        GpParams::new(SquaredExponential::isotropic(2, 0.2, 1.0).unwrap(), 0.1)
+            .with_mean(3.0)
+            .check()
+            .unwrap()
+            .fit(&inputs, &z)
+            .unwrap()
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(32))]
+
+        #[test]
+        fn penalised_gradient_matches_finite_differences(
+            x0 in 0.0f64..1.0,
+            x1 in 0.0f64..1.0,
+            uncertain in proptest::bool::ANY,
+        ) {
+            let post = posterior();
+            let est = DMatrix::from_diagonal_element(2, 2, 0.004);
+            let sx = DMatrix::from_diagonal_element(2, 2, 0.01);
+            let covs = uncertain.then_some((&est, &sx));
+            let path = PathRisk::new(&post, &[0.2, 0.3], 8, 2.0, covs).unwrap();
+            let acq = Acquisition::new(&post, Lcb { kappa: 1.0 }, QueryModel::Point).unwrap();
+            // threshold 3.5 is crossed on part of the domain, so the penalty is active somewhere
+            let safe = SafeObjective::new(&acq, &path, 3.5, 10.0).unwrap();
+            let x = [x0, x1];
+            let mut g = [0.0; 2];
+            let v = safe.value_and_gradient(&x, &mut g).unwrap();
+            let batched = safe.values(&DMatrix::from_row_slice(1, 2, &x)).unwrap()[0];
+            prop_assert!((v - batched).abs() < 1e-9);
+            let h = 1e-6;
+            for q in 0..2 {
+                let mut a = x;
+                let mut b = x;
+                a[q] += h;
+                b[q] -= h;
+                let m = DMatrix::from_row_slice(2, 2, &[a[0], a[1], b[0], b[1]]);
+                let vals = safe.values(&m).unwrap();
+                let fd = (vals[0] - vals[1]) / (2.0 * h);
+                prop_assert!((g[q] - fd).abs() < 1e-4 * (1.0 + fd.abs()), "{q}: {} vs {fd}", g[q]);
+            }
+        }
+    }
+
+    #[test]
+    fn risk_of_a_path_is_the_largest_upper_bound_along_it() {
+        // Independent reference: predict at the path samples directly.
+        let post = posterior();
+        let path = PathRisk::new(&post, &[0.1, 0.1], 4, 1.5, None).unwrap();
+        let risk = path
+            .risks(&DMatrix::from_row_slice(1, 2, &[0.9, 0.5]))
+            .unwrap()[0];
+        let pts = DMatrix::from_fn(4, 2, |s, q| {
+            let t = (s + 1) as f64 / 4.0;
+            let (a, b) = if q == 0 { (0.1, 0.9) } else { (0.1, 0.5) };
+            a + t * (b - a)
+        });
+        let p = post
+            .predict(&Inputs::from_points(&pts).unwrap(), false)
+            .unwrap();
+        let want = (0..4)
+            .map(|s| p.mean[s] + 1.5 * p.latent_variance[s].sqrt())
+            .fold(f64::MIN, f64::max);
+        assert!((risk - want).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,267 @@
+//! The ask/tell planner at its public API: method and acquisition by name, incremental
+//! posterior, relearning policy, determinism, and path-aware safety.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use nalgebra::DMatrix;
+use uibo_core::{
+    AcqOptimOptions, Acquisition, AcquisitionKind, Error, Gp, GpParams, Inputs, Lcb, LearnOptions,
+    Method, Planner, PlannerConfig, QueryModel, RelearnPolicy, SafetyOptions, SquaredExponential,
+    maximize,
+};
+
+fn gp() -> Gp<SquaredExponential> {
+    GpParams::new(SquaredExponential::isotropic(2, 0.1, 1.0).unwrap(), 0.1)
+        .with_mean(3.0)
+        .check()
+        .unwrap()
+}
+
+fn unit() -> Vec<(f64, f64)> {
+    vec![(0.0, 1.0), (0.0, 1.0)]
+}
+
+fn terrain(x: &[f64]) -> f64 {
+    3.0 + (6.0 * x[0]).sin() * (4.0 * x[1]).cos()
+}
+
+/// Drives `steps` iterations: go to the target exactly, observe with localisation variance 0.07².
+fn drive(planner: &mut Planner<SquaredExponential>, steps: usize) -> Vec<Vec<f64>> {
+    let mut estimate = vec![0.5, 0.5];
+    let cov = DMatrix::from_diagonal_element(2, 2, 0.0049);
+    let mut targets = Vec::new();
+    for _ in 0..steps {
+        let s = planner.suggest(&estimate).unwrap();
+        assert!(s.safe && s.value.is_finite());
+        assert!(s.target.iter().all(|v| (0.0..=1.0).contains(v)));
+        planner
+            .observe_with_covariance(&s.target, &cov, terrain(&s.target))
+            .unwrap();
+        estimate = s.target.clone();
+        targets.push(s.target);
+    }
+    targets
+}
+
+#[test]
+fn planner_is_send_and_sync() {
+    fn assert_send_sync<T: Send + Sync>() {}
+    assert_send_sync::<Planner<SquaredExponential>>();
+}
+
+#[test]
+fn methods_and_acquisitions_are_chosen_by_name_and_unknown_names_are_errors() {
+    for m in ["bo", "ubo", "uibo"] {
+        assert_eq!(Method::from_name(m).unwrap().name(), m);
+    }
+    for a in ["ducb", "es", "ucb", "ei"] {
+        assert_eq!(AcquisitionKind::from_name(a).unwrap().name(), a);
+    }
+    assert_eq!(
+        AcquisitionKind::from_name("lcb").unwrap(),
+        AcquisitionKind::Ucb
+    );
+    let err = Method::from_name("gp-ucb").unwrap_err();
+    assert!(matches!(err, Error::UnknownName { ref got, .. } if got == "gp-ucb"));
+    assert!(matches!(
+        PlannerConfig::new(gp(), unit()).with_acquisition_name("pi"),
+        Err(Error::UnknownName { .. })
+    ));
+}
+
+#[test]
+fn every_method_and_acquisition_drives_a_loop_inside_the_box() {
+    for m in ["bo", "ubo", "uibo"] {
+        for a in ["ducb", "es", "ucb", "ei"] {
+            let config = PlannerConfig::new(gp(), unit())
+                .with_method_name(m)
+                .unwrap()
+                .with_acquisition_name(a)
+                .unwrap();
+            let mut planner = Planner::new(config).unwrap();
+            let targets = drive(&mut planner, 8);
+            // the first observation is where the robot stands
+            assert_eq!(targets[0], vec![0.5, 0.5]);
+            assert_eq!(planner.len(), 8);
+        }
+    }
+}
+
+#[test]
+fn first_suggestion_is_the_current_estimate_clipped_to_the_box() {
+    let planner = Planner::new(PlannerConfig::new(gp(), unit())).unwrap();
+    assert_eq!(planner.suggest(&[1.3, 0.2]).unwrap().target, vec![1.0, 0.2]);
+}
+
+#[test]
+fn bo_posterior_uses_input_means_and_uibo_posterior_keeps_their_covariances() {
+    // Independent reference: a fresh fit on the view of the data each method should see.
+    for method in [Method::Bo, Method::Uibo] {
+        let mut planner =
+            Planner::new(PlannerConfig::new(gp(), unit()).with_method(method)).unwrap();
+        drive(&mut planner, 12);
+        let (inputs, z) = planner.observations();
+        assert!(!inputs.all_points());
+        let view = if method == Method::Bo {
+            inputs.to_points()
+        } else {
+            inputs.clone()
+        };
+        let refit = gp().fit(&view, z).unwrap();
+        let q = Inputs::from_points(&DMatrix::from_row_slice(
+            3,
+            2,
+            &[0.1, 0.2, 0.5, 0.5, 0.9, 0.7],
+        ))
+        .unwrap();
+        let a = planner.posterior().unwrap().predict(&q, false).unwrap();
+        let b = refit.predict(&q, false).unwrap();
+        assert!((&a.mean - &b.mean).abs().max() < 1e-9);
+        assert!((&a.latent_variance - &b.latent_variance).abs().max() < 1e-9);
+    }
+}
+
+#[test]
+fn ducb_suggestion_is_the_optimum_of_the_same_acquisition_built_by_hand() {
+    let mut planner =
+        Planner::new(PlannerConfig::new(gp(), unit()).with_method(Method::Bo)).unwrap();
+    drive(&mut planner, 6);
+    let estimate = [0.3, 0.7];
+    let s = planner.suggest(&estimate).unwrap();
+    let post = planner.posterior().unwrap();
+    let acq = Acquisition::new(post, Lcb { kappa: 10.0 }, QueryModel::Point)
+        .unwrap()
+        .with_distance(&estimate, 1.0)
+        .unwrap();
+    let direct = maximize(
+        &acq,
+        &unit(),
+        &[estimate.to_vec()],
+        &AcqOptimOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(s.target, direct.x);
+    assert!((acq.value(&s.target).unwrap() - s.value).abs() < 1e-12);
+}
+
+#[test]
+fn same_seed_gives_the_same_run_and_another_seed_a_different_candidate_set() {
+    let run = |seed| {
+        let mut p = Planner::new(PlannerConfig::new(gp(), unit()).with_seed(seed)).unwrap();
+        drive(&mut p, 6)
+    };
+    assert_eq!(run(4), run(4));
+    // Not a strict requirement of the method, but a different shift should change something.
+    assert_ne!(run(4), run(5));
+}
+
+#[test]
+fn relearning_every_n_observations_changes_the_hyperparameters_and_fixed_ones_stay() {
+    let options = LearnOptions::for_gp(&gp()).with_restarts(1, 0);
+    let config = PlannerConfig::new(gp(), unit()).with_learning(options, RelearnPolicy::Every(5));
+    let mut planner = Planner::new(config).unwrap();
+    drive(&mut planner, 4);
+    assert_eq!(planner.gp().log_params(), gp().log_params());
+    drive(&mut planner, 1);
+    assert_ne!(planner.gp().log_params(), gp().log_params());
+    assert_eq!(
+        planner.posterior().unwrap().gp().log_params(),
+        planner.gp().log_params()
+    );
+
+    let mut fixed = Planner::new(PlannerConfig::new(gp(), unit())).unwrap();
+    drive(&mut fixed, 5);
+    assert!(fixed.relearn().unwrap().is_none());
+    assert_eq!(fixed.gp().log_params(), gp().log_params());
+}
+
+#[test]
+fn invalid_observations_are_rejected_and_leave_the_planner_unchanged() {
+    let mut planner = Planner::new(PlannerConfig::new(gp(), unit())).unwrap();
+    planner.observe(&[0.2, 0.2], 3.0).unwrap();
+    assert!(matches!(
+        planner.observe(&[0.2, 0.2], f64::NAN),
+        Err(Error::NotFinite { .. })
+    ));
+    assert!(matches!(
+        planner.observe(&[0.2], 3.0),
+        Err(Error::DimensionMismatch { .. })
+    ));
+    let bad = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
+    assert!(matches!(
+        planner.observe_with_covariance(&[0.2, 0.2], &bad, 3.0),
+        Err(Error::NotPositiveSemiDefinite { .. })
+    ));
+    assert_eq!(planner.len(), 1);
+    assert_eq!(planner.posterior().unwrap().len(), 1);
+    assert!(matches!(
+        Planner::new(PlannerConfig::new(gp(), vec![(0.0, 1.0)])),
+        Err(Error::DimensionMismatch { .. })
+    ));
+}
+
+/// Observations of a wall of high vibration (7) along x = 0.5, a medium area (3.5) on the left
+/// where the robot is, and a smooth low area (1) on the right.
+fn walled_planner(method: Method, safety: Option<SafetyOptions>) -> Planner<SquaredExponential> {
+    let mut config = PlannerConfig::new(gp(), unit()).with_method(method);
+    config.kappa = 1.0;
+    config.gamma = 0.5;
+    if let Some(s) = safety {
+        config = config.with_safety(s);
+    }
+    let mut planner = Planner::new(config).unwrap();
+    let cov = DMatrix::from_diagonal_element(2, 2, 0.0004);
+    for i in 0..=20 {
+        let y = i as f64 / 20.0;
+        for x in [0.45, 0.5, 0.55] {
+            planner.observe_with_covariance(&[x, y], &cov, 7.0).unwrap();
+        }
+        for x in [0.05, 0.15, 0.25, 0.35] {
+            planner.observe_with_covariance(&[x, y], &cov, 3.5).unwrap();
+        }
+        for x in [0.65, 0.75, 0.85, 0.95] {
+            planner.observe_with_covariance(&[x, y], &cov, 1.0).unwrap();
+        }
+    }
+    planner
+}
+
+#[test]
+fn safe_planner_never_routes_through_the_wall_while_plain_ducb_does() {
+    // Every straight path from the left (x < 0.45) to a target with x > 0.45 crosses the wall,
+    // which spans the whole height of the box. Threshold 6 with β = 2 sits between the medium
+    // area (mean ≈ 3.5; its bound is ≈ 5.2 for UIBO, whose query N(x, 0.1² I) keeps the
+    // variance of f over the location spread) and the wall (≈ 7).
+    for method in [Method::Bo, Method::Ubo, Method::Uibo] {
+        let plain = walled_planner(method, None);
+        let safe = walled_planner(method, Some(SafetyOptions::forbid(6.0)));
+        for estimate in [[0.2, 0.5], [0.1, 0.1], [0.3, 0.9], [0.4, 0.3]] {
+            let p = plain.suggest(&estimate).unwrap();
+            assert!(
+                p.target[0] > 0.55,
+                "{method:?}: plain DUCB from {estimate:?} should cross, went to {:?}",
+                p.target
+            );
+            let s = safe.suggest(&estimate).unwrap();
+            assert!(
+                s.safe && s.risk.unwrap() <= 6.0,
+                "{method:?} {estimate:?} {s:?}"
+            );
+            assert!(
+                s.target[0] < 0.45,
+                "{method:?}: safe planner from {estimate:?} routed through the wall to {:?}",
+                s.target
+            );
+        }
+    }
+}
+
+#[test]
+fn when_no_path_is_safe_the_least_risky_target_is_returned_and_flagged() {
+    let planner = walled_planner(Method::Bo, Some(SafetyOptions::forbid(0.0)));
+    let s = planner.suggest(&[0.2, 0.5]).unwrap();
+    assert!(!s.safe);
+    let risk = s.risk.unwrap();
+    assert!(risk > 0.0);
+    // the least risky path stays out of the wall: its risk is well below the wall's 7
+    assert!(risk < 5.0 && s.target[0] < 0.45, "{s:?}");
+}
