@@ -1,0 +1,454 @@
+//! Experiment configuration. Every default is the paper's protocol (METHOD.md §6.1); every
+//! choice the paper leaves open is a value here, not a constant in code.
+//!
+//! The types derive serde with `deny_unknown_fields`, so a TOML or JSON reader rejects unknown
+//! keys and wrong types with the key and position; [`ExperimentConfig::validate`] then checks
+//! ranges and names with the dotted key in the error.
+
+use serde::{Deserialize, Serialize};
+
+use crate::domain::Domain;
+use crate::error::{Result, invalid};
+use crate::localisation::{LocalisationModel, Zone};
+use crate::method::MethodSpec;
+use crate::vibration::VibrationSettings;
+
+/// A whole experiment: trials × methods × iterations on one scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ExperimentConfig {
+    /// Master seed; every random stream is derived from it (see [`crate::seeds`]).
+    pub seed: u64,
+    /// Number of trials (each with its own terrain and start).
+    pub trials: usize,
+    /// Planner iterations per trial (after the first observation at the start).
+    pub iterations: usize,
+    /// Methods, e.g. `bo-ducb`, `uibo-es`.
+    pub methods: Vec<String>,
+    /// The search domain.
+    pub domain: DomainConfig,
+    /// The terrain generator.
+    pub terrain: TerrainConfig,
+    /// Noise levels.
+    pub noise: NoiseConfig,
+    /// The localisation model.
+    pub localisation: LocalisationConfig,
+    /// Planner settings.
+    pub planner: PlannerConfig,
+    /// How and where observations are taken.
+    pub observations: ObservationConfig,
+    /// Evaluation settings.
+    pub metrics: MetricsConfig,
+}
+
+impl Default for ExperimentConfig {
+    fn default() -> Self {
+        ExperimentConfig {
+            seed: 0,
+            trials: 30,
+            iterations: 100,
+            methods: [
+                "bo-ducb",
+                "ubo-ducb",
+                "uibo-ducb",
+                "bo-es",
+                "ubo-es",
+                "uibo-es",
+            ]
+            .map(String::from)
+            .to_vec(),
+            domain: DomainConfig::default(),
+            terrain: TerrainConfig::default(),
+            noise: NoiseConfig::default(),
+            localisation: LocalisationConfig::default(),
+            planner: PlannerConfig::default(),
+            observations: ObservationConfig::default(),
+            metrics: MetricsConfig::default(),
+        }
+    }
+}
+
+/// `[domain]`: the box the robot explores.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DomainConfig {
+    /// Lower corner.
+    pub lower: Vec<f64>,
+    /// Upper corner.
+    pub upper: Vec<f64>,
+}
+
+impl Default for DomainConfig {
+    fn default() -> Self {
+        DomainConfig {
+            lower: vec![0.0, 0.0],
+            upper: vec![1.0, 1.0],
+        }
+    }
+}
+
+/// `[terrain]`: the paper's random RKHS functions.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TerrainConfig {
+    /// Only `"rkhs"` is built in.
+    pub kind: String,
+    /// SE lengthscale of the expansion.
+    pub lengthscale: f64,
+    /// SE signal std of the expansion.
+    pub signal_std: f64,
+    /// Constant mean `m0` (keeps vibration positive).
+    pub mean: f64,
+    /// Number of centres `M`.
+    pub centres: usize,
+}
+
+impl Default for TerrainConfig {
+    fn default() -> Self {
+        TerrainConfig {
+            kind: "rkhs".into(),
+            lengthscale: 0.1,
+            signal_std: 1.0,
+            mean: 3.0,
+            centres: 100,
+        }
+    }
+}
+
+/// `[noise]`: execution, localisation, observation noise and the query distribution.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NoiseConfig {
+    /// Execution noise std `σ_e` at the target.
+    pub execution_std: f64,
+    /// Isotropic localisation noise std `σ_l`.
+    pub localisation_std: f64,
+    /// Observation noise std `σ_n`.
+    pub observation_std: f64,
+    /// Query-distribution std `σ_x` (UIBO and UBO).
+    pub query_std: f64,
+}
+
+impl Default for NoiseConfig {
+    fn default() -> Self {
+        NoiseConfig {
+            execution_std: 0.07,
+            localisation_std: 0.07,
+            observation_std: 0.1,
+            query_std: 0.1,
+        }
+    }
+}
+
+/// `[localisation]`: `isotropic` (the paper) or `gps-denied` zones (METHOD.md §6.2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LocalisationConfig {
+    /// `"isotropic"` (std = `noise.localisation_std`) or `"gps-denied"`.
+    pub kind: String,
+    /// Error std with a GPS fix (gps-denied).
+    pub gps_std: f64,
+    /// Variance added per unit distance inside a zone (gps-denied).
+    pub growth_per_metre: f64,
+    /// Integration step along the path.
+    pub step: f64,
+    /// GPS-denied rectangles.
+    pub zones: Vec<ZoneConfig>,
+    /// Ablation: give the uncertain-input GP this constant variance instead of the reported one
+    /// (`None`: use what the localiser reports).
+    pub constant_variance: Option<f64>,
+}
+
+impl Default for LocalisationConfig {
+    fn default() -> Self {
+        LocalisationConfig {
+            kind: "isotropic".into(),
+            gps_std: 0.02,
+            growth_per_metre: 0.01,
+            step: 0.01,
+            zones: Vec::new(),
+            constant_variance: None,
+        }
+    }
+}
+
+/// One GPS-denied rectangle.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ZoneConfig {
+    /// Lower corner.
+    pub lower: Vec<f64>,
+    /// Upper corner.
+    pub upper: Vec<f64>,
+}
+
+/// `[planner]`: acquisition weights and GP hyperparameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlannerConfig {
+    /// DUCB/UCB exploration weight `κ`.
+    pub kappa: f64,
+    /// DUCB distance weight `γ`.
+    pub gamma: f64,
+    /// `"fixed"` (the true terrain hyperparameters, as in the paper) or `"learnt"`.
+    pub hyperparameters: String,
+    /// With learnt hyperparameters: relearn every this many observations.
+    pub relearn_every: usize,
+    /// GP lengthscale (`None`: the terrain's).
+    pub lengthscale: Option<f64>,
+    /// GP signal std (`None`: the terrain's).
+    pub signal_std: Option<f64>,
+    /// GP noise std (`None`: `noise.observation_std`).
+    pub noise_std: Option<f64>,
+    /// GP prior mean (`None`: the terrain's mean).
+    pub mean: Option<f64>,
+    /// Unscented-transform parameter `k`.
+    pub unscented_k: f64,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        PlannerConfig {
+            kappa: 10.0,
+            gamma: 1.0,
+            hyperparameters: "fixed".into(),
+            relearn_every: 10,
+            lengthscale: None,
+            signal_std: None,
+            noise_std: None,
+            mean: None,
+            unscented_k: 1.0,
+        }
+    }
+}
+
+/// `[observations]`: on arrival (the paper) or along the path (field mode, METHOD.md §6.3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ObservationConfig {
+    /// `"arrival"` or `"path"`.
+    pub mode: String,
+    /// Path mode: distance between observations.
+    pub spacing: f64,
+    /// Path mode: simulate the IMU and run the vibration estimator instead of observing `f`
+    /// plus Gaussian noise.
+    pub imu: bool,
+    /// Robot speed (distance units per second), for simulated time and the IMU.
+    pub speed: f64,
+    /// IMU sample rate (Hz) when `imu` is set.
+    pub imu_rate_hz: f64,
+    /// Vibration-estimator window (samples).
+    pub window: usize,
+}
+
+impl Default for ObservationConfig {
+    fn default() -> Self {
+        ObservationConfig {
+            mode: "arrival".into(),
+            spacing: 0.05,
+            imu: false,
+            speed: 0.5,
+            imu_rate_hz: 200.0,
+            window: 100,
+        }
+    }
+}
+
+/// `[metrics]`: evaluation grid.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MetricsConfig {
+    /// Points per dimension of the evaluation grid `G`.
+    pub grid: usize,
+}
+
+impl Default for MetricsConfig {
+    fn default() -> Self {
+        MetricsConfig { grid: 50 }
+    }
+}
+
+fn finite_nonneg(key: &str, v: f64) -> Result<()> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(key, v, "must be finite and ≥ 0"))
+    }
+}
+
+fn finite_pos(key: &str, v: f64) -> Result<()> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(key, v, "must be finite and > 0"))
+    }
+}
+
+/// Whether observations are taken on arrival or along the path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ObservationMode {
+    /// One observation at each target (the paper's simulation).
+    Arrival,
+    /// Observations every `spacing` along the path (the field robot).
+    Path,
+}
+
+impl ExperimentConfig {
+    /// Checks every value and name; errors name the dotted key.
+    pub fn validate(&self) -> Result<()> {
+        if self.trials == 0 {
+            return Err(invalid("trials", 0, "must be ≥ 1"));
+        }
+        if self.methods.is_empty() {
+            return Err(invalid("methods", "[]", "needs at least one method"));
+        }
+        for (i, m) in self.methods.iter().enumerate() {
+            MethodSpec::parse(m).map_err(|_| {
+                invalid(
+                    &format!("methods[{i}]"),
+                    format!("{m:?}"),
+                    "expected <bo|ubo|uibo>-<ducb|es|ucb|ei>",
+                )
+            })?;
+            if self.methods[..i].contains(m) {
+                return Err(invalid(
+                    &format!("methods[{i}]"),
+                    format!("{m:?}"),
+                    "is listed twice",
+                ));
+            }
+        }
+        let domain = self.domain()?;
+        if self.terrain.kind != "rkhs" {
+            return Err(invalid(
+                "terrain.kind",
+                format!("{:?}", self.terrain.kind),
+                "expected \"rkhs\"",
+            ));
+        }
+        finite_pos("terrain.lengthscale", self.terrain.lengthscale)?;
+        finite_pos("terrain.signal_std", self.terrain.signal_std)?;
+        if !self.terrain.mean.is_finite() {
+            return Err(invalid("terrain.mean", self.terrain.mean, "must be finite"));
+        }
+        if self.terrain.centres == 0 {
+            return Err(invalid("terrain.centres", 0, "must be ≥ 1"));
+        }
+        finite_nonneg("noise.execution_std", self.noise.execution_std)?;
+        finite_nonneg("noise.localisation_std", self.noise.localisation_std)?;
+        finite_pos("noise.observation_std", self.noise.observation_std)?;
+        finite_nonneg("noise.query_std", self.noise.query_std)?;
+        self.localisation_model()?.validate(domain.dim())?;
+        if let Some(v) = self.localisation.constant_variance {
+            finite_nonneg("localisation.constant_variance", v)?;
+        }
+        finite_nonneg("planner.kappa", self.planner.kappa)?;
+        finite_nonneg("planner.gamma", self.planner.gamma)?;
+        match self.planner.hyperparameters.as_str() {
+            "fixed" | "learnt" => {}
+            other => {
+                return Err(invalid(
+                    "planner.hyperparameters",
+                    format!("{other:?}"),
+                    "expected \"fixed\" or \"learnt\"",
+                ));
+            }
+        }
+        if self.planner.relearn_every == 0 {
+            return Err(invalid("planner.relearn_every", 0, "must be ≥ 1"));
+        }
+        for (key, v) in [
+            ("planner.lengthscale", self.planner.lengthscale),
+            ("planner.signal_std", self.planner.signal_std),
+            ("planner.noise_std", self.planner.noise_std),
+        ] {
+            if let Some(v) = v {
+                finite_pos(key, v)?;
+            }
+        }
+        if let Some(m) = self.planner.mean
+            && !m.is_finite()
+        {
+            return Err(invalid("planner.mean", m, "must be finite"));
+        }
+        if !(self.planner.unscented_k.is_finite()
+            && self.planner.unscented_k > -(domain.dim() as f64))
+        {
+            return Err(invalid(
+                "planner.unscented_k",
+                self.planner.unscented_k,
+                "need finite k > -D",
+            ));
+        }
+        self.observation_mode()?;
+        finite_pos("observations.spacing", self.observations.spacing)?;
+        finite_pos("observations.speed", self.observations.speed)?;
+        finite_pos("observations.imu_rate_hz", self.observations.imu_rate_hz)?;
+        if self.observations.window == 0 {
+            return Err(invalid("observations.window", 0, "must be ≥ 1"));
+        }
+        if self.metrics.grid < 2 {
+            return Err(invalid("metrics.grid", self.metrics.grid, "must be ≥ 2"));
+        }
+        Ok(())
+    }
+
+    /// The search domain.
+    pub fn domain(&self) -> Result<Domain> {
+        Domain::new(&self.domain.lower, &self.domain.upper)
+    }
+
+    /// The parsed methods, in order.
+    pub fn method_specs(&self) -> Result<Vec<MethodSpec>> {
+        self.methods.iter().map(|m| MethodSpec::parse(m)).collect()
+    }
+
+    /// The localisation model.
+    pub fn localisation_model(&self) -> Result<LocalisationModel> {
+        match self.localisation.kind.as_str() {
+            "isotropic" => Ok(LocalisationModel::Isotropic {
+                std: self.noise.localisation_std,
+            }),
+            "gps-denied" => Ok(LocalisationModel::GpsDenied {
+                gps_std: self.localisation.gps_std,
+                growth_per_metre: self.localisation.growth_per_metre,
+                step: self.localisation.step,
+                zones: self
+                    .localisation
+                    .zones
+                    .iter()
+                    .map(|z| Zone {
+                        lower: z.lower.clone(),
+                        upper: z.upper.clone(),
+                    })
+                    .collect(),
+            }),
+            other => Err(invalid(
+                "localisation.kind",
+                format!("{other:?}"),
+                "expected \"isotropic\" or \"gps-denied\"",
+            )),
+        }
+    }
+
+    /// The observation mode.
+    pub fn observation_mode(&self) -> Result<ObservationMode> {
+        match self.observations.mode.as_str() {
+            "arrival" => Ok(ObservationMode::Arrival),
+            "path" => Ok(ObservationMode::Path),
+            other => Err(invalid(
+                "observations.mode",
+                format!("{other:?}"),
+                "expected \"arrival\" or \"path\"",
+            )),
+        }
+    }
+
+    /// The vibration-estimator settings of the simulated IMU.
+    pub fn vibration_settings(&self) -> VibrationSettings {
+        VibrationSettings {
+            window: self.observations.window,
+            ..VibrationSettings::default()
+        }
+    }
+}

@@ -1,0 +1,287 @@
+//! Localisation: what the robot believes about where it is.
+
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+use crate::error::{Result, invalid};
+
+/// An axis-aligned rectangle (box) where GPS is denied.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Zone {
+    /// Lower corner.
+    pub lower: Vec<f64>,
+    /// Upper corner.
+    pub upper: Vec<f64>,
+}
+
+impl Zone {
+    /// Whether `x` lies inside the zone (boundary included).
+    pub fn contains(&self, x: &[f64]) -> bool {
+        x.iter()
+            .zip(self.lower.iter().zip(&self.upper))
+            .all(|(v, (lo, hi))| *v >= *lo && *v <= *hi)
+    }
+}
+
+/// How localisation errors arise.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LocalisationModel {
+    /// The paper's model: every estimate is the true position plus independent
+    /// `N(0, std² I)` noise, and the reported covariance is `std² I`.
+    Isotropic {
+        /// Error std per coordinate.
+        std: f64,
+    },
+    /// Heteroscedastic localisation (METHOD.md §6.2). Outside the zones a GPS fix gives
+    /// independent `N(0, gps_std² I)` errors. Inside, the error is a random walk whose covariance
+    /// grows by `growth_per_metre · I` per unit distance driven, starting from the last fix; the
+    /// reported covariance is the walk's current covariance, so errors are drawn from exactly the
+    /// covariance the localiser reports.
+    GpsDenied {
+        /// Error std with a GPS fix.
+        gps_std: f64,
+        /// Variance added per unit distance inside a zone.
+        growth_per_metre: f64,
+        /// The GPS-denied zones.
+        zones: Vec<Zone>,
+        /// Integration step along the path (distance units).
+        step: f64,
+    },
+}
+
+impl LocalisationModel {
+    /// Validates the parameters (`key` prefixes error messages, e.g. `noise`).
+    pub fn validate(&self, dim: usize) -> Result<()> {
+        match self {
+            LocalisationModel::Isotropic { std } => {
+                if !(std.is_finite() && *std >= 0.0) {
+                    return Err(invalid(
+                        "noise.localisation_std",
+                        std,
+                        "must be finite and ≥ 0",
+                    ));
+                }
+            }
+            LocalisationModel::GpsDenied {
+                gps_std,
+                growth_per_metre,
+                zones,
+                step,
+            } => {
+                if !(gps_std.is_finite() && *gps_std >= 0.0) {
+                    return Err(invalid(
+                        "localisation.gps_std",
+                        gps_std,
+                        "must be finite and ≥ 0",
+                    ));
+                }
+                if !(growth_per_metre.is_finite() && *growth_per_metre >= 0.0) {
+                    return Err(invalid(
+                        "localisation.growth_per_metre",
+                        growth_per_metre,
+                        "must be finite and ≥ 0",
+                    ));
+                }
+                if !(step.is_finite() && *step > 0.0) {
+                    return Err(invalid("localisation.step", step, "must be finite and > 0"));
+                }
+                for (i, z) in zones.iter().enumerate() {
+                    if z.lower.len() != dim || z.upper.len() != dim {
+                        return Err(invalid(
+                            &format!("localisation.zones[{i}]"),
+                            format!("{z:?}"),
+                            "corners must have the domain's dimension",
+                        ));
+                    }
+                    if z.lower
+                        .iter()
+                        .zip(&z.upper)
+                        .any(|(l, u)| !(l.is_finite() && u.is_finite() && l <= u))
+                    {
+                        return Err(invalid(
+                            &format!("localisation.zones[{i}]"),
+                            format!("{z:?}"),
+                            "need finite lower ≤ upper",
+                        ));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The localiser's state along one robot run.
+#[derive(Debug, Clone)]
+pub struct Localiser {
+    model: LocalisationModel,
+    error: Vec<f64>,
+    variance: f64,
+    fixed: bool,
+}
+
+fn normal<R: Rng + ?Sized>(rng: &mut R) -> f64 {
+    StandardNormal.sample(rng)
+}
+
+impl Localiser {
+    /// A localiser in dimension `dim` that starts with a fix at `start_in_world`.
+    pub fn new(model: LocalisationModel, dim: usize, start_in_world: &[f64]) -> Self {
+        let variance = match &model {
+            LocalisationModel::Isotropic { std } => std * std,
+            LocalisationModel::GpsDenied { gps_std, .. } => gps_std * gps_std,
+        };
+        let mut loc = Localiser {
+            model,
+            error: vec![0.0; dim],
+            variance,
+            fixed: true,
+        };
+        loc.fixed = !loc.in_zone(start_in_world);
+        loc
+    }
+
+    fn in_zone(&self, x: &[f64]) -> bool {
+        match &self.model {
+            LocalisationModel::Isotropic { .. } => false,
+            LocalisationModel::GpsDenied { zones, .. } => zones.iter().any(|z| z.contains(x)),
+        }
+    }
+
+    /// Advances the error state as the robot drives in a straight line between two true
+    /// positions (a no-op for the isotropic model).
+    pub fn travel<R: Rng + ?Sized>(
+        &mut self,
+        from_in_world: &[f64],
+        to_in_world: &[f64],
+        rng: &mut R,
+    ) {
+        let LocalisationModel::GpsDenied {
+            gps_std,
+            growth_per_metre,
+            step,
+            ..
+        } = self.model.clone()
+        else {
+            return;
+        };
+        let length = from_in_world
+            .iter()
+            .zip(to_in_world)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f64>()
+            .sqrt();
+        let steps = (length / step).ceil().max(1.0) as usize;
+        let delta = length / steps as f64;
+        let mut p = vec![0.0; from_in_world.len()];
+        for s in 1..=steps {
+            let t = s as f64 / steps as f64;
+            for q in 0..p.len() {
+                p[q] = from_in_world[q] + t * (to_in_world[q] - from_in_world[q]);
+            }
+            if self.in_zone(&p) {
+                if self.fixed {
+                    // leaving GPS: the walk starts from a fix error
+                    for e in self.error.iter_mut() {
+                        *e = gps_std * normal(rng);
+                    }
+                    self.variance = gps_std * gps_std;
+                    self.fixed = false;
+                }
+                let inc = (growth_per_metre * delta).sqrt();
+                for e in self.error.iter_mut() {
+                    *e += inc * normal(rng);
+                }
+                self.variance += growth_per_metre * delta;
+            } else {
+                self.fixed = true;
+                self.variance = gps_std * gps_std;
+            }
+        }
+    }
+
+    /// The estimate of `true_in_world` and the isotropic variance the localiser reports with it.
+    pub fn estimate<R: Rng + ?Sized>(
+        &mut self,
+        true_in_world: &[f64],
+        rng: &mut R,
+    ) -> (Vec<f64>, f64) {
+        let std = match &self.model {
+            LocalisationModel::Isotropic { std } => Some(*std),
+            LocalisationModel::GpsDenied { gps_std, .. } => self.fixed.then_some(*gps_std),
+        };
+        if let Some(std) = std {
+            for e in self.error.iter_mut() {
+                *e = std * normal(rng);
+            }
+            self.variance = std * std;
+        }
+        let estimate = true_in_world
+            .iter()
+            .zip(&self.error)
+            .map(|(x, e)| x + e)
+            .collect();
+        (estimate, self.variance)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn errors_inside_a_denied_zone_have_the_reported_variance() {
+        // Drive 1 unit inside the zone from a fix: variance = gps² + q·1. Over many runs the
+        // empirical error variance per coordinate must match it (4000 runs: ±5% at > 3σ).
+        let model = LocalisationModel::GpsDenied {
+            gps_std: 0.05,
+            growth_per_metre: 0.02,
+            zones: vec![Zone {
+                lower: vec![0.0, -1.0],
+                upper: vec![2.0, 1.0],
+            }],
+            step: 0.01,
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let mut sum_sq = 0.0;
+        let runs = 4000;
+        let mut reported = 0.0;
+        for _ in 0..runs {
+            let mut loc = Localiser::new(model.clone(), 2, &[-0.5, 0.0]);
+            loc.travel(&[-0.5, 0.0], &[1.0, 0.0], &mut rng);
+            let (est, var) = loc.estimate(&[1.0, 0.0], &mut rng);
+            reported = var;
+            sum_sq += (est[0] - 1.0).powi(2) + est[1].powi(2);
+        }
+        let expected = 0.05f64.powi(2) + 0.02 * 1.0;
+        assert!(
+            (reported - expected).abs() < 1e-3,
+            "{reported} vs {expected}"
+        );
+        let empirical = sum_sq / (2.0 * runs as f64);
+        assert!(
+            (empirical / expected - 1.0).abs() < 0.05,
+            "{empirical} vs {expected}"
+        );
+    }
+
+    #[test]
+    fn leaving_the_zone_restores_the_gps_floor() {
+        let model = LocalisationModel::GpsDenied {
+            gps_std: 0.05,
+            growth_per_metre: 0.1,
+            zones: vec![Zone {
+                lower: vec![0.0, 0.0],
+                upper: vec![0.5, 1.0],
+            }],
+            step: 0.01,
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let mut loc = Localiser::new(model, 2, &[0.1, 0.5]);
+        loc.travel(&[0.1, 0.5], &[0.4, 0.5], &mut rng);
+        assert!(loc.estimate(&[0.4, 0.5], &mut rng).1 > 0.02);
+        loc.travel(&[0.4, 0.5], &[0.9, 0.5], &mut rng);
+        assert!((loc.estimate(&[0.9, 0.5], &mut rng).1 - 0.0025).abs() < 1e-15);
+    }
+}
