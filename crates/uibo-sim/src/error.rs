@@ -20,6 +20,9 @@ pub enum Error {
     /// A gridded terrain is malformed.
     #[error("invalid terrain grid: {0}")]
     InvalidGrid(String),
+    /// An iteration observer stopped the trial.
+    #[error("iteration observer failed: {0}")]
+    Observer(String),
     /// The core library reported an error.
     #[error(transparent)]
     Core(#[from] uibo_core::Error),

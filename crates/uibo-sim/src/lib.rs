@@ -34,4 +34,6 @@ pub use error::{Error, Result};
 pub use experiment::{ExperimentResult, SummaryRow, run_experiment};
 pub use method::MethodSpec;
 pub use terrain::{GridTerrain, RkhsTerrain, Terrain};
-pub use trial::{IterationRecord, Observation, TrialResult, run_trial};
+pub use trial::{
+    IterationRecord, IterationView, Observation, TrialResult, run_trial, run_trial_observed,
+};

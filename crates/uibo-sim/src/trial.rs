@@ -294,6 +294,20 @@ pub fn run_trial(
     run_trial_on(config, method, trial, &terrain, &domain, &start_in_world)
 }
 
+/// What an observer sees at the end of each iteration (including iteration 0).
+#[derive(Debug)]
+pub struct IterationView<'a> {
+    /// The iteration just finished.
+    pub record: &'a IterationRecord,
+    /// Every observation so far.
+    pub observations: &'a [Observation],
+    /// The planner after this iteration's observations.
+    pub planner: &'a Planner<SquaredExponential>,
+}
+
+/// The error an iteration observer may return; it stops the trial.
+pub type ObserverError = Box<dyn std::error::Error + Send + Sync>;
+
 /// Runs `method` on a given terrain and start (the building block of [`run_trial`]; bring your
 /// own [`Terrain`] here).
 pub fn run_trial_on(
@@ -303,6 +317,28 @@ pub fn run_trial_on(
     terrain: &dyn Terrain,
     domain: &Domain,
     start_in_world: &[f64],
+) -> Result<TrialResult> {
+    run_trial_observed(
+        config,
+        method,
+        trial,
+        terrain,
+        domain,
+        start_in_world,
+        &mut |_| Ok(()),
+    )
+}
+
+/// As [`run_trial_on`], calling `observer` at the end of every iteration (for example to log the
+/// posterior while the trial runs). An observer error stops the trial.
+pub fn run_trial_observed(
+    config: &ExperimentConfig,
+    method: MethodSpec,
+    trial: usize,
+    terrain: &dyn Terrain,
+    domain: &Domain,
+    start_in_world: &[f64],
+    observer: &mut dyn FnMut(&IterationView<'_>) -> std::result::Result<(), ObserverError>,
 ) -> Result<TrialResult> {
     let mode = config.observation_mode()?;
     let imu = if mode == ObservationMode::Path && config.observations.imu {
@@ -348,7 +384,20 @@ pub fn run_trial_on(
             distance: world.distance,
         }
     };
+    let notify = |world: &World<'_>,
+                  rec: &IterationRecord,
+                  observer: &mut dyn FnMut(
+        &IterationView<'_>,
+    ) -> std::result::Result<(), ObserverError>| {
+        observer(&IterationView {
+            record: rec,
+            observations: &world.observations,
+            planner: &world.planner,
+        })
+        .map_err(|e| crate::error::Error::Observer(e.to_string()))
+    };
     iterations.push(record(&world, 0, start_in_world.to_vec(), 0));
+    notify(&world, &iterations[0], observer)?;
     for t in 1..=config.iterations {
         let suggestion = world.planner.suggest(&world.estimate_in_world)?;
         let mut executed: Vec<f64> = suggestion
@@ -360,6 +409,7 @@ pub fn run_trial_on(
         let first = world.observations.len();
         world.drive(&executed, mode, t)?;
         iterations.push(record(&world, t, suggestion.target, first));
+        notify(&world, &iterations[t], observer)?;
     }
     let posterior = world
         .planner
