@@ -466,15 +466,7 @@ impl<K: ExpectedKernelGradient> Planner<K> {
         estimate_cov: Option<&DMatrix<f64>>,
     ) -> Result<Suggestion> {
         let dim = self.gp.dim();
-        check_dim("estimate dimension", dim, estimate.len())?;
-        for (q, &v) in estimate.iter().enumerate() {
-            check_finite("estimate", Some(q), v)?;
-        }
-        let here: Vec<f64> = estimate
-            .iter()
-            .zip(&self.config.bounds)
-            .map(|(v, &(lo, hi))| v.clamp(lo, hi))
-            .collect();
+        let here = self.clamped_estimate(estimate)?;
         let Some(post) = &self.posterior else {
             // No data: observe where we are (the paper's first observation).
             return Ok(Suggestion {
@@ -484,20 +476,7 @@ impl<K: ExpectedKernelGradient> Planner<K> {
                 safe: true,
             });
         };
-        let point = match self.config.acquisition {
-            AcquisitionKind::Ducb | AcquisitionKind::Ucb => Chosen::Lcb(Lcb {
-                kappa: self.config.kappa,
-            }),
-            AcquisitionKind::Es => Chosen::Variance(Variance),
-            AcquisitionKind::Ei => Chosen::Ei(ExpectedImprovement {
-                incumbent: self.incumbent(post)?,
-                xi: self.config.xi,
-            }),
-        };
-        let mut acq = Acquisition::new(post, point, self.query.clone())?;
-        if self.config.acquisition == AcquisitionKind::Ducb {
-            acq = acq.with_distance(&here, self.config.gamma)?;
-        }
+        let acq = self.acquisition(post, &here)?;
         let options = AcqOptimOptions {
             seed: self.config.seed,
             ..self.config.optimiser.clone()
@@ -598,6 +577,63 @@ impl<K: ExpectedKernelGradient> Planner<K> {
                 what: "observations".into(),
             })
     }
+
+    /// The estimate checked (dimension, finite) and clamped into the box: the origin of the
+    /// DUCB distance and of the safety path.
+    fn clamped_estimate(&self, estimate: &[f64]) -> Result<Vec<f64>> {
+        check_dim("estimate dimension", self.gp.dim(), estimate.len())?;
+        for (q, &v) in estimate.iter().enumerate() {
+            check_finite("estimate", Some(q), v)?;
+        }
+        Ok(estimate
+            .iter()
+            .zip(&self.config.bounds)
+            .map(|(v, &(lo, hi))| v.clamp(lo, hi))
+            .collect())
+    }
+
+    /// The acquisition `h` that [`Planner::suggest`] maximises from `here` (already clamped).
+    fn acquisition<'a>(
+        &self,
+        post: &'a FittedGp<K>,
+        here: &[f64],
+    ) -> Result<Acquisition<'a, K, Chosen>> {
+        let point = match self.config.acquisition {
+            AcquisitionKind::Ducb | AcquisitionKind::Ucb => Chosen::Lcb(Lcb {
+                kappa: self.config.kappa,
+            }),
+            AcquisitionKind::Es => Chosen::Variance(Variance),
+            AcquisitionKind::Ei => Chosen::Ei(ExpectedImprovement {
+                incumbent: self.incumbent(post)?,
+                xi: self.config.xi,
+            }),
+        };
+        let mut acq = Acquisition::new(post, point, self.query.clone())?;
+        if self.config.acquisition == AcquisitionKind::Ducb {
+            acq = acq.with_distance(here, self.config.gamma)?;
+        }
+        Ok(acq)
+    }
+
+    /// The acquisition `h(x)` that [`Planner::suggest`] maximises from the location estimate
+    /// `estimate`, at the rows of `points` (`m × D`), e.g. to draw it on a map.
+    ///
+    /// This is exactly the function the optimiser sees without safety: the method's query model
+    /// (point, unscented average or expected over `N(x, Σ_x)`) applied to the chosen point
+    /// acquisition, minus `γ ‖x - x̂‖` for DUCB (METHOD.md §4). With path-aware safety on,
+    /// `suggest` maximises this `h` with the risk penalty or constraint added, which is not
+    /// included here. Before any observation every value is 0 (as in [`Suggestion::value`]).
+    ///
+    /// Errors if `estimate` or the columns of `points` do not have the GP's dimension, or if
+    /// `estimate` is not finite.
+    pub fn acquisition_values(&self, estimate: &[f64], points: &DMatrix<f64>) -> Result<Vec<f64>> {
+        let here = self.clamped_estimate(estimate)?;
+        check_dim("target dimension", self.gp.dim(), points.ncols())?;
+        let Some(post) = &self.posterior else {
+            return Ok(vec![0.0; points.nrows()]);
+        };
+        self.acquisition(post, &here)?.values(points)
+    }
 }
 
 /// `a(m, v) = m`, for the EI incumbent.
@@ -629,5 +665,80 @@ impl PointAcquisition for Chosen {
             Chosen::Variance(a) => a.evaluate(mean, variance),
             Chosen::Ei(a) => a.evaluate(mean, variance),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+    use super::*;
+    use crate::{GpParams, SquaredExponential};
+
+    #[test]
+    fn acquisition_at_the_suggested_target_is_at_least_its_value_on_a_grid() {
+        let gp = GpParams::new(SquaredExponential::isotropic(2, 0.2, 1.0).unwrap(), 0.1)
+            .with_mean(3.0)
+            .check()
+            .unwrap();
+        let bounds = vec![(0.0, 1.0), (0.0, 1.0)];
+        let cov = DMatrix::from_diagonal_element(2, 2, 0.05 * 0.05);
+        let f = |x: &[f64]| 3.0 + (6.0 * x[0]).sin() * (4.0 * x[1]).cos();
+        for (method, acq) in [("uibo", "ducb"), ("bo", "ei"), ("ubo", "es")] {
+            let config = PlannerConfig::new(gp.clone(), bounds.clone())
+                .with_method_name(method)
+                .unwrap()
+                .with_acquisition_name(acq)
+                .unwrap();
+            let mut planner = Planner::new(config).unwrap();
+            let estimate = vec![0.3, 0.6];
+            let empty = planner
+                .acquisition_values(&estimate, &DMatrix::zeros(3, 2))
+                .unwrap();
+            assert_eq!(empty, vec![0.0; 3], "no data: h = 0 like Suggestion::value");
+            for x in [[0.1, 0.2], [0.8, 0.3], [0.5, 0.9], [0.3, 0.6]] {
+                planner.observe_with_covariance(&x, &cov, f(&x)).unwrap();
+            }
+            let s = planner.suggest(&estimate).unwrap();
+            let at_target = planner
+                .acquisition_values(&estimate, &DMatrix::from_row_slice(1, 2, &s.target))
+                .unwrap()[0];
+            // The same function: the reported value is reproduced to rounding.
+            assert!(
+                (at_target - s.value).abs() <= 1e-9 * (1.0 + s.value.abs()),
+                "{method}-{acq}: h(target) = {at_target}, suggestion says {}",
+                s.value
+            );
+            // A 21 × 21 grid (441 points) is coarser than the optimiser's 1024-point scan plus
+            // refinements, so no grid point beats the target beyond a small tolerance.
+            let g = 21;
+            let grid = DMatrix::from_fn(g * g, 2, |k, q| {
+                let i = if q == 0 { k % g } else { k / g };
+                i as f64 / (g - 1) as f64
+            });
+            let values = planner.acquisition_values(&estimate, &grid).unwrap();
+            let best = values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let tol = 1e-6 * (1.0 + best.abs());
+            assert!(
+                at_target >= best - tol,
+                "{method}-{acq}: grid maximum {best} exceeds h(target) = {at_target}"
+            );
+        }
+    }
+
+    #[test]
+    fn acquisition_values_rejects_points_of_the_wrong_dimension() {
+        let gp = GpParams::new(SquaredExponential::isotropic(2, 0.2, 1.0).unwrap(), 0.1)
+            .check()
+            .unwrap();
+        let planner = Planner::new(PlannerConfig::new(gp, vec![(0.0, 1.0), (0.0, 1.0)])).unwrap();
+        assert!(matches!(
+            planner.acquisition_values(&[0.5, 0.5], &DMatrix::zeros(4, 3)),
+            Err(Error::DimensionMismatch { .. })
+        ));
+        assert!(
+            planner
+                .acquisition_values(&[0.5], &DMatrix::zeros(4, 2))
+                .is_err()
+        );
     }
 }
