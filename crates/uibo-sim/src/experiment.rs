@@ -31,6 +31,36 @@ pub struct SummaryRow {
     pub mean_vibration: (f64, f64),
 }
 
+/// The per-trial numbers the summary is computed from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrialMetrics {
+    /// Method name.
+    pub method: String,
+    /// Trial index.
+    pub trial: usize,
+    /// RMSE.
+    pub rmse: f64,
+    /// WRMSE.
+    pub wrmse: f64,
+    /// Distance travelled.
+    pub distance: f64,
+    /// Mean experienced vibration.
+    pub mean_vibration: f64,
+}
+
+impl From<&TrialResult> for TrialMetrics {
+    fn from(r: &TrialResult) -> Self {
+        TrialMetrics {
+            method: r.method.clone(),
+            trial: r.trial,
+            rmse: r.rmse,
+            wrmse: r.wrmse,
+            distance: r.distance,
+            mean_vibration: r.mean_vibration,
+        }
+    }
+}
+
 /// All trial results of an experiment, ordered by method (as configured) then trial.
 #[derive(Debug, Clone)]
 pub struct ExperimentResult {
@@ -85,7 +115,8 @@ pub fn run_experiment(
         .iter()
         .map(|r| r.mean_vibration / reference_vibration[r.trial])
         .collect();
-    let summary = summarise(&methods, &trials, &relative_vibration);
+    let metrics: Vec<TrialMetrics> = trials.iter().map(TrialMetrics::from).collect();
+    let summary = summarise(&methods, &metrics, &relative_vibration);
     Ok(ExperimentResult {
         trials,
         relative_vibration,
@@ -97,7 +128,7 @@ pub fn run_experiment(
 /// The summary table from trial results and their relative vibrations.
 pub fn summarise(
     methods: &[MethodSpec],
-    trials: &[TrialResult],
+    trials: &[TrialMetrics],
     relative_vibration: &[f64],
 ) -> Vec<SummaryRow> {
     methods

@@ -16,6 +16,7 @@
 //! # Ok::<(), uibo_sim::Error>(())
 //! ```
 
+pub mod ablation;
 pub mod config;
 pub mod domain;
 pub mod error;

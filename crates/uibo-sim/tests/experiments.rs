@@ -1,0 +1,151 @@
+//! The simulator against the paper: Table 1's shape, common random numbers, thread-count
+//! independence, and the heteroscedastic-localisation premise.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use uibo_sim::ablation::ablation;
+use uibo_sim::{ExperimentConfig, MethodSpec, run_experiment, run_trial};
+
+fn row<'a>(r: &'a uibo_sim::ExperimentResult, m: &str) -> &'a uibo_sim::SummaryRow {
+    r.summary.iter().find(|s| s.method == m).unwrap()
+}
+
+#[test]
+fn paper_sim_reproduces_the_shape_of_table_1() {
+    // 8 of the paper's 30 trials, full length; the README reports all 30 from `uibo run`.
+    let config = ExperimentConfig {
+        trials: 8,
+        ..ExperimentConfig::default()
+    };
+    let r = run_experiment(&config, &|| {}).unwrap();
+    let (bo, ubo, uibo) = (
+        row(&r, "bo-ducb"),
+        row(&r, "ubo-ducb"),
+        row(&r, "uibo-ducb"),
+    );
+    assert!(
+        uibo.distance.0 <= 0.7 * bo.distance.0 && uibo.distance.0 <= 0.7 * ubo.distance.0,
+        "{uibo:?} {bo:?} {ubo:?}"
+    );
+    assert!(
+        uibo.relative_vibration.0 < bo.relative_vibration.0
+            && uibo.relative_vibration.0 < ubo.relative_vibration.0
+    );
+    let es = ["bo-es", "ubo-es", "uibo-es"].map(|m| row(&r, m));
+    for e in &es {
+        for d in [bo, ubo, uibo] {
+            assert!(
+                e.distance.0 > d.distance.0,
+                "{} travels {} ≤ {} of {}",
+                e.method,
+                e.distance.0,
+                d.distance.0,
+                d.method
+            );
+        }
+    }
+    assert!(
+        es[2].rmse.0 < es[0].rmse.0 && es[2].rmse.0 < es[1].rmse.0,
+        "uibo-es has the lowest ES RMSE"
+    );
+    assert_eq!(row(&r, "bo-es").relative_vibration, (1.0, 0.0));
+}
+
+#[test]
+fn every_method_in_a_trial_sees_the_same_terrain_start_and_first_observation() {
+    let config = ExperimentConfig {
+        iterations: 3,
+        ..ExperimentConfig::default()
+    };
+    let runs: Vec<_> = config
+        .methods
+        .iter()
+        .map(|m| run_trial(&config, MethodSpec::parse(m).unwrap(), 2).unwrap())
+        .collect();
+    for r in &runs[1..] {
+        assert_eq!(r.start_in_world, runs[0].start_in_world);
+        assert_eq!(r.observations[0], runs[0].observations[0]);
+    }
+    // and a different trial is a different world
+    let other = run_trial(&config, MethodSpec::parse("bo-ducb").unwrap(), 3).unwrap();
+    assert_ne!(other.start_in_world, runs[0].start_in_world);
+}
+
+#[test]
+fn results_do_not_depend_on_the_number_of_threads() {
+    let config = ExperimentConfig {
+        trials: 3,
+        iterations: 15,
+        ..ExperimentConfig::default()
+    };
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let two = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let a = one.install(|| run_experiment(&config, &|| {}).unwrap());
+    let b = two.install(|| run_experiment(&config, &|| {}).unwrap());
+    assert_eq!(a.summary, b.summary);
+    for (x, y) in a.trials.iter().zip(&b.trials) {
+        assert_eq!(x.iterations, y.iterations);
+    }
+}
+
+#[test]
+fn per_observation_covariances_beat_a_constant_covariance_and_the_standard_gp_under_gps_denial() {
+    // Same observations (uibo-ducb's closed-loop run, field mode) fitted three ways.
+    let config: ExperimentConfig =
+        toml::from_str(include_str!("../../../experiments/gps-degraded.toml")).unwrap();
+    let trials = 8;
+    let spec = MethodSpec::parse("uibo-ducb").unwrap();
+    let results: Vec<_> = (0..trials)
+        .map(|t| ablation(&config, spec, t).unwrap())
+        .collect();
+    let mean = |f: &dyn Fn(&uibo_sim::ablation::AblationResult) -> f64| {
+        results.iter().map(f).sum::<f64>() / trials as f64
+    };
+    let (pr, cr, sr) = (
+        mean(&|a| a.per_observation.0),
+        mean(&|a| a.constant.0),
+        mean(&|a| a.standard.0),
+    );
+    let (pw, cw, sw) = (
+        mean(&|a| a.per_observation.1),
+        mean(&|a| a.constant.1),
+        mean(&|a| a.standard.1),
+    );
+    assert!(
+        pr < cr && pr < sr,
+        "RMSE per-observation {pr} constant {cr} standard {sr}"
+    );
+    assert!(
+        pw < cw && pw < sw,
+        "WRMSE per-observation {pw} constant {cw} standard {sw}"
+    );
+}
+
+#[test]
+fn bad_configs_name_the_key() {
+    let mut c = ExperimentConfig {
+        trials: 0,
+        ..ExperimentConfig::default()
+    };
+    assert!(c.validate().unwrap_err().to_string().contains("trials"));
+    c.trials = 1;
+    c.noise.execution_std = -1.0;
+    assert!(
+        c.validate()
+            .unwrap_err()
+            .to_string()
+            .contains("noise.execution_std")
+    );
+    c.noise.execution_std = 0.1;
+    c.methods = vec!["uibo-magic".into()];
+    assert!(c.validate().unwrap_err().to_string().contains("methods[0]"));
+    c.methods = vec!["bo-es".into()];
+    c.domain.upper = vec![0.0, 1.0];
+    assert!(c.validate().unwrap_err().to_string().contains("domain[0]"));
+}
