@@ -1,0 +1,11 @@
+//! The `uibo` command-line tool as a library: configuration files, the experiment runner with
+//! its CSV and MCAP outputs, and the summary table. The binary (`src/main.rs`) only parses
+//! arguments and maps errors to exit codes.
+
+pub mod cli;
+pub mod config_io;
+pub mod inspect;
+pub mod mcap_out;
+pub mod output;
+pub mod run;
+pub mod table;
