@@ -1,0 +1,44 @@
+//! Writes one short trial (uibo-ducb, 5 iterations, the default scenario) as an MCAP file:
+//!
+//! ```text
+//! cargo run -q -p uibo-cli --example write_sample_mcap -- OUT.mcap
+//! ```
+//!
+//! The Python test `python/tests/test_mcap_outputs.py` reads it back with the official `mcap`
+//! reader and validates it against Foxglove's published schemas.
+
+use anyhow::{Context, Result, bail};
+use uibo_cli::mcap_out::{RunMeta, TrialMcap};
+use uibo_sim::{ExperimentConfig, MethodSpec, run_trial_observed, trial};
+
+fn main() -> Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let [out] = args.as_slice() else {
+        bail!("usage: write_sample_mcap OUT.mcap");
+    };
+    let config = ExperimentConfig {
+        trials: 1,
+        iterations: 5,
+        ..Default::default()
+    };
+    let method = "uibo-ducb";
+    let spec = MethodSpec::parse(method)?;
+    let domain = config.domain()?;
+    let terrain = trial::terrain(&config, 0)?;
+    let start = trial::start(&config, 0)?;
+    let config_toml = toml::to_string(&config).context("serialising the configuration")?;
+    let meta = RunMeta {
+        version: env!("CARGO_PKG_VERSION"),
+        method,
+        trial: 0,
+        seed: config.seed,
+        config_toml: &config_toml,
+    };
+    let path = std::path::Path::new(out);
+    let mut writer = TrialMcap::create(path, &meta, &terrain, &domain, config.metrics.grid)?;
+    run_trial_observed(&config, spec, 0, &terrain, &domain, &start, &mut |view| {
+        writer.iteration(view).map_err(|e| format!("{e:#}").into())
+    })?;
+    writer.finish()?;
+    Ok(())
+}
