@@ -283,7 +283,9 @@ def test_run_metadata_and_config_attachment_describe_the_run(sample_mcap):
     assert set(metadata) == {"uibo.run"}
     run = metadata["uibo.run"]
     assert set(run) == {"version", "method", "trial", "seed"}
-    assert run["method"] == "uibo-ducb" and run["trial"] == "0"
+    assert run["method"] and run["trial"].isdigit() and run["seed"].isdigit()
+    if not os.environ.get("UIBO_SAMPLE_MCAP"):
+        assert (run["method"], run["trial"]) == ("uibo-ducb", "0")
     assert set(attachments) == {"config.toml"}
     config = attachments["config.toml"]
     assert config.media_type == "application/toml"
