@@ -11,6 +11,8 @@
 //!
 //! `v` is the variance of the latent function; the noisy variance adds `sn²`.
 
+use std::sync::OnceLock;
+
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
@@ -277,10 +279,12 @@ impl<K: ExpectedKernelGradient> Gp<K> {
             inputs: inputs.clone(),
             targets: targets.to_vec(),
             factor,
-            alpha: DVector::zeros(0),
+            bz: DVector::zeros(0),
+            b1: DVector::zeros(0),
+            alpha: OnceLock::new(),
             mean: self.mean,
         };
-        fitted.update_alpha()?;
+        fitted.update_weights()?;
         Ok(fitted)
     }
 }
@@ -294,7 +298,13 @@ pub struct FittedGp<K> {
     inputs: Inputs,
     targets: Vec<f64>,
     factor: Factor,
-    alpha: DVector<f64>,
+    /// `L⁻¹ z`, extended in O(n) per added observation.
+    bz: DVector<f64>,
+    /// `L⁻¹ 1`, extended in O(n) per added observation.
+    b1: DVector<f64>,
+    /// `α = L⁻ᵀ (bz - m0 b1)`, computed on first use after a fit or an add.
+    #[cfg_attr(feature = "serde", serde(skip))]
+    alpha: OnceLock<DVector<f64>>,
     mean: f64,
 }
 
@@ -342,9 +352,18 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
         self.factor.to_matrix()
     }
 
-    /// `α = K_y⁻¹ (z - m0)`.
+    /// `α = K_y⁻¹ (z - m0)` (one O(n²) solve on first use after a fit or an add).
     pub fn alpha(&self) -> &DVector<f64> {
-        &self.alpha
+        self.alpha.get_or_init(|| {
+            let mut m = DMatrix::from_column_slice(self.len(), 1, self.beta().as_slice());
+            self.factor.solve_lower_transpose_in_place(&mut m);
+            DVector::from_column_slice(m.as_slice())
+        })
+    }
+
+    /// `β = L⁻¹ (z - m0) = bz - m0 b1`, the whitened residuals (`rᵀ K_y⁻¹ r = |β|²`).
+    fn beta(&self) -> DVector<f64> {
+        &self.bz - &self.b1 * self.mean
     }
 
     /// Solves `L X = B` in place (`L` the stored Cholesky factor).
@@ -360,14 +379,26 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
         DVector::from_column_slice(m.as_slice())
     }
 
-    /// Recomputes `m0` (under the optimal policy) and `α` from `L` in O(n²).
-    fn update_alpha(&mut self) -> Result<()> {
+    /// Computes `L⁻¹ z`, `L⁻¹ 1` (one O(n²) solve) and `m0` after a fit.
+    fn update_weights(&mut self) -> Result<()> {
         let n = self.targets.len();
-        let z = DVector::from_column_slice(&self.targets);
+        let mut m = DMatrix::from_fn(n, 2, |i, j| if j == 0 { self.targets[i] } else { 1.0 });
+        self.factor.solve_lower_in_place(&mut m);
+        self.bz = m.column(0).into_owned();
+        self.b1 = m.column(1).into_owned();
+        self.update_mean()
+    }
+
+    /// Sets `m0` under the optimal policy, `m0* = 1ᵀK_y⁻¹z / 1ᵀK_y⁻¹1 = (b1·bz)/(b1·b1)`, and
+    /// forgets `α`.
+    fn update_mean(&mut self) -> Result<()> {
+        if self.bz.iter().chain(self.b1.iter()).any(|v| !v.is_finite()) {
+            return Err(Error::Numerical {
+                what: "GP weights".into(),
+            });
+        }
         if self.gp.mean_policy == MeanPolicy::Optimal {
-            let kz = self.solve(z.clone());
-            let k1 = self.solve(DVector::from_element(n, 1.0));
-            let m0 = kz.sum() / k1.sum();
+            let m0 = self.b1.dot(&self.bz) / self.b1.norm_squared();
             if !m0.is_finite() {
                 return Err(Error::Numerical {
                     what: "closed-form prior mean".into(),
@@ -375,13 +406,7 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
             }
             self.mean = m0;
         }
-        let r = z.add_scalar(-self.mean);
-        self.alpha = self.solve(r);
-        if self.alpha.iter().any(|v| !v.is_finite()) {
-            return Err(Error::Numerical {
-                what: "GP weights α".into(),
-            });
-        }
+        self.alpha = OnceLock::new();
         Ok(())
     }
 
@@ -415,12 +440,13 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
         } else {
             QUERY_BLOCK
         };
+        let beta = self.beta();
         let mut start = 0;
         while start < m {
             let end = (start + block).min(m);
             let mut ks = self.cross(queries, start, end);
-            let mu = ks.tr_mul(&self.alpha);
             self.factor.solve_lower_in_place(&mut ks);
+            let mu = ks.tr_mul(&beta); // k*ᵀα = (L⁻¹k*)ᵀ β
             for j in 0..(end - start) {
                 let prior = self.gp.prior_variance(queries.get(start + j));
                 let explained = ks.column(j).norm_squared();
@@ -485,10 +511,11 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
         }
         let prior = self.gp.prior_variance(query);
         let w = self.solve(ks.clone());
-        let mean = self.mean + ks.dot(&self.alpha);
+        let alpha = self.alpha();
+        let mean = self.mean + ks.dot(alpha);
         let raw = prior - ks.dot(&w);
         let latent_variance = raw.clamp(0.0, prior);
-        let mean_grad = jac.tr_mul(&self.alpha).as_slice().to_vec();
+        let mean_grad = jac.tr_mul(alpha).as_slice().to_vec();
         let variance_grad = if raw > 0.0 && raw < prior {
             (jac.tr_mul(&w) * -2.0).as_slice().to_vec()
         } else {
@@ -535,15 +562,20 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
         }
         self.inputs.push(input)?;
         self.targets.push(target);
-        self.factor.push_row(kn.as_slice(), pivot.sqrt());
-        self.update_alpha()
+        let lnn = pivot.sqrt();
+        let l = kn.column(0);
+        let bz_n = (target - l.dot(&self.bz)) / lnn;
+        let b1_n = (1.0 - l.dot(&self.b1)) / lnn;
+        self.factor.push_row(kn.as_slice(), lnn);
+        self.bz = self.bz.push(bz_n);
+        self.b1 = self.b1.push(b1_n);
+        self.update_mean()
     }
 
     /// The log marginal likelihood `L(θ) = -½ rᵀα - Σ log L_ii - (n/2) log 2π`.
     pub fn log_marginal_likelihood(&self) -> f64 {
-        let r = DVector::from_column_slice(&self.targets).add_scalar(-self.mean);
         let log_det_half = self.factor.half_log_det();
-        -0.5 * r.dot(&self.alpha)
+        -0.5 * self.beta().norm_squared()
             - log_det_half
             - 0.5 * self.len() as f64 * (2.0 * std::f64::consts::PI).ln()
     }
@@ -560,7 +592,7 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
         let np = self.gp.kernel.log_params().len();
         let diagonal = self.gp.diagonal;
         let kernel = &self.gp.kernel;
-        let alpha = &self.alpha;
+        let alpha = self.alpha();
         // Per-column partial sums, then a sequential sum in column order: deterministic for
         // any number of threads.
         let partial: Vec<Vec<f64>> = (0..n)
@@ -659,6 +691,35 @@ mod tests {
         assert!((&a.latent_variance - &b.latent_variance).abs().max() < 1e-9);
         assert!((a.covariance.unwrap() - b.covariance.unwrap()).abs().max() < 1e-9);
         assert!((fitted.log_marginal_likelihood() - refit.log_marginal_likelihood()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn incremental_add_with_the_optimal_mean_equals_a_refit() {
+        let (inputs, z) = random_inputs(30, 6, true);
+        let opt = GpParams::new(gp().kernel().clone(), 0.1)
+            .with_mean_policy(MeanPolicy::Optimal)
+            .check()
+            .unwrap();
+        let mut fitted = opt
+            .fit(
+                &Inputs::from_gaussians(&[inputs.gaussian(0).unwrap()]).unwrap(),
+                &z[..1],
+            )
+            .unwrap();
+        for i in 1..30 {
+            fitted.add(&inputs.gaussian(i).unwrap(), z[i]).unwrap();
+        }
+        let refit = opt.fit(&inputs, &z).unwrap();
+        assert!((fitted.mean() - refit.mean()).abs() < 1e-9);
+        assert!((fitted.alpha() - refit.alpha()).abs().max() < 1e-8);
+        let ll = (
+            fitted.log_marginal_likelihood_with_gradient(),
+            refit.log_marginal_likelihood_with_gradient(),
+        );
+        assert!((ll.0.value - ll.1.value).abs() < 1e-9);
+        for (a, b) in ll.0.gradient.iter().zip(&ll.1.gradient) {
+            assert!((a - b).abs() < 1e-7);
+        }
     }
 
     #[test]
