@@ -202,6 +202,7 @@ fn run_job(
 
 /// Runs the experiment and writes the outputs; returns the summary.
 pub fn run(args: &RunArgs) -> Result<Vec<SummaryRow>> {
+    let started = std::time::Instant::now();
     let config = config_io::resolve(args)?;
     let config_toml = config_io::to_toml(&config)?;
     let dir = &args.out;
@@ -349,6 +350,15 @@ pub fn run(args: &RunArgs) -> Result<Vec<SummaryRow>> {
     if !args.quiet {
         let mut out = std::io::stdout().lock();
         out.write_all(table::markdown(&summary).as_bytes())?;
+        eprintln!(
+            "{} runs ({} trials × {} methods × {} iterations) in {:.1} s wall with {threads} jobs; results in {}",
+            jobs.len(),
+            config.trials,
+            methods.len(),
+            config.iterations,
+            started.elapsed().as_secs_f64(),
+            dir.display()
+        );
     }
     Ok(summary)
 }
