@@ -32,6 +32,18 @@ pub enum Command {
         /// The results folder (holding summary.csv).
         dir: PathBuf,
     },
+    /// Draw the paper's Figure 3 from a results folder: figures/paths.svg and
+    /// figures/vibration.svg (and .png versions with --png).
+    Plot {
+        /// The results folder (holding config.toml and iterations.csv).
+        dir: PathBuf,
+        /// Also write PNG versions.
+        #[arg(long)]
+        png: bool,
+        /// The trial whose paths figures/paths.svg shows.
+        #[arg(long, default_value_t = 0)]
+        trial: usize,
+    },
     /// Print the channels, schemas, message counts, time range and metadata of an MCAP file.
     Inspect {
         /// The MCAP file.
@@ -131,6 +143,22 @@ mod tests {
         );
         assert_eq!(a.format, vec![Format::Csv]);
         assert!(a.resume && a.quiet);
+    }
+
+    #[test]
+    fn plot_takes_a_folder_png_and_trial() {
+        let cli = Cli::try_parse_from(["uibo", "plot", "out"]).unwrap();
+        let Command::Plot { dir, png, trial } = cli.command else {
+            panic!("not plot")
+        };
+        assert_eq!((dir, png, trial), (PathBuf::from("out"), false, 0));
+        let cli = Cli::try_parse_from(["uibo", "plot", "o", "--png", "--trial", "4"]).unwrap();
+        let Command::Plot { dir, png, trial } = cli.command else {
+            panic!("not plot")
+        };
+        assert_eq!((dir, png, trial), (PathBuf::from("o"), true, 4));
+        assert!(Cli::try_parse_from(["uibo", "plot"]).is_err());
+        assert!(Cli::try_parse_from(["uibo", "plot", "o", "--trial", "-1"]).is_err());
     }
 
     #[test]

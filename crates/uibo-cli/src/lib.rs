@@ -1,5 +1,5 @@
 //! The `uibo` command-line tool as a library: configuration files, the experiment runner with
-//! its CSV and MCAP outputs, and the summary table. The binary (`src/main.rs`) only parses
+//! its CSV and MCAP outputs, the summary table and the figures. The binary (`src/main.rs`) only parses
 //! arguments and maps errors to exit codes.
 
 pub mod cli;
@@ -7,5 +7,6 @@ pub mod config_io;
 pub mod inspect;
 pub mod mcap_out;
 pub mod output;
+pub mod plot;
 pub mod run;
 pub mod table;

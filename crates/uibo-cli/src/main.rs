@@ -33,6 +33,13 @@ fn dispatch(command: Command) -> anyhow::Result<()> {
             std::io::stdout().write_all(uibo_cli::table::markdown(&rows).as_bytes())?;
             Ok(())
         }
+        Command::Plot { dir, png, trial } => {
+            let mut out = std::io::stdout().lock();
+            for path in uibo_cli::plot::plot_trial(&dir, png, trial)? {
+                writeln!(out, "{}", path.display())?;
+            }
+            Ok(())
+        }
         Command::Inspect { file } => {
             uibo_cli::inspect::inspect(&file, &mut std::io::stdout().lock())
         }

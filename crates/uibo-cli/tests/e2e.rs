@@ -230,3 +230,35 @@ fn table_and_config_print_what_users_expect() {
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("kappa = 10.0") && text.contains('#'));
 }
+
+#[test]
+fn plot_writes_the_figures_as_svg_and_png() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("r");
+    small_run(&dir, &["--format", "csv"]);
+    let out = run_ok(&["plot", dir.to_str().unwrap(), "--png"]);
+    let figures = dir.join("figures");
+    let listed = String::from_utf8(out.stdout).unwrap();
+    for name in ["paths.svg", "vibration.svg"] {
+        let text = fs::read_to_string(figures.join(name)).unwrap();
+        assert!(text.starts_with("<svg"), "{name}");
+        assert!(listed.contains(name), "{listed}");
+    }
+    for name in ["paths.png", "vibration.png"] {
+        let bytes = fs::read(figures.join(name)).unwrap();
+        assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n"), "{name}");
+        assert!(listed.contains(name), "{listed}");
+    }
+    assert_eq!(
+        files_under(&figures),
+        ["paths.png", "paths.svg", "vibration.png", "vibration.svg"]
+    );
+    // Bad input: exit code 1 with the file named.
+    fs::write(dir.join("iterations.csv"), "method,trial\nbo-ducb,0\n").unwrap();
+    let out = uibo()
+        .args(["plot", dir.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("iterations.csv line 1"));
+}
