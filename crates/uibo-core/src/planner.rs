@@ -230,6 +230,25 @@ impl<K: ExpectedKernelGradient> PlannerConfig<K> {
         self
     }
 
+    /// Sets `Σ_x = std² · I` from the query-distribution standard deviation `σ_x`.
+    ///
+    /// Unlike [`PlannerConfig::with_query_variance`], which a negative variance fails later in
+    /// [`Planner::new`], this rejects a negative or non-finite `std` here (squaring would hide
+    /// the sign). `std = 0` gives point queries.
+    pub fn with_query_std(self, std: f64) -> Result<Self> {
+        check_finite("query_std", None, std)?;
+        if std < 0.0 {
+            return Err(Error::OutOfRange {
+                what: "query_std".into(),
+                index: None,
+                value: std,
+                lower: 0.0,
+                upper: f64::INFINITY,
+            });
+        }
+        Ok(self.with_query_variance(std * std))
+    }
+
     /// Learns hyperparameters with `options` under `policy`.
     pub fn with_learning(mut self, options: LearnOptions, policy: RelearnPolicy) -> Self {
         self.learn = Some(options);
@@ -673,6 +692,27 @@ mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
     use super::*;
     use crate::{GpParams, SquaredExponential};
+
+    #[test]
+    fn query_std_sets_an_isotropic_covariance_and_rejects_a_negative_std() {
+        let gp = GpParams::new(SquaredExponential::isotropic(2, 0.2, 1.0).unwrap(), 0.1)
+            .check()
+            .unwrap();
+        let config = PlannerConfig::new(gp, vec![(0.0, 1.0), (0.0, 1.0)]);
+        let set = config.clone().with_query_std(0.3).unwrap();
+        assert_eq!(
+            set.query_covariance,
+            DMatrix::from_diagonal_element(2, 2, 0.3 * 0.3)
+        );
+        assert!(matches!(
+            config.clone().with_query_std(-0.1),
+            Err(Error::OutOfRange { .. })
+        ));
+        assert!(matches!(
+            config.with_query_std(f64::NAN),
+            Err(Error::NotFinite { .. })
+        ));
+    }
 
     #[test]
     fn acquisition_at_the_suggested_target_is_at_least_its_value_on_a_grid() {

@@ -1,1 +1,45 @@
-//! Python bindings for uibo (in progress).
+//! # uibo-py
+//!
+//! The native module `uibo._uibo` behind the pure-Python package `uibo` (see
+//! `python/uibo/`). This crate is a conversion layer only: each function parses its arguments
+//! into owned Rust values (copying numpy borrows), releases the GIL around the `uibo-core` /
+//! `uibo-sim` call, and converts the result back to numpy. No algorithm lives here.
+//!
+//! Errors map onto a Python hierarchy rooted at `uibo.UiboError`, with `ValueError`
+//! subclasses for bad user data (see [`errors`]); nothing here panics on user input, so a
+//! Python user never sees a `PanicException`.
+//!
+//! Built by maturin (`pyproject.toml` at the repository root); without the `extension-module`
+//! feature the crate links against libpython, so the workspace still builds and tests.
+
+mod convert;
+mod errors;
+mod experiment;
+mod functions;
+mod gp;
+mod planner;
+
+pub use gp::GaussianProcess;
+pub use planner::Planner;
+
+use pyo3::prelude::*;
+
+/// The native module `uibo._uibo`.
+#[pymodule(name = "_uibo")]
+fn uibo_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add_class::<GaussianProcess>()?;
+    m.add_class::<Planner>()?;
+    m.add_function(wrap_pyfunction!(functions::expected_se_kernel, m)?)?;
+    m.add_function(wrap_pyfunction!(functions::sigma_points, m)?)?;
+    m.add_function(wrap_pyfunction!(experiment::run_experiment, m)?)?;
+    let x = errors::exceptions(py)?;
+    m.add("UiboError", x.base.bind(py))?;
+    m.add("InvalidInputError", x.invalid_input.bind(py))?;
+    m.add("ShapeError", x.shape.bind(py))?;
+    m.add("ConfigError", x.config.bind(py))?;
+    m.add("NumericalError", x.numerical.bind(py))?;
+    m.add("NotFittedError", x.not_fitted.bind(py))?;
+    Ok(())
+}

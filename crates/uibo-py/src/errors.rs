@@ -1,0 +1,236 @@
+//! The Python exception hierarchy and the one place Rust errors become Python exceptions.
+//!
+//! ```text
+//! UiboError(Exception)
+//! ├── InvalidInputError(UiboError, ValueError)   bad values passed by the user
+//! │   ├── ShapeError                              wrong shapes, sizes or dimensions
+//! │   └── ConfigError                             invalid experiment configurations
+//! ├── NumericalError(UiboError, ValueError)      a factorisation or result failed (like
+//! │                                               numpy's LinAlgError, a ValueError)
+//! └── NotFittedError(UiboError, ValueError, AttributeError)
+//! ```
+//!
+//! The classes are created once per interpreter with `type(name, bases, namespace)`, because
+//! each derives from both `UiboError` and a builtin exception, which `create_exception!` cannot
+//! express.
+
+use pyo3::exceptions::PyOverflowError;
+use pyo3::prelude::*;
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyDict, PyTuple, PyType};
+
+/// The exception classes, created on first use.
+pub(crate) struct Exceptions {
+    /// `UiboError`.
+    pub base: Py<PyType>,
+    /// `InvalidInputError`.
+    pub invalid_input: Py<PyType>,
+    /// `ShapeError`.
+    pub shape: Py<PyType>,
+    /// `ConfigError`.
+    pub config: Py<PyType>,
+    /// `NumericalError`.
+    pub numerical: Py<PyType>,
+    /// `NotFittedError`.
+    pub not_fitted: Py<PyType>,
+}
+
+static EXCEPTIONS: PyOnceLock<Exceptions> = PyOnceLock::new();
+
+fn make_type(
+    py: Python<'_>,
+    name: &str,
+    bases: Vec<Bound<'_, PyAny>>,
+    doc: &str,
+) -> PyResult<Py<PyType>> {
+    let namespace = PyDict::new(py);
+    namespace.set_item("__module__", "uibo")?;
+    namespace.set_item("__doc__", doc)?;
+    let bases = PyTuple::new(py, bases)?;
+    let ty = py
+        .get_type::<PyType>()
+        .call1((name, bases, namespace))?
+        .cast_into::<PyType>()?;
+    Ok(ty.unbind())
+}
+
+/// The exception classes of this interpreter.
+pub(crate) fn exceptions(py: Python<'_>) -> PyResult<&Exceptions> {
+    EXCEPTIONS.get_or_try_init(py, || {
+        let builtin =
+            |name: &str| -> PyResult<Bound<'_, PyAny>> { py.import("builtins")?.getattr(name) };
+        let base = make_type(
+            py,
+            "UiboError",
+            vec![builtin("Exception")?],
+            "Base class of every error raised by uibo.",
+        )?;
+        let invalid_input = make_type(
+            py,
+            "InvalidInputError",
+            vec![base.bind(py).clone().into_any(), builtin("ValueError")?],
+            "A value passed to uibo is invalid (not finite, negative, not PSD, unknown name…).",
+        )?;
+        let shape = make_type(
+            py,
+            "ShapeError",
+            vec![invalid_input.bind(py).clone().into_any()],
+            "An array has the wrong shape, size or dimension.",
+        )?;
+        let config = make_type(
+            py,
+            "ConfigError",
+            vec![invalid_input.bind(py).clone().into_any()],
+            "An experiment configuration is invalid (unknown key, wrong type, bad value).",
+        )?;
+        let numerical = make_type(
+            py,
+            "NumericalError",
+            vec![base.bind(py).clone().into_any(), builtin("ValueError")?],
+            "A numerical step failed although the inputs were valid (e.g. a Gram matrix that \
+             stays indefinite with the largest jitter).",
+        )?;
+        let not_fitted = make_type(
+            py,
+            "NotFittedError",
+            vec![
+                base.bind(py).clone().into_any(),
+                builtin("ValueError")?,
+                builtin("AttributeError")?,
+            ],
+            "The model has no data yet: call fit (or observe) first.",
+        )?;
+        Ok(Exceptions {
+            base,
+            invalid_input,
+            shape,
+            config,
+            numerical,
+            not_fitted,
+        })
+    })
+}
+
+/// Every error the binding raises, before it becomes a Python exception.
+#[derive(Debug)]
+pub(crate) enum Error {
+    /// From `uibo-core`.
+    Core(uibo_core::Error),
+    /// From `uibo-sim`.
+    Sim(uibo_sim::Error),
+    /// A wrong shape noticed while converting an argument.
+    Shape(String),
+    /// A bad value noticed while converting an argument.
+    Value(String),
+    /// An invalid experiment configuration (parse errors included).
+    Config(String),
+    /// The model has no data yet.
+    NotFitted(String),
+    /// A Python exception raised while converting (passed through unchanged).
+    Python(PyErr),
+}
+
+/// `Result` with [`Error`].
+pub(crate) type Result<T, E = Error> = std::result::Result<T, E>;
+
+impl From<uibo_core::Error> for Error {
+    fn from(e: uibo_core::Error) -> Self {
+        Error::Core(e)
+    }
+}
+
+impl From<uibo_sim::Error> for Error {
+    fn from(e: uibo_sim::Error) -> Self {
+        Error::Sim(e)
+    }
+}
+
+impl From<PyErr> for Error {
+    fn from(e: PyErr) -> Self {
+        Error::Python(e)
+    }
+}
+
+/// Which class a core error becomes.
+enum Kind {
+    Base,
+    InvalidInput,
+    Shape,
+    Config,
+    Numerical,
+    NotFitted,
+}
+
+fn core_kind(e: &uibo_core::Error) -> Kind {
+    use uibo_core::Error as E;
+    match e {
+        E::DimensionMismatch { .. } | E::Empty { .. } => Kind::Shape,
+        E::NotFinite { .. }
+        | E::NotPositive { .. }
+        | E::OutOfRange { .. }
+        | E::NotSymmetric { .. }
+        | E::NotPositiveSemiDefinite { .. }
+        | E::UnknownName { .. }
+        | E::Invalid { .. } => Kind::InvalidInput,
+        E::NotPositiveDefinite { .. } | E::Numerical { .. } => Kind::Numerical,
+        // `uibo_core::Error` is non-exhaustive: a variant added later is still a UiboError.
+        _ => Kind::Base,
+    }
+}
+
+fn sim_kind(e: &uibo_sim::Error) -> Kind {
+    use uibo_sim::Error as E;
+    match e {
+        E::InvalidConfig { .. } | E::UnknownMethod(_) | E::InvalidGrid(_) => Kind::Config,
+        E::Core(core) => core_kind(core),
+        E::Observer(_) => Kind::Base,
+        _ => Kind::Base,
+    }
+}
+
+impl From<Error> for PyErr {
+    fn from(e: Error) -> PyErr {
+        let (kind, message) = match e {
+            Error::Python(err) => return err,
+            Error::Core(err) => (core_kind(&err), err.to_string()),
+            Error::Sim(err) => (sim_kind(&err), err.to_string()),
+            Error::Shape(m) => (Kind::Shape, m),
+            Error::Value(m) => (Kind::InvalidInput, m),
+            Error::Config(m) => (Kind::Config, m),
+            Error::NotFitted(m) => (Kind::NotFitted, m),
+        };
+        Python::attach(|py| match exceptions(py) {
+            Ok(x) => {
+                let ty = match kind {
+                    Kind::Base => &x.base,
+                    Kind::InvalidInput => &x.invalid_input,
+                    Kind::Shape => &x.shape,
+                    Kind::Config => &x.config,
+                    Kind::Numerical => &x.numerical,
+                    Kind::NotFitted => &x.not_fitted,
+                };
+                PyErr::from_type(ty.bind(py).clone(), message)
+            }
+            Err(err) => err,
+        })
+    }
+}
+
+/// Extracts a non-negative integer, turning a negative or too large value into an
+/// `InvalidInputError` (pyo3 alone would raise `OverflowError`).
+pub(crate) fn extract_count(obj: &Bound<'_, PyAny>, what: &str) -> Result<u64> {
+    match obj.extract::<u64>() {
+        Ok(v) => Ok(v),
+        Err(err) if err.is_instance_of::<PyOverflowError>(obj.py()) => Err(Error::Value(format!(
+            "{what} must be a non-negative integer below 2**64, got {}",
+            obj.repr().map(|r| r.to_string()).unwrap_or_default()
+        ))),
+        Err(err) => Err(Error::Python(err)),
+    }
+}
+
+/// As [`extract_count`], as a `usize`.
+pub(crate) fn extract_usize(obj: &Bound<'_, PyAny>, what: &str) -> Result<usize> {
+    let v = extract_count(obj, what)?;
+    usize::try_from(v).map_err(|_| Error::Value(format!("{what} = {v} is too large")))
+}

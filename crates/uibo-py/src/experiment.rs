@@ -1,0 +1,239 @@
+//! `uibo.run_experiment`: the CLI's experiment (`uibo run`) from Python, results as columns.
+//!
+//! The configuration is parsed and validated here in Rust with the same serde types the CLI
+//! reads (`uibo_sim::ExperimentConfig`, unknown keys rejected); precedence is the CLI's:
+//! defaults < configuration < keyword overrides.
+
+use std::path::Path;
+
+use numpy::PyArray1;
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyString};
+use uibo_sim::{ExperimentConfig, ExperimentResult};
+
+use crate::errors::{Error, Result, extract_count, extract_usize};
+
+/// The axis suffixes of the position columns, as in the CLI's `iterations.csv`: `x`, `y` in
+/// 2-D, `0`, `1`, … otherwise.
+fn axes(dim: usize) -> Vec<String> {
+    if dim == 2 {
+        vec!["x".into(), "y".into()]
+    } else {
+        (0..dim).map(|q| q.to_string()).collect()
+    }
+}
+
+fn parse_toml(text: &str, origin: &str) -> Result<ExperimentConfig> {
+    toml::from_str(text).map_err(|e| Error::Config(format!("{origin}: {e}")))
+}
+
+fn load(path: &Path) -> Result<ExperimentConfig> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Error::Config(format!("reading config {}: {e}", path.display())))?;
+    parse_toml(&text, &path.display().to_string())
+}
+
+/// `None` (the paper's protocol), a dict, a TOML string, or a path (`str` or `os.PathLike`).
+/// A `str` holding a newline or `=` is TOML text, any other `str` a path.
+fn resolve_config(py: Python<'_>, config: Option<&Bound<'_, PyAny>>) -> Result<ExperimentConfig> {
+    let Some(config) = config.filter(|c| !c.is_none()) else {
+        return Ok(ExperimentConfig::default());
+    };
+    if config.is_instance_of::<PyDict>() {
+        let json: String = py
+            .import("json")?
+            .call_method1("dumps", (config,))
+            .and_then(|s| s.extract())
+            .map_err(|e| Error::Config(format!("config dict is not plain data: {e}")))?;
+        return serde_json::from_str(&json).map_err(|e| Error::Config(format!("config dict: {e}")));
+    }
+    if let Ok(s) = config.cast::<PyString>() {
+        let text = s.to_str()?;
+        if text.contains('\n') || text.contains('=') {
+            return parse_toml(text, "config string");
+        }
+        return load(Path::new(text));
+    }
+    let path = py
+        .import("os")?
+        .call_method1("fspath", (config,))
+        .and_then(|p| p.extract::<String>())
+        .map_err(|_| {
+            Error::Config(
+                "config must be None, a dict, a TOML string or a path to a TOML file".into(),
+            )
+        })?;
+    load(Path::new(&path))
+}
+
+/// Runs every (method, trial) of an experiment with the GIL released. Returns a dict with
+/// `iterations`, `summary` and `trials` (each a dict of equal-length numpy arrays, ready for
+/// `pandas.DataFrame`) and `config` (the resolved configuration as TOML).
+#[pyfunction]
+#[pyo3(signature = (config=None, trials=None, iterations=None, seed=None, jobs=None, methods=None))]
+pub(crate) fn run_experiment<'py>(
+    py: Python<'py>,
+    config: Option<&Bound<'py, PyAny>>,
+    trials: Option<&Bound<'py, PyAny>>,
+    iterations: Option<&Bound<'py, PyAny>>,
+    seed: Option<&Bound<'py, PyAny>>,
+    jobs: Option<&Bound<'py, PyAny>>,
+    methods: Option<Vec<String>>,
+) -> Result<Bound<'py, PyDict>> {
+    let mut config = resolve_config(py, config)?;
+    if let Some(t) = trials.filter(|o| !o.is_none()) {
+        config.trials = extract_usize(t, "trials")?;
+    }
+    if let Some(i) = iterations.filter(|o| !o.is_none()) {
+        config.iterations = extract_usize(i, "iterations")?;
+    }
+    if let Some(s) = seed.filter(|o| !o.is_none()) {
+        config.seed = extract_count(s, "seed")?;
+    }
+    if let Some(m) = methods {
+        config.methods = m;
+    }
+    config.validate()?;
+    let jobs = match jobs.filter(|o| !o.is_none()) {
+        Some(j) => match extract_usize(j, "jobs")? {
+            0 => return Err(Error::Value("jobs must be ≥ 1".into())),
+            j => j,
+        },
+        None => 0, // rayon: one thread per core
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs)
+        .build()
+        .map_err(|e| Error::Value(format!("cannot start {jobs} worker threads: {e}")))?;
+    let result = py.detach(|| pool.install(|| uibo_sim::run_experiment(&config, &|| {})))?;
+    let dim = config.domain.lower.len();
+    let out = PyDict::new(py);
+    out.set_item("iterations", iteration_columns(py, &result, dim)?)?;
+    out.set_item("summary", summary_columns(py, &result)?)?;
+    out.set_item("trials", trial_columns(py, &result)?)?;
+    let resolved =
+        toml::to_string(&config).map_err(|e| Error::Config(format!("serialising: {e}")))?;
+    out.set_item("config", resolved)?;
+    Ok(out)
+}
+
+fn strings<'py>(py: Python<'py>, values: Vec<String>) -> PyResult<Bound<'py, PyAny>> {
+    py.import("numpy")?.call_method1("asarray", (values,))
+}
+
+fn ints(py: Python<'_>, values: impl Iterator<Item = usize>) -> Bound<'_, PyArray1<i64>> {
+    let v: Vec<i64> = values
+        .map(|x| i64::try_from(x).unwrap_or(i64::MAX))
+        .collect();
+    PyArray1::from_vec(py, v)
+}
+
+fn floats(py: Python<'_>, values: impl Iterator<Item = f64>) -> Bound<'_, PyArray1<f64>> {
+    PyArray1::from_vec(py, values.collect())
+}
+
+/// The columns of the CLI's `iterations.csv`, then `time` and `estimate_variance`.
+fn iteration_columns<'py>(
+    py: Python<'py>,
+    result: &ExperimentResult,
+    dim: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    let rows: Vec<(&str, usize, &uibo_sim::IterationRecord)> = result
+        .trials
+        .iter()
+        .flat_map(|t| {
+            t.iterations
+                .iter()
+                .map(move |it| (t.method.as_str(), t.trial, it))
+        })
+        .collect();
+    let d = PyDict::new(py);
+    d.set_item(
+        "method",
+        strings(py, rows.iter().map(|r| r.0.to_owned()).collect())?,
+    )?;
+    d.set_item("trial", ints(py, rows.iter().map(|r| r.1)))?;
+    d.set_item("iteration", ints(py, rows.iter().map(|r| r.2.iteration)))?;
+    type Pick = fn(&uibo_sim::IterationRecord) -> &[f64];
+    let positions: [(&str, Pick); 3] = [
+        ("target", |r| &r.target_in_world),
+        ("true", |r| &r.true_in_world),
+        ("estimate", |r| &r.estimate_in_world),
+    ];
+    for (prefix, pick) in positions {
+        for (q, axis) in axes(dim).iter().enumerate() {
+            let column = rows
+                .iter()
+                .map(|r| pick(r.2).get(q).copied().unwrap_or(f64::NAN));
+            d.set_item(format!("{prefix}_{axis}"), floats(py, column))?;
+        }
+    }
+    d.set_item(
+        "observation",
+        floats(py, rows.iter().map(|r| r.2.observation)),
+    )?;
+    d.set_item("vibration", floats(py, rows.iter().map(|r| r.2.vibration)))?;
+    d.set_item("distance", floats(py, rows.iter().map(|r| r.2.distance)))?;
+    d.set_item("time", floats(py, rows.iter().map(|r| r.2.time)))?;
+    d.set_item(
+        "estimate_variance",
+        floats(py, rows.iter().map(|r| r.2.estimate_variance)),
+    )?;
+    Ok(d)
+}
+
+/// The columns of the CLI's `summary.csv`.
+fn summary_columns<'py>(
+    py: Python<'py>,
+    result: &ExperimentResult,
+) -> PyResult<Bound<'py, PyDict>> {
+    let s = &result.summary;
+    let d = PyDict::new(py);
+    d.set_item(
+        "method",
+        strings(py, s.iter().map(|r| r.method.clone()).collect())?,
+    )?;
+    d.set_item("trials", ints(py, s.iter().map(|r| r.trials)))?;
+    type Pick = fn(&uibo_sim::SummaryRow) -> (f64, f64);
+    let stats: [(&str, Pick); 5] = [
+        ("rmse", |r| r.rmse),
+        ("wrmse", |r| r.wrmse),
+        ("distance", |r| r.distance),
+        ("relative_vibration", |r| r.relative_vibration),
+        ("mean_vibration", |r| r.mean_vibration),
+    ];
+    for (name, pick) in stats {
+        d.set_item(
+            format!("{name}_mean"),
+            floats(py, s.iter().map(|r| pick(r).0)),
+        )?;
+        d.set_item(
+            format!("{name}_std"),
+            floats(py, s.iter().map(|r| pick(r).1)),
+        )?;
+    }
+    Ok(d)
+}
+
+/// One row per (method, trial): the metrics the summary averages.
+fn trial_columns<'py>(py: Python<'py>, result: &ExperimentResult) -> PyResult<Bound<'py, PyDict>> {
+    let t = &result.trials;
+    let d = PyDict::new(py);
+    d.set_item(
+        "method",
+        strings(py, t.iter().map(|r| r.method.clone()).collect())?,
+    )?;
+    d.set_item("trial", ints(py, t.iter().map(|r| r.trial)))?;
+    d.set_item("rmse", floats(py, t.iter().map(|r| r.rmse)))?;
+    d.set_item("wrmse", floats(py, t.iter().map(|r| r.wrmse)))?;
+    d.set_item("distance", floats(py, t.iter().map(|r| r.distance)))?;
+    d.set_item(
+        "mean_vibration",
+        floats(py, t.iter().map(|r| r.mean_vibration)),
+    )?;
+    d.set_item(
+        "relative_vibration",
+        floats(py, result.relative_vibration.iter().copied()),
+    )?;
+    Ok(d)
+}

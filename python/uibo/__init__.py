@@ -1,0 +1,49 @@
+"""uibo: Bayesian optimisation under localisation uncertainty (Oliveira et al., ISRR 2017).
+
+A Gaussian process over Gaussian (uncertain) inputs with the expected squared-exponential
+kernel, the unscented sigma points, the ask/tell planner (BO, UBO, UIBO with DUCB, ES, UCB, EI)
+and the paper's simulated experiments. numpy arrays in and out; the numerical work runs in Rust
+(``uibo._uibo``) with the GIL released.
+
+>>> import numpy as np, uibo
+>>> X = np.array([[0.1, 0.2], [0.5, 0.5], [0.8, 0.3]])
+>>> gp = uibo.GaussianProcess(lengthscale=0.1, mean=3.0)
+>>> gp = gp.fit(X, [3.2, 2.5, 3.9], X_cov=np.full((3, 2), 0.07**2))
+>>> mean, std = gp.predict([[0.5, 0.5]], return_std=True)
+
+``uibo.sklearn.UncertainGaussianProcessRegressor`` wraps the GP as a scikit-learn estimator
+(scikit-learn is an optional dependency).
+
+Errors derive from :class:`UiboError`; bad shapes and values raise :class:`InvalidInputError`
+(a :class:`ValueError`) and its subclasses :class:`ShapeError` and :class:`ConfigError`.
+"""
+
+from ._uibo import (
+    ConfigError,
+    GaussianProcess,
+    InvalidInputError,
+    NotFittedError,
+    NumericalError,
+    Planner,
+    ShapeError,
+    UiboError,
+    __version__,
+    expected_se_kernel,
+    run_experiment,
+    sigma_points,
+)
+
+__all__ = [
+    "ConfigError",
+    "GaussianProcess",
+    "InvalidInputError",
+    "NotFittedError",
+    "NumericalError",
+    "Planner",
+    "ShapeError",
+    "UiboError",
+    "__version__",
+    "expected_se_kernel",
+    "run_experiment",
+    "sigma_points",
+]
