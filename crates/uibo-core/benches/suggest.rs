@@ -1,6 +1,10 @@
-//! One `Planner::suggest` with fixed hyperparameters at n = 100 and n = 2000 observations, for
-//! BO, UBO and UIBO with DUCB (the targets: under 5 ms at n = 100 and under 100 ms at
+//! One planning step with fixed hyperparameters at n = 100 and n = 2000 observations, for BO,
+//! UBO and UIBO with DUCB (the targets: under 5 ms at n = 100 and under 100 ms at
 //! n = 2000). Observations are uniform in the unit square with localisation variance 0.07².
+//!
+//! `step`: what a robot does each iteration — tell the planner one new observation, then ask
+//! for the next target (the planner's scan cache is warm from the previous step, as in a run).
+//! `suggest`: ask again without a new observation.
 //! Nothing is written to the working directory beyond criterion's own target/ output.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
@@ -35,9 +39,27 @@ fn suggest(c: &mut Criterion) {
         }
         for method in [Method::Bo, Method::Ubo, Method::Uibo] {
             let p = planner(method, n);
-            group.bench_with_input(BenchmarkId::new(method.name(), n), &p, |b, p| {
-                b.iter(|| black_box(p.suggest(black_box(&[0.5, 0.5])).unwrap()))
-            });
+            p.suggest(&[0.5, 0.5]).unwrap(); // warm the scan cache, as the previous step would
+            let cov = DMatrix::from_diagonal_element(2, 2, 0.07 * 0.07);
+            group.bench_with_input(
+                BenchmarkId::new(format!("step/{}", method.name()), n),
+                &p,
+                |b, p| {
+                    b.iter_batched(
+                        || p.clone(),
+                        |mut p| {
+                            p.observe_with_covariance(&[0.31, 0.62], &cov, 3.2).unwrap();
+                            black_box(p.suggest(black_box(&[0.31, 0.62])).unwrap())
+                        },
+                        criterion::BatchSize::LargeInput,
+                    )
+                },
+            );
+            group.bench_with_input(
+                BenchmarkId::new(format!("suggest/{}", method.name()), n),
+                &p,
+                |b, p| b.iter(|| black_box(p.suggest(black_box(&[0.5, 0.5])).unwrap())),
+            );
         }
     }
     group.finish();

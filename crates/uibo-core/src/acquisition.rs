@@ -323,37 +323,10 @@ impl<K: ExpectedKernelGradient, A: PointAcquisition> Objective for Acquisition<'
     /// All `m × (queries per target)` GP queries go through one batched
     /// [`FittedGp::predict`].
     fn values(&self, points: &DMatrix<f64>) -> Result<Vec<f64>> {
-        let dim = self.dim();
-        check_dim("target dimension", dim, points.ncols())?;
-        let per = self.query.queries_per_target();
-        let m = points.nrows();
+        check_dim("target dimension", self.dim(), points.ncols())?;
         let queries = self.query_inputs(points)?;
         let p = self.posterior.predict(&queries, false)?;
-        let mut x = vec![0.0; dim];
-        let mut out = Vec::with_capacity(m);
-        for j in 0..m {
-            let mut h = 0.0;
-            for s in 0..per {
-                let idx = j * per + s;
-                h += self.query.weight(s)
-                    * self
-                        .point
-                        .value(p.mean[idx], p.latent_variance[idx].max(0.0));
-            }
-            if let Some(d) = &self.distance {
-                for q in 0..dim {
-                    x[q] = points[(j, q)];
-                }
-                h -= d.eval(&x, None);
-            }
-            if !h.is_finite() {
-                return Err(Error::Numerical {
-                    what: "acquisition value".into(),
-                });
-            }
-            out.push(h);
-        }
-        Ok(out)
+        self.values_from_moments(points, p.mean.as_slice(), p.latent_variance.as_slice())
     }
 
     fn value_and_gradient(&self, x: &[f64], grad: &mut [f64]) -> Result<f64> {
@@ -400,8 +373,47 @@ impl<K: ExpectedKernelGradient, A: PointAcquisition> Objective for Acquisition<'
 }
 
 impl<K: ExpectedKernelGradient, A: PointAcquisition> Acquisition<'_, K, A> {
+    /// `h` at the rows of `points` from the posterior moments of their GP queries (as laid out
+    /// by [`Acquisition::query_inputs`]: `queries per target` consecutive entries per row), e.g.
+    /// from a [`crate::gp::QueryCache`].
+    pub fn values_from_moments(
+        &self,
+        points: &DMatrix<f64>,
+        mean: &[f64],
+        variance: &[f64],
+    ) -> Result<Vec<f64>> {
+        let dim = self.dim();
+        check_dim("target dimension", dim, points.ncols())?;
+        let per = self.query.queries_per_target();
+        let m = points.nrows();
+        check_dim("number of query means", m * per, mean.len())?;
+        check_dim("number of query variances", m * per, variance.len())?;
+        let mut x = vec![0.0; dim];
+        let mut out = Vec::with_capacity(m);
+        for j in 0..m {
+            let mut h = 0.0;
+            for s in 0..per {
+                let idx = j * per + s;
+                h += self.query.weight(s) * self.point.value(mean[idx], variance[idx].max(0.0));
+            }
+            if let Some(d) = &self.distance {
+                for q in 0..dim {
+                    x[q] = points[(j, q)];
+                }
+                h -= d.eval(&x, None);
+            }
+            if !h.is_finite() {
+                return Err(Error::Numerical {
+                    what: "acquisition value".into(),
+                });
+            }
+            out.push(h);
+        }
+        Ok(out)
+    }
+
     /// The GP queries of every target row, `queries_per_target` consecutive ones per target.
-    fn query_inputs(&self, points: &DMatrix<f64>) -> Result<Inputs> {
+    pub fn query_inputs(&self, points: &DMatrix<f64>) -> Result<Inputs> {
         let dim = self.dim();
         let per = self.query.queries_per_target();
         let m = points.nrows();

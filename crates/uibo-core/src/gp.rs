@@ -632,6 +632,159 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
     }
 }
 
+/// Posterior moments at one fixed batch of queries, kept up to date as observations are added.
+///
+/// Holds `V = L⁻¹ K*` (`K*` the `n × q` cross-covariances) and its column norms. When the
+/// posterior gains rows by [`FittedGp::add`], only the new rows of `V` are computed
+/// (`v_i = (k_i* - Σ_{r<i} L_ir v_r) / L_ii`, O(n q) per observation instead of O(n² q)); any
+/// other change of the posterior (new hyperparameters, a refit with jitter, other data) is
+/// detected and `V` is rebuilt. The acquisition scan of the planner uses it: its candidate set
+/// is the same at every step.
+#[derive(Debug, Clone)]
+pub struct QueryCache {
+    queries: Inputs,
+    /// Column-major storage of `V` with `cap` rows per column; rows `0..rows` are valid.
+    v: Vec<f64>,
+    cap: usize,
+    rows: usize,
+    colnorm: Vec<f64>,
+    /// Fingerprint of the posterior the rows were computed from.
+    params: Vec<f64>,
+    jitter: f64,
+    diagonal: Vec<f64>,
+    inputs: Inputs,
+}
+
+impl QueryCache {
+    /// An empty cache for `queries`.
+    pub fn new(queries: Inputs) -> Self {
+        let dim = queries.dim();
+        QueryCache {
+            queries,
+            v: Vec::new(),
+            cap: 0,
+            rows: 0,
+            colnorm: Vec::new(),
+            params: Vec::new(),
+            jitter: 0.0,
+            diagonal: Vec::new(),
+            inputs: Inputs {
+                dim,
+                means: Vec::new(),
+                covs: Vec::new(),
+            },
+        }
+    }
+
+    /// The cached queries.
+    pub fn queries(&self) -> &Inputs {
+        &self.queries
+    }
+
+    fn still_valid<K: ExpectedKernelGradient>(&self, post: &FittedGp<K>) -> bool {
+        self.rows <= post.len()
+            && self.params == post.gp.log_params()
+            && self.jitter == post.jitter()
+            && (0..self.rows).all(|i| {
+                self.diagonal[i] == post.factor.get(i, i)
+                    && self.inputs.get(i) == post.inputs.get(i)
+            })
+    }
+
+    fn rebuild<K: ExpectedKernelGradient>(&mut self, post: &FittedGp<K>) {
+        let (n, q) = (post.len(), self.queries.len());
+        let mut ks = post.cross(&self.queries, 0, q);
+        post.factor.solve_lower_in_place(&mut ks);
+        self.cap = n + 64 + n / 4;
+        self.v = vec![0.0; self.cap * q];
+        self.colnorm = vec![0.0; q];
+        for j in 0..q {
+            let col = ks.column(j);
+            self.v[j * self.cap..j * self.cap + n].copy_from_slice(col.as_slice());
+            self.colnorm[j] = col.norm_squared();
+        }
+        self.rows = n;
+        self.params = post.gp.log_params();
+        self.jitter = post.jitter();
+        self.diagonal = (0..n).map(|i| post.factor.get(i, i)).collect();
+        self.inputs = post.inputs.clone();
+    }
+
+    fn extend<K: ExpectedKernelGradient>(&mut self, post: &FittedGp<K>) {
+        let (n, q, done) = (post.len(), self.queries.len(), self.rows);
+        if n > self.cap {
+            let cap = n + 64 + n / 4;
+            let mut v = vec![0.0; cap * q];
+            for j in 0..q {
+                v[j * cap..j * cap + done]
+                    .copy_from_slice(&self.v[j * self.cap..j * self.cap + done]);
+            }
+            self.v = v;
+            self.cap = cap;
+        }
+        // The new rows of L, contiguous.
+        let new_rows: Vec<Vec<f64>> = (done..n)
+            .map(|i| (0..=i).map(|r| post.factor.get(i, r)).collect())
+            .collect();
+        let kernel = &post.gp.kernel;
+        let (queries, inputs) = (&self.queries, &post.inputs);
+        self.v
+            .par_chunks_mut(self.cap)
+            .zip(self.colnorm.par_iter_mut())
+            .enumerate()
+            .for_each(|(j, (col, norm))| {
+                let qj = queries.get(j);
+                for (k, row) in new_rows.iter().enumerate() {
+                    let i = done + k;
+                    let kij = kernel.expected(qj, inputs.get(i));
+                    let s: f64 = row[..i].iter().zip(&col[..i]).map(|(l, v)| l * v).sum();
+                    let vij = (kij - s) / row[i];
+                    col[i] = vij;
+                    *norm += vij * vij;
+                }
+            });
+        self.rows = n;
+        self.diagonal
+            .extend((done..n).map(|i| post.factor.get(i, i)));
+        for i in done..n {
+            self.inputs.means.extend_from_slice(post.inputs.get(i).mean);
+            self.inputs.covs.push(post.inputs.covs[i].clone());
+        }
+    }
+
+    /// Posterior mean and latent variance (clamped to `[0, k_p(P*, P*)]`) at every cached query
+    /// under `post`, updating the cache first.
+    pub fn moments<K: ExpectedKernelGradient>(
+        &mut self,
+        post: &FittedGp<K>,
+    ) -> Result<(Vec<f64>, Vec<f64>)> {
+        check_dim("query dimension", post.gp.dim(), self.queries.dim())?;
+        if !self.still_valid(post) {
+            self.rebuild(post);
+        } else if self.rows < post.len() {
+            self.extend(post);
+        }
+        let beta = post.beta();
+        let n = self.rows;
+        let mut mean = Vec::with_capacity(self.queries.len());
+        let mut var = Vec::with_capacity(self.queries.len());
+        for j in 0..self.queries.len() {
+            let col = &self.v[j * self.cap..j * self.cap + n];
+            let mu = post.mean + col.iter().zip(beta.iter()).map(|(v, b)| v * b).sum::<f64>();
+            let prior = post.gp.prior_variance(self.queries.get(j));
+            let v = (prior - self.colnorm[j]).clamp(0.0, prior);
+            if !mu.is_finite() || !v.is_finite() {
+                return Err(Error::Numerical {
+                    what: "cached prediction".into(),
+                });
+            }
+            mean.push(mu);
+            var.push(v);
+        }
+        Ok((mean, var))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -720,6 +873,43 @@ mod tests {
         for (a, b) in ll.0.gradient.iter().zip(&ll.1.gradient) {
             assert!((a - b).abs() < 1e-7);
         }
+    }
+
+    #[test]
+    fn query_cache_moments_equal_predict_through_adds_and_a_change_of_hyperparameters() {
+        let (inputs, z) = random_inputs(40, 8, true);
+        let (queries, _) = random_inputs(50, 9, true);
+        let gp = gp();
+        let mut fitted = gp
+            .fit(
+                &Inputs::from_gaussians(&[inputs.gaussian(0).unwrap()]).unwrap(),
+                &z[..1],
+            )
+            .unwrap();
+        let mut cache = QueryCache::new(queries.clone());
+        let check = |cache: &mut QueryCache, fitted: &FittedGp<SquaredExponential>| {
+            let (m, v) = cache.moments(fitted).unwrap();
+            let p = fitted.predict(&queries, false).unwrap();
+            for j in 0..queries.len() {
+                assert!((m[j] - p.mean[j]).abs() < 1e-9, "mean {j}");
+                assert!((v[j] - p.latent_variance[j]).abs() < 1e-9, "variance {j}");
+            }
+        };
+        for i in 1..40 {
+            fitted.add(&inputs.gaussian(i).unwrap(), z[i]).unwrap();
+            if i % 7 == 0 {
+                check(&mut cache, &fitted);
+            }
+        }
+        check(&mut cache, &fitted);
+        // new hyperparameters: the cache notices and rebuilds
+        let other = gp
+            .with_log_params(&[-1.0, -1.5, 0.2, -2.0])
+            .unwrap()
+            .fit(&inputs, &z)
+            .unwrap();
+        check(&mut cache, &other);
+        check(&mut cache, &fitted);
     }
 
     #[test]

@@ -265,9 +265,9 @@ fn check_mean(mean: &[f64], index: Option<usize>) -> Result<Vec<f64>> {
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Inputs {
-    dim: usize,
-    means: Vec<f64>,
-    covs: Vec<Covariance>,
+    pub(crate) dim: usize,
+    pub(crate) means: Vec<f64>,
+    pub(crate) covs: Vec<Covariance>,
 }
 
 impl Inputs {

@@ -46,7 +46,9 @@ pub use acquisition::{
     PointAcquisition, QueryModel, Variance, normal_cdf, normal_pdf, predict_with_gradients,
 };
 pub use error::{Error, Result};
-pub use gp::{FittedGp, Gp, GpParams, LogLikelihood, MeanPolicy, PointPrediction, Prediction};
+pub use gp::{
+    FittedGp, Gp, GpParams, LogLikelihood, MeanPolicy, PointPrediction, Prediction, QueryCache,
+};
 pub use input::{CovRef, Covariance, GaussianInput, InputRef, Inputs};
 pub use kernel::{Diagonal, ExpectedKernel, ExpectedKernelGradient, Kernel, SquaredExponential};
 pub use learn::{LearnOptions, LearnReport, Learner};

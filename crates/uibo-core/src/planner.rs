@@ -39,15 +39,19 @@
 //! # Ok::<(), uibo_core::Error>(())
 //! ```
 
+use std::sync::Mutex;
+
 use nalgebra::DMatrix;
 
-use crate::acq_optim::{AcqOptimOptions, check_bounds, refine_from_scan, scan_points};
+use crate::acq_optim::{
+    AcqOptimOptions, AcqOptimum, candidates, check_bounds, refine_from_scan, scan_points,
+};
 use crate::acquisition::{
     Acquisition, ExpectedImprovement, Lcb, Objective, Partials, PointAcquisition, QueryModel,
     Variance,
 };
 use crate::error::{Error, Result, check_dim, check_finite};
-use crate::gp::{FittedGp, Gp};
+use crate::gp::{FittedGp, Gp, QueryCache};
 use crate::input::{Covariance, GaussianInput, Inputs};
 use crate::kernel::ExpectedKernelGradient;
 use crate::learn::{LearnOptions, LearnReport};
@@ -177,6 +181,43 @@ pub struct PlannerConfig<K> {
     pub safety: Option<SafetyOptions>,
     /// The master seed: the candidate shift uses `seed`, relearn number `r` uses `seed + 1 + r`.
     pub seed: u64,
+    /// A cheaper refinement budget for large posteriors.
+    pub large_posterior: LargePosterior,
+}
+
+/// With more than `above` observations each refinement evaluation reads an `n × n` Cholesky
+/// factor, so the acquisition optimiser refines from fewer starts with fewer evaluations. The
+/// scan itself is incremental (see [`QueryCache`]) and stays exact.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LargePosterior {
+    /// Observation count above which the budget applies.
+    pub above: usize,
+    /// Refinement starts.
+    pub starts: usize,
+    /// Evaluations per start.
+    pub max_evaluations: usize,
+}
+
+impl Default for LargePosterior {
+    /// Above 500 observations: 2 starts of at most 15 evaluations.
+    fn default() -> Self {
+        LargePosterior {
+            above: 500,
+            starts: 2,
+            max_evaluations: 15,
+        }
+    }
+}
+
+/// The candidate scan's cache: the candidate points and their posterior moments, extended
+/// incrementally as observations arrive. Interior mutability keeps `suggest(&self)`.
+#[derive(Debug, Default)]
+struct ScanCache(Mutex<Option<(DMatrix<f64>, QueryCache)>>);
+
+impl Clone for ScanCache {
+    fn clone(&self) -> Self {
+        ScanCache(Mutex::new(self.0.lock().ok().and_then(|g| g.clone())))
+    }
 }
 
 impl<K: ExpectedKernelGradient> PlannerConfig<K> {
@@ -196,6 +237,7 @@ impl<K: ExpectedKernelGradient> PlannerConfig<K> {
             learn: None,
             relearn: RelearnPolicy::Never,
             optimiser: AcqOptimOptions::default(),
+            large_posterior: LargePosterior::default(),
             safety: None,
             seed: 0,
         }
@@ -294,6 +336,7 @@ pub struct Planner<K> {
     posterior: Option<FittedGp<K>>,
     since_learn: usize,
     relearns: u64,
+    scan: ScanCache,
 }
 
 /// Large enough that any violation dominates `h` during a forbidding refinement.
@@ -350,6 +393,7 @@ impl<K: ExpectedKernelGradient> Planner<K> {
             posterior: None,
             since_learn: 0,
             relearns: 0,
+            scan: ScanCache::default(),
         })
     }
 
@@ -496,14 +540,20 @@ impl<K: ExpectedKernelGradient> Planner<K> {
             });
         };
         let acq = self.acquisition(post, &here)?;
-        let options = AcqOptimOptions {
+        let mut options = AcqOptimOptions {
             seed: self.config.seed,
             ..self.config.optimiser.clone()
         };
+        let large = self.config.large_posterior;
+        if post.len() > large.above {
+            options.starts = options.starts.min(large.starts);
+            options.local.max_evaluations =
+                options.local.max_evaluations.min(large.max_evaluations);
+        }
         let extra = vec![here.clone()];
         let bounds = &self.config.bounds;
         let Some(safety) = &self.config.safety else {
-            let best = crate::acq_optim::maximize(&acq, bounds, &extra, &options)?;
+            let best = self.maximize_cached(&acq, post, &here, &options)?;
             return Ok(Suggestion {
                 target: best.x,
                 value: best.value,
@@ -632,6 +682,42 @@ impl<K: ExpectedKernelGradient> Planner<K> {
             acq = acq.with_distance(here, self.config.gamma)?;
         }
         Ok(acq)
+    }
+
+    /// [`crate::acq_optim::maximize`] with the candidate scan's posterior moments taken from
+    /// the incremental [`QueryCache`] (same candidates, same values up to rounding, O(n q) per
+    /// new observation instead of O(n² q)); the current estimate is scanned directly.
+    fn maximize_cached(
+        &self,
+        acq: &Acquisition<'_, K, Chosen>,
+        post: &FittedGp<K>,
+        here: &[f64],
+        options: &AcqOptimOptions,
+    ) -> Result<AcqOptimum> {
+        let bounds = &self.config.bounds;
+        let cand = candidates(
+            bounds,
+            options.candidates,
+            options.candidate_set,
+            options.seed,
+        )?;
+        let mut guard = self.scan.0.lock().map_err(|_| Error::Numerical {
+            what: "scan cache (poisoned lock)".into(),
+        })?;
+        if guard.as_ref().is_none_or(|(c, _)| *c != cand) {
+            *guard = Some((cand.clone(), QueryCache::new(acq.query_inputs(&cand)?)));
+        }
+        let Some((cand, cache)) = guard.as_mut() else {
+            return Err(Error::Numerical {
+                what: "scan cache".into(),
+            });
+        };
+        let (mean, var) = cache.moments(post)?;
+        let mut values = acq.values_from_moments(cand, &mean, &var)?;
+        let scan = scan_points(bounds, &[here.to_vec()], options)?;
+        let last = scan.nrows() - 1;
+        values.push(acq.values(&scan.rows(last, 1).into_owned())?[0]);
+        refine_from_scan(acq, bounds, &scan, &values, None, options)
     }
 
     /// The acquisition `h(x)` that [`Planner::suggest`] maximises from the location estimate
