@@ -14,5 +14,10 @@ rust-test:
 docs:
 	RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps
 
+# Builds the `uibo` package (maturin, abi3) into the current Python, then runs its tests. A dev
+# build (dependencies at opt-level 3) takes about a minute after rust-test and keeps the tests
+# fast; `pip install .` without MATURIN_PEP517_ARGS builds the release wheel.
 python-test:
-	@if [ -d python/tests ]; then python3 -m pytest -q python/tests; else echo "no Python tests yet"; fi
+	MATURIN_PEP517_ARGS="--profile dev" python3 -m pip install --quiet --no-build-isolation \
+		--no-deps --force-reinstall --root-user-action=ignore .
+	python3 -m pytest -q python/tests

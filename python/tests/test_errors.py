@@ -1,0 +1,264 @@
+"""Garbage in: every bad shape or value raises a ValueError subclass from the uibo hierarchy
+(with Rust's message), never a PanicException (which derives from BaseException, so it would
+escape pytest.raises(ValueError) and fail the test)."""
+
+import numpy as np
+import pytest
+
+import uibo
+
+NAN, INF = float("nan"), float("inf")
+
+
+def fitted():
+    X = np.array([[0.1, 0.2], [0.4, 0.5], [0.8, 0.3]])
+    return uibo.GaussianProcess(0.3).fit(X, [1.0, 2.0, 3.0])
+
+
+def test_the_hierarchy_subclasses_value_error():
+    assert issubclass(uibo.InvalidInputError, uibo.UiboError)
+    assert issubclass(uibo.InvalidInputError, ValueError)
+    assert issubclass(uibo.ShapeError, uibo.InvalidInputError)
+    assert issubclass(uibo.ConfigError, uibo.InvalidInputError)
+    assert issubclass(uibo.NumericalError, ValueError)
+    assert issubclass(uibo.NotFittedError, ValueError)
+    assert issubclass(uibo.NotFittedError, AttributeError)
+    assert uibo.UiboError.__module__ == "uibo"
+
+
+X2 = np.zeros((3, 2))
+Y3 = np.zeros(3)
+
+GP_FIT_CASES = {
+    "nan in X": (np.array([[0.0, NAN], [1, 1], [2, 2]]), Y3, None, uibo.InvalidInputError),
+    "inf in y": (X2, np.array([0, INF, 0]), None, uibo.InvalidInputError),
+    "1-D X": (np.zeros(3), Y3, None, uibo.ShapeError),
+    "3-D X": (np.zeros((3, 2, 1)), Y3, None, uibo.ShapeError),
+    "y too short": (X2, np.zeros(2), None, uibo.ShapeError),
+    "2-D y": (X2, np.zeros((3, 1)), None, uibo.ShapeError),
+    "no rows": (np.zeros((0, 2)), np.zeros(0), None, uibo.ShapeError),
+    "no columns": (np.zeros((3, 0)), Y3, None, uibo.ShapeError),
+    "negative variance": (X2, Y3, np.array([[0.1, -0.1]] * 3), uibo.InvalidInputError),
+    "nan variance": (X2, Y3, np.array([[0.1, NAN]] * 3), uibo.InvalidInputError),
+    "variances wrong width": (X2, Y3, np.zeros((3, 3)), uibo.ShapeError),
+    "covariances wrong size": (X2, Y3, np.zeros((3, 3, 3)), uibo.ShapeError),
+    "asymmetric covariance": (X2, Y3, np.array([[[1, 0.5], [0.1, 1]]] * 3), uibo.InvalidInputError),
+    "indefinite covariance": (X2, Y3, np.array([[[1, 2], [2, 1]]] * 3), uibo.InvalidInputError),
+    "4-D covariance": (X2, Y3, np.zeros((3, 2, 2, 1)), uibo.ShapeError),
+    "string X": ([["a", "b"]] * 3, Y3, None, uibo.InvalidInputError),
+    "ragged X": ([[1.0, 2.0], [1.0]], np.zeros(2), None, uibo.InvalidInputError),
+    "None X": (None, Y3, None, uibo.InvalidInputError),
+    "wrong dimension for lengthscales": (np.zeros((3, 3)), Y3, None, uibo.ShapeError),
+}
+
+
+@pytest.mark.parametrize("case", GP_FIT_CASES, ids=list(GP_FIT_CASES))
+def test_bad_fit_arguments_raise_value_errors(case):
+    X, y, X_cov, expected = GP_FIT_CASES[case]
+    gp = uibo.GaussianProcess([0.2, 0.3])
+    with pytest.raises(expected) as info:
+        gp.fit(X, y, X_cov=X_cov)
+    assert str(info.value)
+    assert not gp.is_fitted
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"lengthscale": -1.0},
+        {"lengthscale": 0.0},
+        {"lengthscale": NAN},
+        {"lengthscale": []},
+        {"lengthscale": [[0.1]]},
+        {"lengthscale": 0.1, "signal_std": -1.0},
+        {"lengthscale": 0.1, "signal_std": INF},
+        {"lengthscale": 0.1, "noise_std": 0.0},
+        {"lengthscale": 0.1, "noise_std": -0.1},
+        {"lengthscale": 0.1, "mean": NAN},
+        {"lengthscale": 0.1, "diagonal": "diagonal"},
+    ],
+)
+def test_bad_hyperparameters_fail_at_construction(kwargs):
+    with pytest.raises(uibo.InvalidInputError):
+        uibo.GaussianProcess(**kwargs)
+
+
+def test_bad_prediction_and_update_arguments_raise_value_errors():
+    gp = fitted()
+    with pytest.raises(uibo.ShapeError, match="query dimension"):
+        gp.predict(np.zeros((2, 3)))
+    with pytest.raises(uibo.InvalidInputError, match="at most one"):
+        gp.predict(np.zeros((2, 2)), return_std=True, return_cov=True)
+    with pytest.raises(uibo.InvalidInputError):
+        gp.predict([[NAN, 0.0]])
+    with pytest.raises(uibo.ShapeError):
+        gp.predict(np.zeros((2, 2)), X_cov=np.zeros((3, 2)))
+    with pytest.raises(uibo.ShapeError):
+        gp.add([0.1, 0.2, 0.3], 1.0)
+    with pytest.raises(uibo.InvalidInputError):
+        gp.add([0.1, 0.2], NAN)
+    with pytest.raises(uibo.ShapeError):
+        gp.add([0.1, 0.2], [1.0, 2.0])
+    with pytest.raises(uibo.InvalidInputError):
+        gp.add([0.1, 0.2], 1.0, x_cov=[-1.0, 1.0])
+    assert gp.n_samples == 3  # nothing was stored
+    with pytest.raises(uibo.InvalidInputError, match="learner"):
+        gp.optimize(method="adam")
+    with pytest.raises(uibo.InvalidInputError):
+        gp.optimize(restarts=-1)
+    with pytest.raises(uibo.InvalidInputError):
+        gp.optimize(seed=2**70)
+    with pytest.raises(uibo.InvalidInputError, match="hyperparameter"):
+        gp.optimize(bounds={"length": (0.1, 1.0)})
+    with pytest.raises(uibo.InvalidInputError):
+        gp.optimize(bounds={"signal_std": (2.0, 1.0)})
+    with pytest.raises(uibo.InvalidInputError):
+        gp.optimize(max_evaluations=0)
+    with pytest.raises(uibo.InvalidInputError):
+        gp.__setstate__("garbage")
+
+
+def test_unfitted_models_raise_not_fitted():
+    gp = uibo.GaussianProcess(0.2)
+    for call in (
+        lambda: gp.predict([[0.0, 0.0]]),
+        gp.log_marginal_likelihood,
+        gp.optimize,
+        gp.training_data,
+    ):
+        with pytest.raises(uibo.NotFittedError):
+            call()
+    with pytest.raises(uibo.NotFittedError):
+        uibo.Planner([[0, 1], [0, 1]]).posterior([[0.5, 0.5]])
+
+
+def test_bad_free_function_arguments_raise_value_errors():
+    with pytest.raises(uibo.ShapeError):
+        uibo.expected_se_kernel([0, 0], None, [0, 0, 0], None, 0.1)
+    with pytest.raises(uibo.ShapeError):
+        uibo.expected_se_kernel([0, 0], None, [0, 0], None, [0.1, 0.2, 0.3])
+    with pytest.raises(uibo.ShapeError):
+        uibo.expected_se_kernel([0, 0], np.eye(3), [0, 0], None, 0.1)
+    with pytest.raises(uibo.InvalidInputError):
+        uibo.expected_se_kernel([0, 0], [[1, 2], [2, 1]], [0, 0], None, 0.1)
+    with pytest.raises(uibo.InvalidInputError):
+        uibo.expected_se_kernel([0, 0], None, [0, 0], None, -0.1)
+    with pytest.raises(uibo.ShapeError):
+        uibo.expected_se_kernel([], None, [], None, 0.1)
+    with pytest.raises(uibo.InvalidInputError):
+        uibo.sigma_points([0, 0], [[1, 0], [0, -1]])
+    with pytest.raises(uibo.InvalidInputError):
+        uibo.sigma_points([0, 0], np.eye(2), k=-5.0)
+    with pytest.raises(uibo.InvalidInputError):
+        uibo.sigma_points([0, NAN], np.eye(2))
+    with pytest.raises(uibo.ShapeError):
+        uibo.sigma_points(np.zeros((2, 2)), np.eye(2))
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"bounds": [[0, 1, 2]]},
+        {"bounds": [0, 1]},
+        {"bounds": [[1, 0], [0, 1]]},
+        {"bounds": [[0, NAN], [0, 1]]},
+        {"bounds": np.zeros((0, 2))},
+        {"bounds": [[0, 1]], "method": "gp"},
+        {"bounds": [[0, 1]], "acquisition": "pi"},
+        {"bounds": [[0, 1]], "kappa": -1.0},
+        {"bounds": [[0, 1]], "gamma": NAN},
+        {"bounds": [[0, 1]], "query_std": -0.1},
+        {"bounds": [[0, 1]], "lengthscale": [0.1, 0.2]},
+        {"bounds": [[0, 1]], "noise_std": 0.0},
+        {"bounds": [[0, 1]], "seed": -1},
+        {"bounds": [[0, 1]], "relearn_every": 0},
+        {"bounds": [[0, 1]], "candidates": 0},
+        {"bounds": [[0, 1]], "method": "ubo", "unscented_k": -3.0},
+    ],
+)
+def test_bad_planner_settings_raise_value_errors(kwargs):
+    with pytest.raises(ValueError):
+        uibo.Planner(**kwargs)
+
+
+def test_bad_planner_calls_raise_value_errors():
+    p = uibo.Planner([[0, 1], [0, 1]])
+    with pytest.raises(uibo.ShapeError):
+        p.suggest([0.5])
+    with pytest.raises(uibo.InvalidInputError):
+        p.suggest([NAN, 0.5])
+    with pytest.raises(uibo.ShapeError):
+        p.observe([0.5, 0.5, 0.5], 1.0)
+    with pytest.raises(uibo.InvalidInputError):
+        p.observe([0.5, 0.5], INF)
+    with pytest.raises(uibo.InvalidInputError):
+        p.observe([0.5, 0.5], 1.0, x_cov=[[1, 3], [3, 1]])
+    assert p.n_observations == 0
+    p.observe([0.5, 0.5], 1.0)
+    with pytest.raises(uibo.ShapeError):
+        p.posterior(np.zeros((2, 3)))
+    with pytest.raises(uibo.ShapeError):
+        p.suggest([0.5, 0.5], estimate_cov=np.eye(3))
+    with pytest.raises(uibo.ShapeError):
+        p.acquisition_values([0.5, 0.5], np.zeros((4, 3)))
+
+
+def test_random_garbage_never_panics():
+    """Arrays of random shapes holding NaN, inf, negatives and huge values, into every entry
+    point: each call either succeeds or raises an ordinary Exception."""
+    rng = np.random.default_rng(0)
+    specials = np.array([NAN, INF, -INF, -1.0, 0.0, 1e308, -1e308, 1e-320, 0.5])
+
+    def garbage():
+        shape = tuple(int(s) for s in rng.integers(0, 4, size=rng.integers(0, 4)))
+        a = rng.normal(size=shape)
+        mask = rng.uniform(size=shape) < 0.3
+        a[mask] = rng.choice(specials, size=int(mask.sum()))
+        return a
+
+    gp = fitted()
+    planner = uibo.Planner([[0, 1], [0, 1]], method="ubo")
+    planner.observe([0.2, 0.2], 1.0)
+    calls = [
+        lambda: uibo.GaussianProcess(garbage()).fit(garbage(), garbage(), X_cov=garbage()),
+        lambda: gp.predict(garbage(), X_cov=garbage(), return_std=True),
+        lambda: gp.predict(garbage(), return_cov=True),
+        lambda: fitted().add(garbage(), garbage(), x_cov=garbage()),
+        lambda: uibo.expected_se_kernel(garbage(), garbage(), garbage(), garbage(), garbage()),
+        lambda: uibo.sigma_points(garbage(), garbage(), k=float(rng.choice(specials))),
+        lambda: uibo.Planner(garbage(), kappa=float(rng.choice(specials))),
+        lambda: planner.suggest(garbage(), estimate_cov=garbage()),
+        lambda: planner.posterior(garbage(), X_cov=garbage()),
+        lambda: planner.acquisition_values(garbage(), garbage()),
+        lambda: uibo.Planner([[0, 1], [0, 1]]).observe(garbage(), garbage(), x_cov=garbage()),
+    ]
+    outcomes = {"ok": 0, "error": 0}
+    for _ in range(60):
+        for call in calls:
+            try:
+                call()
+                outcomes["ok"] += 1
+            except Exception:  # noqa: BLE001 - anything but a BaseException-only panic
+                outcomes["error"] += 1
+    assert outcomes["error"] > 0
+
+
+def test_bad_experiment_arguments_raise_config_or_value_errors(tmp_path):
+    with pytest.raises(uibo.ConfigError, match="unknown field"):
+        uibo.run_experiment("seed = 1\n[noise]\nexecution_sd = 0.1\n")
+    with pytest.raises(uibo.ConfigError):
+        uibo.run_experiment({"trials": "many"})
+    with pytest.raises(uibo.ConfigError):
+        uibo.run_experiment({"noise": {"execution_std": -1.0}}, trials=1, iterations=1)
+    with pytest.raises(uibo.ConfigError, match="reading config"):
+        uibo.run_experiment(tmp_path / "missing.toml")
+    with pytest.raises(uibo.ConfigError):
+        uibo.run_experiment("missing.toml")
+    with pytest.raises(uibo.ConfigError):
+        uibo.run_experiment(42)
+    with pytest.raises(uibo.ConfigError):
+        uibo.run_experiment(methods=["uibo-pi"], trials=1, iterations=1)
+    with pytest.raises(uibo.InvalidInputError):
+        uibo.run_experiment(trials=-1)
+    with pytest.raises(uibo.InvalidInputError):
+        uibo.run_experiment(trials=1, iterations=1, jobs=0)

@@ -1,0 +1,14 @@
+"""The README's Python quick start runs as written."""
+
+import pathlib
+import re
+
+README = pathlib.Path(__file__).resolve().parents[2] / "README.md"
+
+
+def test_readme_python_quick_start_runs(capsys):
+    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), re.S)
+    assert blocks, "no python block in the README"
+    for code in blocks:
+        exec(compile(code, str(README), "exec"), {})
+    assert "rmse_mean" in capsys.readouterr().out
