@@ -6,7 +6,7 @@
 //! `uibo-sim` call, and converts the result back to numpy. No algorithm lives here.
 //!
 //! Errors map onto a Python hierarchy rooted at `uibo.UiboError`, with `ValueError`
-//! subclasses for bad user data (see [`errors`]); nothing here panics on user input, so a
+//! subclasses for bad user data (see `src/errors.rs`); nothing here panics on user input, so a
 //! Python user never sees a `PanicException`.
 //!
 //! Built by maturin (`pyproject.toml` at the repository root); without the `extension-module`
