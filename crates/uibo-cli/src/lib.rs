@@ -8,5 +8,6 @@ pub mod inspect;
 pub mod mcap_out;
 pub mod output;
 pub mod plot;
+pub mod ros2;
 pub mod run;
 pub mod table;

@@ -1,0 +1,3 @@
+//! ROS 2 bags: CDR messages ([`cdr`]) in MCAP storage ([`bag`]).
+
+pub mod cdr;
