@@ -1,0 +1,460 @@
+//! ROS 2 bags in MCAP storage: schemas with encoding `ros2msg` (the `.msg` text, dependencies
+//! appended after `===…` separator lines), channels with message encoding `cdr`.
+//!
+//! [`read_bag`] streams the file with the `mcap` crate's incremental reader
+//! ([`mcap::io::MessageReader`]): memory is bounded by the largest chunk, not by the number of
+//! messages. Messages on the subscribed topics are decoded and handed to a callback in file
+//! order; a message that does not decode is an error naming its topic and sequence, or, with
+//! [`OnBadMessage::Skip`], counted and skipped. [`BagWriter`] writes bags the same way rosbag2
+//! does (used by `uibo simulate-bag` and the tests).
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufReader, BufWriter};
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use mcap::records::MessageHeader;
+use mcap::{Compression, WriteOptions, Writer};
+
+use super::cdr::{self, CdrError, Endianness, Imu, Odometry, PoseWithCovarianceStamped};
+
+/// A message type the pipeline reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum MessageKind {
+    /// `sensor_msgs/msg/Imu`.
+    Imu,
+    /// `nav_msgs/msg/Odometry`.
+    Odometry,
+    /// `geometry_msgs/msg/PoseWithCovarianceStamped`.
+    PoseWithCovarianceStamped,
+}
+
+impl MessageKind {
+    /// The ROS 2 type name, as in the schema name of a bag.
+    pub fn type_name(self) -> &'static str {
+        match self {
+            MessageKind::Imu => "sensor_msgs/msg/Imu",
+            MessageKind::Odometry => "nav_msgs/msg/Odometry",
+            MessageKind::PoseWithCovarianceStamped => "geometry_msgs/msg/PoseWithCovarianceStamped",
+        }
+    }
+
+    /// The `ros2msg` schema text: the type's `.msg` definition followed by those of its
+    /// dependencies, each after a separator line and `MSG: <package>/<type>` (the layout rosbag2
+    /// and `rosbags` write).
+    pub fn definition(self) -> String {
+        let deps: &[(&str, &str)] = match self {
+            MessageKind::Imu => &[
+                ("std_msgs/Header", HEADER),
+                ("builtin_interfaces/Time", TIME),
+                ("geometry_msgs/Quaternion", QUATERNION),
+                ("geometry_msgs/Vector3", VECTOR3),
+            ],
+            MessageKind::Odometry => &[
+                ("std_msgs/Header", HEADER),
+                ("builtin_interfaces/Time", TIME),
+                ("geometry_msgs/PoseWithCovariance", POSE_WITH_COVARIANCE),
+                ("geometry_msgs/Pose", POSE),
+                ("geometry_msgs/Point", POINT),
+                ("geometry_msgs/Quaternion", QUATERNION),
+                ("geometry_msgs/TwistWithCovariance", TWIST_WITH_COVARIANCE),
+                ("geometry_msgs/Twist", TWIST),
+                ("geometry_msgs/Vector3", VECTOR3),
+            ],
+            MessageKind::PoseWithCovarianceStamped => &[
+                ("std_msgs/Header", HEADER),
+                ("builtin_interfaces/Time", TIME),
+                ("geometry_msgs/PoseWithCovariance", POSE_WITH_COVARIANCE),
+                ("geometry_msgs/Pose", POSE),
+                ("geometry_msgs/Point", POINT),
+                ("geometry_msgs/Quaternion", QUATERNION),
+            ],
+        };
+        let main = match self {
+            MessageKind::Imu => IMU,
+            MessageKind::Odometry => ODOMETRY,
+            MessageKind::PoseWithCovarianceStamped => POSE_WITH_COVARIANCE_STAMPED,
+        };
+        let mut text = main.to_string();
+        for (name, def) in deps {
+            text.push_str(SEPARATOR);
+            text.push_str("MSG: ");
+            text.push_str(name);
+            text.push('\n');
+            text.push_str(def);
+        }
+        text
+    }
+}
+
+const SEPARATOR: &str =
+    "================================================================================\n";
+const IMU: &str = "std_msgs/Header header\ngeometry_msgs/Quaternion orientation\nfloat64[9] orientation_covariance\ngeometry_msgs/Vector3 angular_velocity\nfloat64[9] angular_velocity_covariance\ngeometry_msgs/Vector3 linear_acceleration\nfloat64[9] linear_acceleration_covariance\n";
+const ODOMETRY: &str = "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/PoseWithCovariance pose\ngeometry_msgs/TwistWithCovariance twist\n";
+const POSE_WITH_COVARIANCE_STAMPED: &str =
+    "std_msgs/Header header\ngeometry_msgs/PoseWithCovariance pose\n";
+const HEADER: &str = "builtin_interfaces/Time stamp\nstring frame_id\n";
+const TIME: &str = "int32 sec\nuint32 nanosec\n";
+const QUATERNION: &str = "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n";
+const VECTOR3: &str = "float64 x\nfloat64 y\nfloat64 z\n";
+const POINT: &str = "float64 x\nfloat64 y\nfloat64 z\n";
+const POSE: &str = "geometry_msgs/Point position\ngeometry_msgs/Quaternion orientation\n";
+const POSE_WITH_COVARIANCE: &str = "geometry_msgs/Pose pose\nfloat64[36] covariance\n";
+const TWIST: &str = "geometry_msgs/Vector3 linear\ngeometry_msgs/Vector3 angular\n";
+const TWIST_WITH_COVARIANCE: &str = "geometry_msgs/Twist twist\nfloat64[36] covariance\n";
+
+/// A decoded message.
+#[derive(Debug, Clone, PartialEq)]
+pub enum BagMessage {
+    /// An IMU sample.
+    Imu(Box<Imu>),
+    /// An odometry estimate.
+    Odometry(Box<Odometry>),
+    /// A pose estimate.
+    PoseWithCovarianceStamped(Box<PoseWithCovarianceStamped>),
+}
+
+/// One decoded message with where it came from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BagEvent<'a> {
+    /// The topic.
+    pub topic: &'a str,
+    /// The MCAP message sequence number.
+    pub sequence: u32,
+    /// The MCAP log time (ns).
+    pub log_time: u64,
+    /// The message.
+    pub message: BagMessage,
+}
+
+/// What to do with a message that does not decode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum OnBadMessage {
+    /// Stop with an error naming the topic and sequence.
+    #[default]
+    Error,
+    /// Count it and go on.
+    Skip,
+}
+
+/// Per-topic counts of a read.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct BagStats {
+    /// Messages decoded per subscribed topic.
+    pub decoded: BTreeMap<String, u64>,
+    /// Messages skipped because they did not decode, per subscribed topic.
+    pub skipped: BTreeMap<String, u64>,
+    /// Messages on other topics.
+    pub ignored: u64,
+}
+
+fn decode(kind: MessageKind, data: &[u8]) -> Result<BagMessage, CdrError> {
+    Ok(match kind {
+        MessageKind::Imu => BagMessage::Imu(Box::new(cdr::decode_imu(data)?)),
+        MessageKind::Odometry => BagMessage::Odometry(Box::new(cdr::decode_odometry(data)?)),
+        MessageKind::PoseWithCovarianceStamped => BagMessage::PoseWithCovarianceStamped(Box::new(
+            cdr::decode_pose_with_covariance_stamped(data)?,
+        )),
+    })
+}
+
+/// Streams the messages of the subscribed `topics` (topic → expected type) from the bag at
+/// `path` to `handle`, in file order.
+///
+/// Errors if the file is not a readable MCAP, a subscribed topic has a schema of another type
+/// or a message encoding other than `cdr`, a subscribed topic never appears, a message does not
+/// decode (unless `on_bad` is [`OnBadMessage::Skip`]), or `handle` errors.
+pub fn read_bag(
+    path: &Path,
+    topics: &BTreeMap<String, MessageKind>,
+    on_bad: OnBadMessage,
+    mut handle: impl FnMut(BagEvent<'_>) -> Result<()>,
+) -> Result<BagStats> {
+    let file = File::open(path).with_context(|| format!("cannot open bag {}", path.display()))?;
+    let reader = mcap::io::MessageReader::new(BufReader::with_capacity(1 << 16, file));
+    let mut stats = BagStats::default();
+    // channel id → (kind), checked once per channel
+    let mut checked: BTreeMap<u16, Option<MessageKind>> = BTreeMap::new();
+    for message in reader {
+        let message =
+            message.with_context(|| format!("cannot read MCAP bag {}", path.display()))?;
+        let channel = &message.channel;
+        let kind = match checked.get(&channel.id) {
+            Some(kind) => *kind,
+            None => {
+                let kind = match topics.get(&channel.topic) {
+                    None => None,
+                    Some(&kind) => {
+                        check_channel(channel, kind)?;
+                        Some(kind)
+                    }
+                };
+                checked.insert(channel.id, kind);
+                kind
+            }
+        };
+        let Some(kind) = kind else {
+            stats.ignored += 1;
+            continue;
+        };
+        match decode(kind, &message.data) {
+            Ok(decoded) => {
+                *stats.decoded.entry(channel.topic.clone()).or_default() += 1;
+                handle(BagEvent {
+                    topic: &channel.topic,
+                    sequence: message.sequence,
+                    log_time: message.log_time,
+                    message: decoded,
+                })?;
+            }
+            Err(e) => match on_bad {
+                OnBadMessage::Error => {
+                    return Err(e).with_context(|| {
+                        format!(
+                            "topic {} sequence {} (log time {} ns) does not decode as {}",
+                            channel.topic,
+                            message.sequence,
+                            message.log_time,
+                            kind.type_name()
+                        )
+                    });
+                }
+                OnBadMessage::Skip => {
+                    *stats.skipped.entry(channel.topic.clone()).or_default() += 1;
+                }
+            },
+        }
+    }
+    for topic in topics.keys() {
+        if !stats.decoded.contains_key(topic) && !stats.skipped.contains_key(topic) {
+            bail!("topic {topic} has no messages in bag {}", path.display());
+        }
+    }
+    Ok(stats)
+}
+
+fn check_channel(channel: &mcap::Channel<'_>, kind: MessageKind) -> Result<()> {
+    if channel.message_encoding != "cdr" {
+        bail!(
+            "topic {} has message encoding {:?}, expected \"cdr\"",
+            channel.topic,
+            channel.message_encoding
+        );
+    }
+    if let Some(schema) = &channel.schema
+        && schema.name != kind.type_name()
+    {
+        bail!(
+            "topic {} has type {}, expected {}",
+            channel.topic,
+            schema.name,
+            kind.type_name()
+        );
+    }
+    Ok(())
+}
+
+/// Writes a ROS 2 bag in MCAP storage (profile `ros2`, zstd chunks, `ros2msg` schemas, `cdr`
+/// messages). Call [`finish`](Self::finish) and check its result.
+pub struct BagWriter {
+    path: PathBuf,
+    writer: Writer<BufWriter<File>>,
+    sequences: BTreeMap<u16, u32>,
+}
+
+impl std::fmt::Debug for BagWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("BagWriter")
+            .field("path", &self.path)
+            .finish_non_exhaustive()
+    }
+}
+
+impl BagWriter {
+    /// Creates the file at `path`.
+    pub fn create(path: &Path) -> Result<Self> {
+        let file =
+            File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+        let writer = WriteOptions::new()
+            .compression(Some(Compression::Zstd))
+            .compression_threads(0)
+            .profile("ros2")
+            .library(format!("uibo {}", env!("CARGO_PKG_VERSION")))
+            .create(BufWriter::new(file))
+            .with_context(|| format!("cannot start MCAP file {}", path.display()))?;
+        Ok(BagWriter {
+            path: path.to_path_buf(),
+            writer,
+            sequences: BTreeMap::new(),
+        })
+    }
+
+    /// Adds a topic of `kind` (with its `.msg` schema); returns its channel id.
+    pub fn add_topic(&mut self, topic: &str, kind: MessageKind) -> Result<u16> {
+        let schema =
+            self.writer
+                .add_schema(kind.type_name(), "ros2msg", kind.definition().as_bytes())?;
+        let mut metadata = BTreeMap::new();
+        metadata.insert("offered_qos_profiles".to_string(), String::new());
+        let id = self.writer.add_channel(schema, topic, "cdr", &metadata)?;
+        self.sequences.insert(id, 0);
+        Ok(id)
+    }
+
+    /// Writes a CDR message on `channel` at `log_time` (ns).
+    pub fn write(&mut self, channel: u16, log_time: u64, data: &[u8]) -> Result<()> {
+        let sequence = self.sequences.entry(channel).or_default();
+        *sequence = sequence.wrapping_add(1);
+        let header = MessageHeader {
+            channel_id: channel,
+            sequence: *sequence,
+            log_time,
+            publish_time: log_time,
+        };
+        self.writer
+            .write_to_known_channel(&header, data)
+            .with_context(|| format!("cannot write to {}", self.path.display()))
+    }
+
+    /// Writes an IMU message (little endian) stamped at its header time.
+    pub fn write_imu(&mut self, channel: u16, m: &Imu) -> Result<()> {
+        self.write(
+            channel,
+            m.header.stamp.nanoseconds(),
+            &cdr::encode_imu(m, Endianness::Little),
+        )
+    }
+
+    /// Writes an odometry message (little endian) stamped at its header time.
+    pub fn write_odometry(&mut self, channel: u16, m: &Odometry) -> Result<()> {
+        self.write(
+            channel,
+            m.header.stamp.nanoseconds(),
+            &cdr::encode_odometry(m, Endianness::Little),
+        )
+    }
+
+    /// Finishes the file (explicit `finish()`, flush and fsync).
+    pub fn finish(mut self) -> Result<()> {
+        self.writer
+            .finish()
+            .with_context(|| format!("cannot finish {}", self.path.display()))?;
+        let file = self
+            .writer
+            .into_inner()
+            .into_inner()
+            .map_err(|e| e.into_error())
+            .with_context(|| format!("cannot flush {}", self.path.display()))?;
+        file.sync_all()
+            .with_context(|| format!("cannot sync {}", self.path.display()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+    use super::*;
+    use crate::ros2::cdr::{Header, Time, Vector3};
+
+    fn imu_at(k: u32, z: f64) -> Imu {
+        Imu {
+            header: Header {
+                stamp: Time {
+                    sec: 0,
+                    nanosec: k * 5_000_000,
+                },
+                frame_id: "imu".into(),
+            },
+            linear_acceleration: Vector3 { x: 0.0, y: 0.0, z },
+            ..Imu::default()
+        }
+    }
+
+    fn write_small_bag(path: &Path, garble: Option<u32>) {
+        let mut w = BagWriter::create(path).unwrap();
+        let imu = w.add_topic("/imu", MessageKind::Imu).unwrap();
+        let odom = w.add_topic("/odom", MessageKind::Odometry).unwrap();
+        let other = w.add_topic("/other", MessageKind::Odometry).unwrap();
+        for k in 0..10 {
+            let m = imu_at(k, 9.8 + f64::from(k));
+            if garble == Some(k) {
+                let bytes = cdr::encode_imu(&m, Endianness::Little);
+                w.write(imu, m.header.stamp.nanoseconds(), &bytes[..bytes.len() - 1])
+                    .unwrap();
+            } else {
+                w.write_imu(imu, &m).unwrap();
+            }
+            if k % 5 == 0 {
+                w.write_odometry(odom, &Odometry::default()).unwrap();
+                w.write_odometry(other, &Odometry::default()).unwrap();
+            }
+        }
+        w.finish().unwrap();
+    }
+
+    fn topics() -> BTreeMap<String, MessageKind> {
+        [
+            ("/imu".to_string(), MessageKind::Imu),
+            ("/odom".to_string(), MessageKind::Odometry),
+        ]
+        .into_iter()
+        .collect()
+    }
+
+    #[test]
+    fn a_written_bag_reads_back_in_order_with_other_topics_ignored() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("b.mcap");
+        write_small_bag(&path, None);
+        let mut zs = Vec::new();
+        let mut odoms = 0;
+        let stats = read_bag(&path, &topics(), OnBadMessage::Error, |e| {
+            match e.message {
+                BagMessage::Imu(m) => zs.push(m.linear_acceleration.z),
+                BagMessage::Odometry(_) => odoms += 1,
+                BagMessage::PoseWithCovarianceStamped(_) => panic!("not subscribed"),
+            }
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!(zs, (0..10).map(|k| 9.8 + f64::from(k)).collect::<Vec<_>>());
+        assert_eq!(odoms, 2);
+        assert_eq!(stats.decoded["/imu"], 10);
+        assert_eq!(stats.ignored, 2);
+    }
+
+    #[test]
+    fn a_garbled_message_names_topic_and_sequence_or_is_skipped_and_counted() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("b.mcap");
+        write_small_bag(&path, Some(3));
+        let err = read_bag(&path, &topics(), OnBadMessage::Error, |_| Ok(())).unwrap_err();
+        let text = format!("{err:#}");
+        // sequences start at 1, so the fourth IMU message is sequence 4
+        assert!(text.contains("topic /imu sequence 4"), "{text}");
+        assert!(text.contains("linear_acceleration_covariance"), "{text}");
+        let stats = read_bag(&path, &topics(), OnBadMessage::Skip, |_| Ok(())).unwrap();
+        assert_eq!(stats.skipped["/imu"], 1);
+        assert_eq!(stats.decoded["/imu"], 9);
+    }
+
+    #[test]
+    fn a_wrong_type_or_missing_topic_is_an_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("b.mcap");
+        write_small_bag(&path, None);
+        let mut wrong = topics();
+        wrong.insert("/odom".into(), MessageKind::PoseWithCovarianceStamped);
+        let err = read_bag(&path, &wrong, OnBadMessage::Error, |_| Ok(())).unwrap_err();
+        assert!(err.to_string().contains("nav_msgs/msg/Odometry"), "{err}");
+        let mut missing = topics();
+        missing.insert("/pose".into(), MessageKind::PoseWithCovarianceStamped);
+        let err = read_bag(&path, &missing, OnBadMessage::Error, |_| Ok(())).unwrap_err();
+        assert!(err.to_string().contains("/pose"), "{err}");
+        let truncated = dir.path().join("t.mcap");
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
+        assert!(read_bag(&truncated, &topics(), OnBadMessage::Error, |_| Ok(())).is_err());
+    }
+}
