@@ -51,6 +51,96 @@ pub enum Command {
     },
     /// Print the default configuration as commented TOML.
     Config,
+    /// Build terrain-roughness maps from a ROS 2 bag (MCAP, CDR): IMU vibration estimates paired
+    /// with pose estimates, uncertain-input and standard GPs (the paper's section 5.2).
+    Replay(ReplayArgs),
+    /// Write a ROS 2 bag (MCAP, CDR) of the simulated field robot: IMU, odometry with
+    /// covariance, ground truth.
+    SimulateBag(SimulateBagArgs),
+}
+
+/// Arguments of `uibo simulate-bag`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct SimulateBagArgs {
+    /// Experiment configuration (TOML); default: the embedded experiments/field-bag.toml.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// The bag to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Lanes of the lawnmower path.
+    #[arg(long, default_value_t = 10)]
+    pub lanes: usize,
+    /// Drive the lanes along x only (default: along x, then along y).
+    #[arg(long)]
+    pub single_pass: bool,
+    /// Which trial's terrain (and noise streams) of the configuration.
+    #[arg(long, default_value_t = 0)]
+    pub trial: usize,
+    /// Also write the true vibration on a 30 × 30 lattice as a validation CSV.
+    #[arg(long)]
+    pub validation: Option<PathBuf>,
+}
+
+/// The pose message type of `uibo replay --pose-topic`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PoseType {
+    /// `nav_msgs/msg/Odometry` (speed from its twist).
+    Odometry,
+    /// `geometry_msgs/msg/PoseWithCovarianceStamped` (speed from consecutive poses).
+    PoseWithCovariance,
+}
+
+/// Arguments of `uibo replay`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ReplayArgs {
+    /// The ROS 2 bag (MCAP storage, CDR messages).
+    pub bag: PathBuf,
+    /// Topic of the `sensor_msgs/msg/Imu` messages.
+    #[arg(long)]
+    pub imu_topic: String,
+    /// Topic of the pose estimates.
+    #[arg(long)]
+    pub pose_topic: String,
+    /// Message type of the pose topic.
+    #[arg(long, value_enum, default_value = "odometry")]
+    pub pose_type: PoseType,
+    /// Validation CSV (`x, y, vibration` measured with precise localisation).
+    #[arg(long)]
+    pub validation: Option<PathBuf>,
+    /// Output folder.
+    #[arg(long, default_value = "replay")]
+    pub out: PathBuf,
+    /// No progress on stderr and no table on stdout.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Skip (and count) messages that do not decode instead of stopping.
+    #[arg(long)]
+    pub skip_bad: bool,
+    /// IMU samples in the vibration window.
+    #[arg(long, default_value_t = 100)]
+    pub window: usize,
+    /// Vibration posting rate (Hz).
+    #[arg(long, default_value_t = 2.0)]
+    pub rate_hz: f64,
+    /// Lowest speed at which estimates are posted (m/s).
+    #[arg(long, default_value_t = 0.4)]
+    pub min_speed: f64,
+    /// Highest speed at which estimates are posted (m/s).
+    #[arg(long, default_value_t = 0.7)]
+    pub max_speed: f64,
+    /// Gravity subtracted from the vertical acceleration (m/s²).
+    #[arg(long, default_value_t = 9.80665)]
+    pub gravity: f64,
+    /// Map cells per side.
+    #[arg(long, default_value_t = 50)]
+    pub grid: usize,
+    /// Hyperparameters are learnt on at most this many observations (even stride).
+    #[arg(long, default_value_t = 500)]
+    pub learn_max: usize,
+    /// Extra random starts of the hyperparameter search.
+    #[arg(long, default_value_t = 2)]
+    pub restarts: usize,
 }
 
 /// Arguments of `uibo run`. Precedence: defaults < --config file < flags.
@@ -159,6 +249,106 @@ mod tests {
         assert_eq!((dir, png, trial), (PathBuf::from("o"), true, 4));
         assert!(Cli::try_parse_from(["uibo", "plot"]).is_err());
         assert!(Cli::try_parse_from(["uibo", "plot", "o", "--trial", "-1"]).is_err());
+    }
+
+    #[test]
+    fn replay_takes_a_bag_topics_and_defaults_to_the_paper_settings() {
+        let cli = Cli::try_parse_from([
+            "uibo",
+            "replay",
+            "b.mcap",
+            "--imu-topic",
+            "/imu",
+            "--pose-topic",
+            "/odom",
+        ])
+        .unwrap();
+        let Command::Replay(a) = cli.command else {
+            panic!("not replay")
+        };
+        assert_eq!(a.bag, PathBuf::from("b.mcap"));
+        assert_eq!(
+            (a.imu_topic.as_str(), a.pose_topic.as_str()),
+            ("/imu", "/odom")
+        );
+        assert_eq!(a.pose_type, PoseType::Odometry);
+        assert_eq!(
+            (a.window, a.rate_hz, a.min_speed, a.max_speed),
+            (100, 2.0, 0.4, 0.7)
+        );
+        assert_eq!(a.out, PathBuf::from("replay"));
+        assert!(a.validation.is_none() && !a.quiet && !a.skip_bad);
+        let cli = Cli::try_parse_from([
+            "uibo",
+            "replay",
+            "b.mcap",
+            "--imu-topic",
+            "/imu",
+            "--pose-topic",
+            "/pose",
+            "--pose-type",
+            "pose-with-covariance",
+            "--validation",
+            "v.csv",
+            "--out",
+            "o",
+            "--quiet",
+        ])
+        .unwrap();
+        let Command::Replay(a) = cli.command else {
+            panic!("not replay")
+        };
+        assert_eq!(a.pose_type, PoseType::PoseWithCovariance);
+        assert_eq!(a.validation, Some(PathBuf::from("v.csv")));
+        assert!(a.quiet);
+        assert!(Cli::try_parse_from(["uibo", "replay", "b.mcap", "--imu-topic", "/i"]).is_err());
+        assert!(
+            Cli::try_parse_from([
+                "uibo",
+                "replay",
+                "b",
+                "--imu-topic",
+                "/i",
+                "--pose-topic",
+                "/p",
+                "--pose-type",
+                "gps"
+            ])
+            .is_err()
+        );
+    }
+
+    #[test]
+    fn simulate_bag_needs_an_output_and_takes_config_lanes_trial_validation() {
+        assert!(Cli::try_parse_from(["uibo", "simulate-bag"]).is_err());
+        let cli = Cli::try_parse_from(["uibo", "simulate-bag", "--out", "b.mcap"]).unwrap();
+        let Command::SimulateBag(a) = cli.command else {
+            panic!("not simulate-bag")
+        };
+        assert_eq!((a.out, a.lanes, a.trial), (PathBuf::from("b.mcap"), 10, 0));
+        assert!(a.config.is_none() && a.validation.is_none() && !a.single_pass);
+        let cli = Cli::try_parse_from([
+            "uibo",
+            "simulate-bag",
+            "--single-pass",
+            "--config",
+            "c.toml",
+            "--out",
+            "b.mcap",
+            "--lanes",
+            "3",
+            "--trial",
+            "2",
+            "--validation",
+            "v.csv",
+        ])
+        .unwrap();
+        let Command::SimulateBag(a) = cli.command else {
+            panic!("not simulate-bag")
+        };
+        assert_eq!((a.lanes, a.trial, a.single_pass), (3, 2, true));
+        assert_eq!(a.config, Some(PathBuf::from("c.toml")));
+        assert_eq!(a.validation, Some(PathBuf::from("v.csv")));
     }
 
     #[test]

@@ -8,6 +8,8 @@ pub mod inspect;
 pub mod mcap_out;
 pub mod output;
 pub mod plot;
+pub mod replay;
 pub mod ros2;
 pub mod run;
+pub mod simulate_bag;
 pub mod table;

@@ -43,6 +43,25 @@ fn dispatch(command: Command) -> anyhow::Result<()> {
         Command::Inspect { file } => {
             uibo_cli::inspect::inspect(&file, &mut std::io::stdout().lock())
         }
+        Command::Replay(args) => {
+            let report = uibo_cli::replay::replay(&args)?;
+            if let (Some(rows), false) = (&report.validation, args.quiet) {
+                std::io::stdout().write_all(uibo_cli::replay::validation_table(rows).as_bytes())?;
+            }
+            Ok(())
+        }
+        Command::SimulateBag(args) => {
+            let bag = uibo_cli::simulate_bag::simulate_bag(&args)?;
+            eprintln!(
+                "wrote {}: {} IMU and {} odometry messages, {:.0} s, {:.0} m",
+                args.out.display(),
+                bag.imu_messages,
+                bag.odometry_messages,
+                bag.duration,
+                bag.length
+            );
+            Ok(())
+        }
         Command::Config => {
             std::io::stdout().write_all(uibo_cli::config_io::DEFAULT_CONFIG.as_bytes())?;
             Ok(())

@@ -36,13 +36,13 @@ use uibo_core::Inputs;
 use uibo_sim::{Domain, IterationView, Terrain};
 
 /// The frame of every message.
-const FRAME: &str = "world";
+pub(crate) const FRAME: &str = "world";
 
-const GRID: &str = "foxglove.Grid";
+pub(crate) const GRID: &str = "foxglove.Grid";
 const POSE: &str = "foxglove.PoseInFrame";
-const POSES: &str = "foxglove.PosesInFrame";
+pub(crate) const POSES: &str = "foxglove.PosesInFrame";
 const SCENE: &str = "foxglove.SceneUpdate";
-const CLOUD: &str = "foxglove.PointCloud";
+pub(crate) const CLOUD: &str = "foxglove.PointCloud";
 const METRICS: &str = "uibo.Metrics";
 
 /// Topic and schema name of every channel, in channel-id order.
@@ -70,7 +70,7 @@ const PLANNER_TARGET: usize = 8;
 const METRICS_CHANNEL: usize = 9;
 
 /// foxglove.NumericType FLOAT32.
-const FLOAT32: u8 = 7;
+pub(crate) const FLOAT32: u8 = 7;
 
 /// What the metadata record `uibo.run` and the attachment `config.toml` say about a run.
 #[derive(Debug, Clone, Copy)]
@@ -90,15 +90,15 @@ pub struct RunMeta<'a> {
 /// The cell-centre grid the maps are drawn on: `n × n` cells over the domain, row `r` along y,
 /// column `c` along x, cell `(r, c)` at row `r·n + c` of `points`.
 #[derive(Debug, Clone)]
-struct MapGrid {
+pub(crate) struct MapGrid {
     n: usize,
     corner: [f64; 2],
     cell: [f64; 2],
-    points: DMatrix<f64>,
+    pub(crate) points: DMatrix<f64>,
 }
 
 impl MapGrid {
-    fn new(domain: &Domain, n: usize) -> Result<Self> {
+    pub(crate) fn new(domain: &Domain, n: usize) -> Result<Self> {
         ensure!(
             domain.dim() == 2,
             "MCAP output draws 2-D maps, but the domain has {} dimensions",
@@ -132,7 +132,7 @@ impl MapGrid {
     }
 
     /// A `foxglove.Grid` with one FLOAT32 field per `(name, values)`, values in `points` order.
-    fn message(&self, stamp: u64, fields: &[(&str, &[f64])]) -> Result<Value> {
+    pub(crate) fn message(&self, stamp: u64, fields: &[(&str, &[f64])]) -> Result<Value> {
         let cells = self.n * self.n;
         for (name, values) in fields {
             ensure!(
@@ -539,12 +539,12 @@ impl Ellipse {
     }
 }
 
-fn timestamp(ns: u64) -> Value {
+pub(crate) fn timestamp(ns: u64) -> Value {
     json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
 }
 
 /// A pose at `(x, y, z)` rotated by `yaw` about z.
-fn pose(x: f64, y: f64, z: f64, yaw: f64) -> Value {
+pub(crate) fn pose(x: f64, y: f64, z: f64, yaw: f64) -> Value {
     let half = 0.5 * yaw;
     json!({
         "position": {"x": x, "y": y, "z": z},
@@ -578,7 +578,7 @@ fn entity(id: &str, stamp: u64, spheres: Vec<Value>, texts: Vec<Value>) -> Value
 }
 
 /// Standard base64 (RFC 4648, with padding).
-fn base64(bytes: &[u8]) -> String {
+pub(crate) fn base64(bytes: &[u8]) -> String {
     const ALPHABET: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
     let mut out = String::with_capacity(bytes.len().div_ceil(3) * 4);
     for chunk in bytes.chunks(3) {
@@ -953,7 +953,7 @@ fn metrics_schema() -> Value {
     )
 }
 
-fn schema_of(name: &str) -> Value {
+pub(crate) fn schema_of(name: &str) -> Value {
     let mut schema = match name {
         GRID => grid_schema(),
         POSE => pose_in_frame_schema(),

@@ -1,0 +1,698 @@
+//! `uibo replay`: the paper's field pipeline (§5.2, METHOD.md §7) on a recorded ROS 2 bag.
+//!
+//! 1. The bag is streamed ([`crate::ros2::bag::read_bag`]); IMU samples are fed one by one to
+//!    [`uibo_sim::vibration::VibrationEstimator`] (RMS of `linear_acceleration.z − g` over a
+//!    sliding window, posted at a rate while the speed is in a band), so memory does not grow
+//!    with the IMU message count. The speed is that of the latest pose message: the norm of the
+//!    odometry twist's linear velocity, or, when the twist is zero or the pose type has none,
+//!    the distance between consecutive pose means over their time difference.
+//! 2. Each estimate, stamped with the IMU header time of the sample that posted it, is paired
+//!    with the pose mean and the x-y block of the pose covariance (row-major 6×6, top-left 2×2)
+//!    linearly interpolated between the bracketing pose messages; estimates outside the pose
+//!    time range are dropped. The pair `(u_i, Σ_i, z_i)` is an uncertain-input observation.
+//! 3. Two GPs with an isotropic squared-exponential kernel and the GLS-optimal constant mean
+//!    are fitted: the uncertain-input GP on `(u_i, Σ_i)` (expected kernel) and the standard GP
+//!    on the means alone. Their hyperparameters `(l, sf, sn)` are learnt by maximising the log
+//!    marginal likelihood with COBYLA (the paper's choice), on at most `--learn-max`
+//!    observations taken at an even stride; the learnt GP is then fitted on all observations.
+//! 4. Outputs (each written atomically): `observations.csv`, `map.csv` (posterior latent mean
+//!    and std of both models at the centres of a `grid × grid` lattice over the bounding box of
+//!    the observations, padded by 5 %), `map.mcap` (Foxglove: `/map` grid with the four map
+//!    fields, `/observations` point cloud, `/path` of pose estimates), and with `--validation`
+//!    (CSV `x, y, vibration` measured with precise localisation) `validation.csv`
+//!    (`model, rmse, wrmse` of each posterior mean at the validation points, METHOD.md §5).
+
+use std::collections::BTreeMap;
+use std::fs;
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail, ensure};
+use mcap::records::MessageHeader;
+use mcap::{Compression, WriteOptions};
+use nalgebra::DMatrix;
+use serde_json::json;
+use uibo_core::{
+    FittedGp, GpParams, Inputs, LearnOptions, LearnReport, Learner, MeanPolicy, SquaredExponential,
+};
+use uibo_sim::Domain;
+use uibo_sim::metrics::{rmse, wrmse};
+use uibo_sim::vibration::{VibrationEstimator, VibrationSettings};
+
+use crate::cli::{PoseType, ReplayArgs};
+use crate::mcap_out::{self, CLOUD, FLOAT32, FRAME, GRID, MapGrid, POSES};
+use crate::output::{num, temporary_path, write_text};
+use crate::ros2::bag::{BagMessage, MessageKind, OnBadMessage, read_bag};
+use crate::ros2::cdr::{PoseWithCovariance, Time};
+
+/// One localisation estimate: time (s), mean and x-y covariance `[xx, xy, yy]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseSample {
+    /// Header time (s).
+    pub t: f64,
+    /// Mean x.
+    pub x: f64,
+    /// Mean y.
+    pub y: f64,
+    /// `[cov_xx, cov_xy, cov_yy]`.
+    pub cov: [f64; 3],
+}
+
+impl PoseSample {
+    fn from_ros(t: f64, p: &PoseWithCovariance) -> Self {
+        let c = &p.covariance;
+        PoseSample {
+            t,
+            x: p.pose.position.x,
+            y: p.pose.position.y,
+            cov: [c[0], 0.5 * (c[1] + c[6]), c[7]],
+        }
+    }
+}
+
+/// The pose estimates of a bag in time order, interpolated linearly in mean and covariance.
+#[derive(Debug, Clone, Default)]
+pub struct PoseTrack {
+    samples: Vec<PoseSample>,
+}
+
+impl PoseTrack {
+    /// A track from samples in any order (sorted by time, stably).
+    pub fn new(mut samples: Vec<PoseSample>) -> Self {
+        samples.sort_by(|a, b| a.t.total_cmp(&b.t));
+        PoseTrack { samples }
+    }
+
+    /// The samples in time order.
+    pub fn samples(&self) -> &[PoseSample] {
+        &self.samples
+    }
+
+    /// The estimate at `t`: `(1 − s)·a + s·b` between the bracketing samples `a`, `b` with
+    /// `s = (t − t_a)/(t_b − t_a)`; `None` outside the track's time range.
+    pub fn at(&self, t: f64) -> Option<PoseSample> {
+        let first = self.samples.first()?;
+        let last = self.samples.last()?;
+        if !(t >= first.t && t <= last.t) {
+            return None;
+        }
+        let k = self.samples.partition_point(|p| p.t <= t);
+        let b = self.samples.get(k).copied().unwrap_or(*last);
+        let a = self.samples[k.saturating_sub(1)];
+        let dt = b.t - a.t;
+        let s = if dt > 0.0 {
+            ((t - a.t) / dt).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let lerp = |u: f64, v: f64| u + s * (v - u);
+        Some(PoseSample {
+            t,
+            x: lerp(a.x, b.x),
+            y: lerp(a.y, b.y),
+            cov: [
+                lerp(a.cov[0], b.cov[0]),
+                lerp(a.cov[1], b.cov[1]),
+                lerp(a.cov[2], b.cov[2]),
+            ],
+        })
+    }
+}
+
+/// A vibration estimate paired with the localisation estimate at its time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FieldObservation {
+    /// Time (s, IMU header stamp).
+    pub t: f64,
+    /// The localisation estimate at `t`.
+    pub pose: PoseSample,
+    /// The RMS vibration estimate (m/s²).
+    pub vibration: f64,
+}
+
+/// What reading a bag produced.
+#[derive(Debug, Clone, Default)]
+pub struct FieldData {
+    /// The paired observations in time order.
+    pub observations: Vec<FieldObservation>,
+    /// The pose track.
+    pub track: PoseTrack,
+    /// IMU messages read.
+    pub imu_messages: u64,
+    /// Messages skipped because they did not decode (with `--skip-bad`).
+    pub skipped: u64,
+    /// Estimates dropped because they fall outside the pose time range.
+    pub unpaired: u64,
+}
+
+/// Streams the bag and pairs vibration estimates with poses (steps 1 and 2 of the
+/// [module docs](self)).
+pub fn read_field_data(args: &ReplayArgs) -> Result<FieldData> {
+    let settings = VibrationSettings {
+        window: args.window,
+        rate_hz: args.rate_hz,
+        min_speed: args.min_speed,
+        max_speed: args.max_speed,
+        gravity: args.gravity,
+    };
+    let mut estimator =
+        VibrationEstimator::new(settings).context("invalid vibration-estimator settings")?;
+    let pose_kind = match args.pose_type {
+        PoseType::Odometry => MessageKind::Odometry,
+        PoseType::PoseWithCovariance => MessageKind::PoseWithCovarianceStamped,
+    };
+    ensure!(
+        args.imu_topic != args.pose_topic,
+        "--imu-topic and --pose-topic are both {}",
+        args.imu_topic
+    );
+    let topics: BTreeMap<String, MessageKind> = [
+        (args.imu_topic.clone(), MessageKind::Imu),
+        (args.pose_topic.clone(), pose_kind),
+    ]
+    .into_iter()
+    .collect();
+    let on_bad = if args.skip_bad {
+        OnBadMessage::Skip
+    } else {
+        OnBadMessage::Error
+    };
+    let mut poses: Vec<PoseSample> = Vec::new();
+    let mut estimates: Vec<(f64, f64)> = Vec::new();
+    let mut speed = f64::NAN;
+    let mut imu_messages = 0u64;
+    let stats = read_bag(&args.bag, &topics, on_bad, |event| {
+        match event.message {
+            BagMessage::Imu(m) => {
+                imu_messages += 1;
+                let t = stamp_seconds(m.header.stamp, event.log_time);
+                if let Some(v) = estimator.push(t, m.linear_acceleration.z, speed) {
+                    estimates.push((t, v));
+                }
+            }
+            BagMessage::Odometry(m) => {
+                let t = stamp_seconds(m.header.stamp, event.log_time);
+                let sample = PoseSample::from_ros(t, &m.pose);
+                let l = m.twist.twist.linear;
+                let twist = (l.x * l.x + l.y * l.y + l.z * l.z).sqrt();
+                speed = if twist > 0.0 {
+                    twist
+                } else {
+                    pose_speed(poses.last(), &sample).unwrap_or(speed)
+                };
+                poses.push(sample);
+            }
+            BagMessage::PoseWithCovarianceStamped(m) => {
+                let t = stamp_seconds(m.header.stamp, event.log_time);
+                let sample = PoseSample::from_ros(t, &m.pose);
+                speed = pose_speed(poses.last(), &sample).unwrap_or(speed);
+                poses.push(sample);
+            }
+        }
+        Ok(())
+    })?;
+    let track = PoseTrack::new(poses);
+    let mut observations = Vec::with_capacity(estimates.len());
+    let mut unpaired = 0;
+    for (t, vibration) in estimates {
+        match track.at(t) {
+            Some(pose) => observations.push(FieldObservation { t, pose, vibration }),
+            None => unpaired += 1,
+        }
+    }
+    Ok(FieldData {
+        observations,
+        track,
+        imu_messages,
+        skipped: stats.skipped.values().sum(),
+        unpaired,
+    })
+}
+
+/// The header stamp in seconds, or the log time when the stamp is zero.
+fn stamp_seconds(stamp: Time, log_time_ns: u64) -> f64 {
+    if stamp == Time::default() {
+        log_time_ns as f64 * 1e-9
+    } else {
+        stamp.seconds()
+    }
+}
+
+/// `|u_b − u_a| / (t_b − t_a)` for consecutive poses (`None` without a positive time step).
+fn pose_speed(previous: Option<&PoseSample>, current: &PoseSample) -> Option<f64> {
+    let p = previous?;
+    let dt = current.t - p.t;
+    (dt > 0.0).then(|| (current.x - p.x).hypot(current.y - p.y) / dt)
+}
+
+/// A fitted model with its learning report.
+#[derive(Debug, Clone)]
+pub struct FittedModel {
+    /// `uncertain` or `standard`.
+    pub name: &'static str,
+    /// The GP fitted on every observation with the learnt hyperparameters.
+    pub fitted: FittedGp<SquaredExponential>,
+    /// What learning achieved (on the subsample).
+    pub report: LearnReport,
+}
+
+/// The x-y covariance of an observation as a PSD 2×2 matrix: negative variances clamp to 0 and
+/// the correlation to `[-1, 1]` (EKF covariances can be off by rounding).
+fn covariance_matrix(cov: [f64; 3]) -> DMatrix<f64> {
+    let xx = cov[0].max(0.0);
+    let yy = cov[2].max(0.0);
+    let bound = (xx * yy).sqrt();
+    let xy = cov[1].clamp(-bound, bound);
+    DMatrix::from_row_slice(2, 2, &[xx, xy, xy, yy])
+}
+
+/// Learns and fits the uncertain-input and standard GPs (step 3 of the [module docs](self)).
+pub fn fit_models(
+    observations: &[FieldObservation],
+    learn_max: usize,
+    restarts: usize,
+) -> Result<[FittedModel; 2]> {
+    ensure!(
+        observations.len() >= 2,
+        "only {} vibration estimates were paired with poses; need at least 2 (check the topics, \
+         the speed band and the vibration settings)",
+        observations.len()
+    );
+    ensure!(learn_max >= 2, "--learn-max must be at least 2");
+    let n = observations.len();
+    let means = DMatrix::from_fn(n, 2, |i, q| {
+        let p = observations[i].pose;
+        if q == 0 { p.x } else { p.y }
+    });
+    let covs: Vec<DMatrix<f64>> = observations
+        .iter()
+        .map(|o| covariance_matrix(o.pose.cov))
+        .collect();
+    let targets: Vec<f64> = observations.iter().map(|o| o.vibration).collect();
+    let uncertain = Inputs::from_covariances(&means, &covs).context("observation covariances")?;
+    let standard = Inputs::from_points(&means).context("observation means")?;
+
+    let stride = n.div_ceil(learn_max);
+    let subset: Vec<usize> = (0..n).step_by(stride).collect();
+    let sub_means = DMatrix::from_fn(subset.len(), 2, |i, q| means[(subset[i], q)]);
+    let sub_covs: Vec<DMatrix<f64>> = subset.iter().map(|&i| covs[i].clone()).collect();
+    let sub_targets: Vec<f64> = subset.iter().map(|&i| targets[i]).collect();
+    let sub_uncertain = Inputs::from_covariances(&sub_means, &sub_covs)?;
+    let sub_standard = Inputs::from_points(&sub_means)?;
+
+    let extent = (0..2)
+        .map(|q| {
+            let col = means.column(q);
+            col.max() - col.min()
+        })
+        .fold(0.0f64, f64::max)
+        .max(1e-3);
+    let (mean, std) = uibo_sim::metrics::mean_std(&targets);
+    let signal = std.max(1e-3);
+    let kernel = SquaredExponential::isotropic(2, 0.2 * extent, signal)?;
+    let prior = GpParams::new(kernel, 0.5 * signal)
+        .with_mean(mean)
+        .with_mean_policy(MeanPolicy::Optimal)
+        .check()?;
+    let options = LearnOptions::for_gp(&prior)
+        .with_learner(Learner::Cobyla)
+        .with_restarts(restarts, 0)
+        .bound(&prior, "lengthscale", 1e-3 * extent, 10.0 * extent)?
+        .bound(&prior, "signal_std", 1e-3 * signal, 1e2 * signal)?
+        .bound(&prior, "noise_std", 1e-4 * signal, 1e2 * signal)?;
+    let mut out = Vec::with_capacity(2);
+    for (name, sub_inputs, inputs) in [
+        ("uncertain", &sub_uncertain, &uncertain),
+        ("standard", &sub_standard, &standard),
+    ] {
+        let (learnt, report) = prior
+            .learn(sub_inputs, &sub_targets, &options)
+            .with_context(|| format!("learning the {name} GP's hyperparameters"))?;
+        let fitted = learnt
+            .gp()
+            .fit(inputs, &targets)
+            .with_context(|| format!("fitting the {name} GP"))?;
+        out.push(FittedModel {
+            name,
+            fitted,
+            report,
+        });
+    }
+    let standard_model = out.pop();
+    let uncertain_model = out.pop();
+    match (uncertain_model, standard_model) {
+        (Some(u), Some(s)) => Ok([u, s]),
+        _ => bail!("internal: models missing"),
+    }
+}
+
+/// Error metrics of one model on the validation set.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ValidationRow {
+    /// `uncertain` or `standard`.
+    pub model: String,
+    /// RMSE of the posterior mean at the validation points.
+    pub rmse: f64,
+    /// WRMSE (METHOD.md §5) of the posterior mean at the validation points.
+    pub wrmse: f64,
+}
+
+/// Reads a validation CSV with columns `x`, `y`, `vibration` (any order, other columns
+/// ignored): the points as an `n × 2` matrix and the measured values.
+pub fn read_validation(path: &Path) -> Result<(DMatrix<f64>, Vec<f64>)> {
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_path(path)
+        .with_context(|| format!("cannot read validation file {}", path.display()))?;
+    let headers = reader.headers()?.clone();
+    let column = |name: &str| {
+        headers
+            .iter()
+            .position(|h| h == name)
+            .with_context(|| format!("{}: no column {name:?}", path.display()))
+    };
+    let (cx, cy, cv) = (column("x")?, column("y")?, column("vibration")?);
+    let mut xy = Vec::new();
+    let mut values = Vec::new();
+    for (row, record) in reader.records().enumerate() {
+        let record = record.with_context(|| format!("{}: row {}", path.display(), row + 2))?;
+        let field = |c: usize, name: &str| -> Result<f64> {
+            let text = record.get(c).unwrap_or("");
+            let v: f64 = text.parse().with_context(|| {
+                format!(
+                    "{}: row {}: {name} {text:?} is not a number",
+                    path.display(),
+                    row + 2
+                )
+            })?;
+            ensure!(
+                v.is_finite(),
+                "{}: row {}: {name} is not finite",
+                path.display(),
+                row + 2
+            );
+            Ok(v)
+        };
+        xy.push(field(cx, "x")?);
+        xy.push(field(cy, "y")?);
+        values.push(field(cv, "vibration")?);
+    }
+    ensure!(!values.is_empty(), "{}: no validation rows", path.display());
+    Ok((DMatrix::from_row_slice(values.len(), 2, &xy), values))
+}
+
+/// RMSE and WRMSE of each model's posterior mean at the validation points.
+pub fn validate(
+    models: &[FittedModel],
+    points: &DMatrix<f64>,
+    truth: &[f64],
+) -> Result<Vec<ValidationRow>> {
+    let queries = Inputs::from_points(points)?;
+    models
+        .iter()
+        .map(|m| {
+            let prediction = m.fitted.predict(&queries, false)?;
+            let predicted = prediction.mean.as_slice();
+            Ok(ValidationRow {
+                model: m.name.to_string(),
+                rmse: rmse(predicted, truth),
+                wrmse: wrmse(predicted, truth),
+            })
+        })
+        .collect()
+}
+
+/// The validation rows as a markdown table like the paper's Table 2.
+pub fn validation_table(rows: &[ValidationRow]) -> String {
+    let mut s = String::from("| model | RMSE | WRMSE |\n|---|---|---|\n");
+    for r in rows {
+        let name = match r.model.as_str() {
+            "uncertain" => "uncertain-input GP (UIBO)",
+            "standard" => "standard GP (BO)",
+            other => other,
+        };
+        s.push_str(&format!("| {name} | {:.4} | {:.4} |\n", r.rmse, r.wrmse));
+    }
+    s
+}
+
+/// What `uibo replay` did.
+#[derive(Debug, Clone)]
+pub struct ReplayReport {
+    /// The bag's field data.
+    pub data: FieldData,
+    /// The two fitted models (uncertain first).
+    pub models: [FittedModel; 2],
+    /// Validation metrics, when a validation file was given.
+    pub validation: Option<Vec<ValidationRow>>,
+    /// Wall time of reading the bag (s).
+    pub read_seconds: f64,
+    /// Wall time of learning and fitting (s).
+    pub fit_seconds: f64,
+}
+
+/// Runs `uibo replay` (see the [module docs](self)).
+pub fn replay(args: &ReplayArgs) -> Result<ReplayReport> {
+    let started = Instant::now();
+    let data = read_field_data(args)?;
+    let read_seconds = started.elapsed().as_secs_f64();
+    if !args.quiet {
+        eprintln!(
+            "read {} IMU messages and {} poses ({} skipped): {} vibration estimates paired, {} \
+             outside the pose time range ({read_seconds:.1} s)",
+            data.imu_messages,
+            data.track.samples().len(),
+            data.skipped,
+            data.observations.len(),
+            data.unpaired
+        );
+    }
+    let fit_start = Instant::now();
+    let models = fit_models(&data.observations, args.learn_max, args.restarts)?;
+    let fit_seconds = fit_start.elapsed().as_secs_f64();
+    if !args.quiet {
+        for m in &models {
+            let params: Vec<String> = m
+                .report
+                .names
+                .iter()
+                .zip(&m.report.params)
+                .map(|(n, v)| format!("{n} = {v:.4}"))
+                .collect();
+            eprintln!(
+                "{} GP: {}, mean = {:.4}, LML = {:.2} (subsample)",
+                m.name,
+                params.join(", "),
+                m.fitted.mean(),
+                m.report.log_marginal_likelihood
+            );
+        }
+        eprintln!("learning and fitting: {fit_seconds:.1} s");
+    }
+    fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    write_observations(&args.out.join("observations.csv"), &data.observations)?;
+    let grid = map_grid(&data.observations, args.grid)?;
+    let map = predict_map(&models, &grid)?;
+    write_map_csv(&args.out.join("map.csv"), &grid, &map)?;
+    write_map_mcap(&args.out.join("map.mcap"), &grid, &map, &data)?;
+    let validation = match &args.validation {
+        Some(path) => {
+            let (points, truth) = read_validation(path)?;
+            let rows = validate(&models, &points, &truth)?;
+            let mut csv = String::from("model,rmse,wrmse\n");
+            for r in &rows {
+                csv.push_str(&format!("{},{},{}\n", r.model, num(r.rmse), num(r.wrmse)));
+            }
+            write_text(&args.out.join("validation.csv"), &csv)?;
+            Some(rows)
+        }
+        None => None,
+    };
+    Ok(ReplayReport {
+        data,
+        models,
+        validation,
+        read_seconds,
+        fit_seconds,
+    })
+}
+
+fn write_observations(path: &Path, observations: &[FieldObservation]) -> Result<()> {
+    let mut s = String::from("t,x,y,cov_xx,cov_xy,cov_yy,vibration\n");
+    for o in observations {
+        let p = o.pose;
+        let row = [o.t, p.x, p.y, p.cov[0], p.cov[1], p.cov[2], o.vibration].map(num);
+        s.push_str(&row.join(","));
+        s.push('\n');
+    }
+    write_text(path, &s)
+}
+
+/// The map lattice: `n × n` cells over the observations' bounding box padded by 5 % of its
+/// larger side on every side.
+fn map_grid(observations: &[FieldObservation], n: usize) -> Result<MapGrid> {
+    let mut lower = [f64::INFINITY; 2];
+    let mut upper = [f64::NEG_INFINITY; 2];
+    for o in observations {
+        for (q, v) in [o.pose.x, o.pose.y].into_iter().enumerate() {
+            lower[q] = lower[q].min(v);
+            upper[q] = upper[q].max(v);
+        }
+    }
+    let side = (upper[0] - lower[0]).max(upper[1] - lower[1]);
+    let pad = if side > 0.0 { 0.05 * side } else { 1.0 };
+    let domain = Domain::new(
+        &[lower[0] - pad, lower[1] - pad],
+        &[upper[0] + pad, upper[1] + pad],
+    )
+    .context("the observations' bounding box")?;
+    MapGrid::new(&domain, n)
+}
+
+/// Per model: posterior latent mean and std at the grid cells.
+struct MapValues {
+    columns: Vec<(String, Vec<f64>)>,
+}
+
+fn predict_map(models: &[FittedModel], grid: &MapGrid) -> Result<MapValues> {
+    let queries = Inputs::from_points(&grid.points)?;
+    let mut columns = Vec::new();
+    for m in models {
+        let prediction = m.fitted.predict(&queries, false)?;
+        columns.push((
+            format!("{}_mean", m.name),
+            prediction.mean.as_slice().to_vec(),
+        ));
+        columns.push((
+            format!("{}_std", m.name),
+            prediction.latent_std().as_slice().to_vec(),
+        ));
+    }
+    Ok(MapValues { columns })
+}
+
+fn write_map_csv(path: &Path, grid: &MapGrid, map: &MapValues) -> Result<()> {
+    let mut s = String::from("x,y");
+    for (name, _) in &map.columns {
+        s.push(',');
+        s.push_str(name);
+    }
+    s.push('\n');
+    for k in 0..grid.points.nrows() {
+        s.push_str(&num(grid.points[(k, 0)]));
+        s.push(',');
+        s.push_str(&num(grid.points[(k, 1)]));
+        for (_, values) in &map.columns {
+            s.push(',');
+            s.push_str(&num(values[k]));
+        }
+        s.push('\n');
+    }
+    write_text(path, &s)
+}
+
+/// `map.mcap`: `/map` (foxglove.Grid, FLOAT32 fields `uncertain_mean`, `uncertain_std`,
+/// `standard_mean`, `standard_std`), `/observations` (foxglove.PointCloud: `x`, `y`, `z` = 0,
+/// `vibration` at the pose means), `/path` (foxglove.PosesInFrame: the pose estimates, at most
+/// 10 000 at an even stride, heading along the path), all at the last observation's time.
+fn write_map_mcap(path: &Path, grid: &MapGrid, map: &MapValues, data: &FieldData) -> Result<()> {
+    let stamp = data
+        .observations
+        .last()
+        .map(|o| (o.t.max(0.0) * 1e9) as u64)
+        .unwrap_or(0);
+    let tmp = temporary_path(path);
+    let result = (|| -> Result<()> {
+        let file =
+            fs::File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
+        let mut writer = WriteOptions::new()
+            .compression(Some(Compression::Zstd))
+            .compression_threads(0)
+            .profile("")
+            .library(format!("uibo {}", env!("CARGO_PKG_VERSION")))
+            .create(std::io::BufWriter::new(file))?;
+        let mut channel = |topic: &str, schema: &str| -> Result<u16> {
+            let text = serde_json::to_vec(&mcap_out::schema_of(schema))?;
+            let id = writer.add_schema(schema, "jsonschema", &text)?;
+            Ok(writer.add_channel(id, topic, "json", &BTreeMap::new())?)
+        };
+        let map_channel = channel("/map", GRID)?;
+        let cloud_channel = channel("/observations", CLOUD)?;
+        let path_channel = channel("/path", POSES)?;
+
+        let fields: Vec<(&str, &[f64])> = map
+            .columns
+            .iter()
+            .map(|(n, v)| (n.as_str(), v.as_slice()))
+            .collect();
+        let grid_message = grid.message(stamp, &fields)?;
+
+        let mut points = Vec::with_capacity(16 * data.observations.len());
+        for o in &data.observations {
+            for v in [o.pose.x, o.pose.y, 0.0, o.vibration] {
+                points.extend_from_slice(&(v as f32).to_le_bytes());
+            }
+        }
+        let packed: Vec<_> = ["x", "y", "z", "vibration"]
+            .iter()
+            .enumerate()
+            .map(|(i, name)| json!({"name": name, "offset": 4 * i, "type": FLOAT32}))
+            .collect();
+        let cloud = json!({
+            "timestamp": mcap_out::timestamp(stamp),
+            "frame_id": FRAME,
+            "pose": mcap_out::pose(0.0, 0.0, 0.0, 0.0),
+            "point_stride": 16,
+            "fields": packed,
+            "data": mcap_out::base64(&points),
+        });
+
+        let samples = data.track.samples();
+        let stride = samples.len().div_ceil(10_000).max(1);
+        let mut poses = Vec::new();
+        let mut previous: Option<&PoseSample> = None;
+        let mut yaw = 0.0;
+        for p in samples.iter().step_by(stride) {
+            if let Some(q) = previous
+                && (p.x - q.x).hypot(p.y - q.y) > 1e-9
+            {
+                yaw = (p.y - q.y).atan2(p.x - q.x);
+            }
+            poses.push(mcap_out::pose(p.x, p.y, 0.0, yaw));
+            previous = Some(p);
+        }
+        let path_message = json!({
+            "timestamp": mcap_out::timestamp(stamp),
+            "frame_id": FRAME,
+            "poses": poses,
+        });
+        for (id, message) in [
+            (map_channel, grid_message),
+            (cloud_channel, cloud),
+            (path_channel, path_message),
+        ] {
+            writer.write_to_known_channel(
+                &MessageHeader {
+                    channel_id: id,
+                    sequence: 0,
+                    log_time: stamp,
+                    publish_time: stamp,
+                },
+                &serde_json::to_vec(&message)?,
+            )?;
+        }
+        writer.finish()?;
+        let file = writer
+            .into_inner()
+            .into_inner()
+            .map_err(|e| e.into_error())?;
+        file.sync_all()?;
+        fs::rename(&tmp, path)
+            .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
+    })();
+    if result.is_err() {
+        let _ = fs::remove_file(&tmp);
+    }
+    result.with_context(|| format!("cannot write {}", path.display()))
+}
