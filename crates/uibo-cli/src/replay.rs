@@ -10,9 +10,10 @@
 //!    with the pose mean and the x-y block of the pose covariance (row-major 6×6, top-left 2×2)
 //!    linearly interpolated between the bracketing pose messages; estimates outside the pose
 //!    time range are dropped. The pair `(u_i, Σ_i, z_i)` is an uncertain-input observation.
-//! 3. Two GPs with an isotropic squared-exponential kernel and the GLS-optimal constant mean
-//!    are fitted: the uncertain-input GP on `(u_i, Σ_i)` (expected kernel) and the standard GP
-//!    on the means alone. Their hyperparameters `(l, sf, sn)` are learnt by maximising the log
+//! 3. Two GPs with a squared-exponential kernel (one lengthscale per axis, starting isotropic
+//!    at a fifth of the observations' extent) and the GLS-optimal constant mean `m0` are
+//!    fitted: the uncertain-input GP on `(u_i, Σ_i)` (expected kernel) and the standard GP on
+//!    the means alone. Their hyperparameters `(l_x, l_y, sf, sn)` are learnt by maximising the log
 //!    marginal likelihood with COBYLA (the paper's choice), on at most `--learn-max`
 //!    observations taken at an even stride; the learnt GP is then fitted on all observations.
 //! 4. Outputs (each written atomically): `observations.csv`, `map.csv` (posterior latent mean
