@@ -152,7 +152,11 @@ impl Factor {
 
     /// Solves `L X = B` in place.
     pub(crate) fn solve_lower_in_place(&self, b: &mut DMatrix<f64>) {
-        let par = par_for(self.n.max(b.ncols()));
+        let par = if b.ncols() == 1 {
+            Par::Seq
+        } else {
+            par_for(self.n.max(b.ncols()))
+        };
         faer::linalg::triangular_solve::solve_lower_triangular_in_place(
             self.view(),
             view_mut(b),
