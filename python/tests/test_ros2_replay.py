@@ -150,3 +150,62 @@ def test_replay_of_a_rosbags_bag_posts_the_hand_computed_rms_values(tmp_path: Pa
     with open(out / "map.csv", newline="") as f:
         header = next(csv.reader(f))
     assert header == ["x", "y", "uncertain_mean", "uncertain_std", "standard_mean", "standard_std"]
+
+
+def test_a_simulated_bag_is_read_by_rosbags_from_its_own_schemas_and_replays(tmp_path: Path) -> None:
+    from rosbags.highlevel import AnyReader
+
+    bag = tmp_path / "sim.mcap"
+    subprocess.run(
+        [
+            "cargo", "run", "-q", "-p", "uibo-cli", "--",
+            "simulate-bag", "--out", str(bag), "--lanes", "1", "--single-pass",
+        ],
+        cwd=ROOT,
+        check=True,
+        capture_output=True,
+    )
+    counts: dict[str, int] = {}
+    # no default typestore: rosbags must parse the ros2msg schemas the bag carries
+    with AnyReader([bag]) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        assert types == {
+            "/imu/data": "sensor_msgs/msg/Imu",
+            "/odometry/filtered": "nav_msgs/msg/Odometry",
+            "/ground_truth/odom": "nav_msgs/msg/Odometry",
+        }
+        for conn, timestamp, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+            stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            assert timestamp == stamp_ns
+            if conn.topic == "/odometry/filtered":
+                cov = msg.pose.covariance
+                assert cov[0] == cov[7] > 0.0 and cov[1] == cov[6] == 0.0
+                assert msg.twist.twist.linear.x == pytest.approx(0.55)
+    # one 30 m lane at 0.55 m/s: 54.5 s, IMU at 200 Hz, odometry at 20 Hz
+    assert counts["/imu/data"] == 10910
+    assert counts["/odometry/filtered"] == counts["/ground_truth/odom"] == 1091
+
+    out = tmp_path / "out"
+    subprocess.run(
+        [
+            "cargo", "run", "-q", "-p", "uibo-cli", "--",
+            "replay", str(bag), "--imu-topic", "/imu/data", "--pose-topic", "/odometry/filtered",
+            "--out", str(out), "--quiet",
+        ],
+        cwd=ROOT,
+        check=True,
+    )
+    from mcap.reader import make_reader
+
+    with open(out / "map.mcap", "rb") as f:
+        topics = {
+            (channel.topic, schema.name)
+            for schema, channel, _ in make_reader(f, validate_crcs=True).iter_messages()
+        }
+    assert topics == {
+        ("/map", "foxglove.Grid"),
+        ("/observations", "foxglove.PointCloud"),
+        ("/path", "foxglove.PosesInFrame"),
+    }
