@@ -697,3 +697,168 @@ fn write_map_mcap(path: &Path, grid: &MapGrid, map: &MapValues, data: &FieldData
     }
     result.with_context(|| format!("cannot write {}", path.display()))
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+    use super::*;
+    use crate::cli::{Cli, Command};
+    use crate::ros2::bag::BagWriter;
+    use crate::ros2::cdr::{self, Endianness, Header, Imu, PoseWithCovarianceStamped, Vector3};
+    use clap::Parser;
+
+    fn args(bag: &Path, out: &Path, extra: &[&str]) -> ReplayArgs {
+        let mut argv = vec![
+            "uibo",
+            "replay",
+            bag.to_str().unwrap(),
+            "--imu-topic",
+            "/imu",
+            "--pose-topic",
+            "/pose",
+            "--pose-type",
+            "pose-with-covariance",
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ];
+        argv.extend_from_slice(extra);
+        match Cli::try_parse_from(argv).unwrap().command {
+            Command::Replay(a) => a,
+            _ => panic!("not replay"),
+        }
+    }
+
+    /// 20 s of big-endian IMU at 50 Hz (`a_z − g` alternating ±1, so every RMS is 1) and poses at
+    /// 10 Hz along x: 0.5 m/s for 10 s, then 1.0 m/s (outside the band).
+    fn write_bag(path: &Path) {
+        let mut w = BagWriter::create(path).unwrap();
+        let imu = w.add_topic("/imu", MessageKind::Imu).unwrap();
+        let pose = w
+            .add_topic("/pose", MessageKind::PoseWithCovarianceStamped)
+            .unwrap();
+        let g = VibrationSettings::default().gravity;
+        let mut x = 0.0;
+        for k in 0..1000u64 {
+            let ns = 1_000_000_000 + k * 20_000_000;
+            let t = k as f64 * 0.02;
+            if k % 5 == 0 {
+                if k > 0 {
+                    x += if t <= 10.0 { 0.05 } else { 0.1 };
+                }
+                let mut m = PoseWithCovarianceStamped {
+                    header: Header {
+                        stamp: Time::from_nanoseconds(ns),
+                        frame_id: "map".into(),
+                    },
+                    ..Default::default()
+                };
+                m.pose.pose.position.x = x;
+                m.pose.covariance[0] = 0.04 + 0.001 * t;
+                m.pose.covariance[7] = 0.09;
+                m.pose.covariance[1] = 0.01;
+                m.pose.covariance[6] = 0.01;
+                w.write(
+                    pose,
+                    ns,
+                    &cdr::encode_pose_with_covariance_stamped(&m, Endianness::Little),
+                )
+                .unwrap();
+            }
+            let m = Imu {
+                header: Header {
+                    stamp: Time::from_nanoseconds(ns),
+                    frame_id: "imu".into(),
+                },
+                linear_acceleration: Vector3 {
+                    x: 0.0,
+                    y: 0.0,
+                    z: g + if k % 2 == 0 { 1.0 } else { -1.0 },
+                },
+                ..Default::default()
+            };
+            w.write(imu, ns, &cdr::encode_imu(&m, Endianness::Big))
+                .unwrap();
+        }
+        w.finish().unwrap();
+    }
+
+    #[test]
+    fn pose_stamped_bags_gate_on_the_speed_between_poses_and_pair_interpolated_covariances() {
+        let dir = tempfile::tempdir().unwrap();
+        let bag = dir.path().join("b.mcap");
+        write_bag(&bag);
+        let a = args(&bag, &dir.path().join("out"), &["--window", "10"]);
+        let data = read_field_data(&a).unwrap();
+        assert_eq!(data.imu_messages, 1000);
+        let obs = &data.observations;
+        // 2 Hz from the first full window (t = 0.18 s) while the speed is 0.5 m/s (t ≤ 10 s):
+        // posts at 0.18, 0.68, …, 9.68 → 20 estimates; at 1.0 m/s nothing is posted
+        assert_eq!(
+            obs.len(),
+            20,
+            "{:?}",
+            obs.iter().map(|o| o.t).collect::<Vec<_>>()
+        );
+        for o in obs {
+            assert!((o.vibration - 1.0).abs() < 1e-12);
+            let t = o.t - 1.0;
+            assert!(t <= 10.0);
+            // x = 0.5·t between poses at 10 Hz (linear interpolation is exact)
+            assert!(
+                (o.pose.x - 0.5 * t).abs() < 1e-9,
+                "{} vs {}",
+                o.pose.x,
+                0.5 * t
+            );
+            assert!((o.pose.cov[0] - (0.04 + 0.001 * t)).abs() < 1e-12);
+            assert_eq!((o.pose.cov[1], o.pose.cov[2]), (0.01, 0.09));
+        }
+    }
+
+    #[test]
+    fn replay_errors_when_no_estimate_is_posted_and_on_a_wrong_pose_type() {
+        let dir = tempfile::tempdir().unwrap();
+        let bag = dir.path().join("b.mcap");
+        write_bag(&bag);
+        let out = dir.path().join("out");
+        let err = replay(&args(&bag, &out, &["--min-speed", "5", "--max-speed", "6"])).unwrap_err();
+        assert!(
+            format!("{err:#}").contains("only 0 vibration estimates"),
+            "{err:#}"
+        );
+        let mut a = args(&bag, &out, &[]);
+        a.pose_type = PoseType::Odometry;
+        let err = replay(&a).unwrap_err();
+        assert!(
+            format!("{err:#}").contains("geometry_msgs/msg/PoseWithCovarianceStamped"),
+            "{err:#}"
+        );
+    }
+
+    #[test]
+    fn the_pose_track_interpolates_linearly_and_is_empty_outside_its_range() {
+        let track = PoseTrack::new(vec![
+            PoseSample {
+                t: 1.0,
+                x: 2.0,
+                y: 0.0,
+                cov: [1.0, 0.0, 1.0],
+            },
+            PoseSample {
+                t: 0.0,
+                x: 0.0,
+                y: 0.0,
+                cov: [0.0, 0.0, 1.0],
+            },
+        ]);
+        let p = track.at(0.25).unwrap();
+        assert_eq!((p.x, p.cov[0]), (0.5, 0.25));
+        assert_eq!(track.at(1.0).unwrap().x, 2.0);
+        assert!(
+            track.at(-0.1).is_none() && track.at(1.1).is_none() && track.at(f64::NAN).is_none()
+        );
+        let m = covariance_matrix([1.0, 5.0, -1.0]);
+        assert_eq!(m.as_slice(), &[1.0, 0.0, 0.0, 0.0]);
+    }
+}
