@@ -176,6 +176,7 @@ pub fn read_bag(
     let mut stats = BagStats::default();
     // channel id → (kind), checked once per channel
     let mut checked: BTreeMap<u16, Option<MessageKind>> = BTreeMap::new();
+    let mut seen = std::collections::BTreeSet::new();
     for message in reader {
         let message =
             message.with_context(|| format!("cannot read MCAP bag {}", path.display()))?;
@@ -183,6 +184,7 @@ pub fn read_bag(
         let kind = match checked.get(&channel.id) {
             Some(kind) => *kind,
             None => {
+                seen.insert(format!("{} ({})", channel.topic, schema_name(channel)));
                 let kind = match topics.get(&channel.topic) {
                     None => None,
                     Some(&kind) => {
@@ -228,10 +230,26 @@ pub fn read_bag(
     }
     for topic in topics.keys() {
         if !stats.decoded.contains_key(topic) && !stats.skipped.contains_key(topic) {
-            bail!("topic {topic} has no messages in bag {}", path.display());
+            let present: Vec<String> = seen.into_iter().collect();
+            bail!(
+                "topic {topic} has no messages in bag {}; topics with messages: {}",
+                path.display(),
+                if present.is_empty() {
+                    "none".to_string()
+                } else {
+                    present.join(", ")
+                }
+            );
         }
     }
     Ok(stats)
+}
+
+fn schema_name(channel: &mcap::Channel<'_>) -> String {
+    channel
+        .schema
+        .as_ref()
+        .map_or_else(|| "no schema".to_string(), |s| s.name.clone())
 }
 
 fn check_channel(channel: &mcap::Channel<'_>, kind: MessageKind) -> Result<()> {
@@ -452,6 +470,10 @@ mod tests {
         missing.insert("/pose".into(), MessageKind::PoseWithCovarianceStamped);
         let err = read_bag(&path, &missing, OnBadMessage::Error, |_| Ok(())).unwrap_err();
         assert!(err.to_string().contains("/pose"), "{err}");
+        assert!(
+            err.to_string().contains("/other (nav_msgs/msg/Odometry)"),
+            "{err}"
+        );
         let truncated = dir.path().join("t.mcap");
         let bytes = std::fs::read(&path).unwrap();
         std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
