@@ -837,6 +837,62 @@ mod tests {
     }
 
     #[test]
+    fn odometry_speed_comes_from_the_twist_and_from_consecutive_poses_when_the_twist_is_zero() {
+        // Poses at 10 Hz moving at 0.5 m/s; the twist says 2.0 m/s (outside the band) for the
+        // first 5 s and is zero afterwards, so only estimates after 5 s are posted.
+        let dir = tempfile::tempdir().unwrap();
+        let bag = dir.path().join("o.mcap");
+        let mut w = BagWriter::create(&bag).unwrap();
+        let imu = w.add_topic("/imu", MessageKind::Imu).unwrap();
+        let odom = w.add_topic("/odom", MessageKind::Odometry).unwrap();
+        let g = VibrationSettings::default().gravity;
+        for k in 0..500u64 {
+            let ns = 1_000_000_000 + k * 20_000_000;
+            let t = k as f64 * 0.02;
+            let header = Header {
+                stamp: Time::from_nanoseconds(ns),
+                frame_id: "map".into(),
+            };
+            if k % 5 == 0 {
+                let mut m = cdr::Odometry {
+                    header: header.clone(),
+                    ..Default::default()
+                };
+                m.pose.pose.position.x = 0.5 * t;
+                m.pose.covariance[0] = 0.04;
+                m.pose.covariance[7] = 0.04;
+                m.twist.twist.linear.x = if t < 5.0 { 2.0 } else { 0.0 };
+                w.write_odometry(odom, &m).unwrap();
+            }
+            let m = Imu {
+                header,
+                linear_acceleration: Vector3 {
+                    x: 0.0,
+                    y: 0.0,
+                    z: g + 0.5,
+                },
+                ..Default::default()
+            };
+            w.write_imu(imu, &m).unwrap();
+        }
+        w.finish().unwrap();
+        let mut a = args(&bag, &dir.path().join("out"), &["--window", "10"]);
+        a.pose_topic = "/odom".into();
+        a.pose_type = PoseType::Odometry;
+        let data = read_field_data(&a).unwrap();
+        let times: Vec<f64> = data.observations.iter().map(|o| o.t - 1.0).collect();
+        // first post at the first IMU sample after the twist-free pose at t = 5.0 s, then every
+        // 0.5 s up to the last pose at 9.9 s: 5.0, 5.5, …, 9.5 → 10 estimates
+        assert_eq!(times.len(), 10, "{times:?}");
+        assert!(times[0] >= 5.0 - 1e-9 && times[0] < 5.1, "{times:?}");
+        assert!(
+            data.observations
+                .iter()
+                .all(|o| (o.vibration - 0.5).abs() < 1e-12)
+        );
+    }
+
+    #[test]
     fn the_pose_track_interpolates_linearly_and_is_empty_outside_its_range() {
         let track = PoseTrack::new(vec![
             PoseSample {
