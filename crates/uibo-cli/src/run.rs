@@ -26,18 +26,8 @@ use crate::table;
 /// What one finished (method, trial) run contributes to the CSV files.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrialPart {
-    /// Method name.
-    pub method: String,
-    /// Trial index.
-    pub trial: usize,
-    /// RMSE on the metric grid.
-    pub rmse: f64,
-    /// WRMSE on the metric grid.
-    pub wrmse: f64,
-    /// True distance travelled.
-    pub distance: f64,
-    /// Mean experienced vibration.
-    pub mean_vibration: f64,
+    /// The run's metrics (method, trial, RMSE, WRMSE, distance, mean vibration).
+    pub metrics: TrialMetrics,
     /// One row per iteration: iteration, target…, true…, estimate…, observation, vibration,
     /// distance.
     pub rows: Vec<Vec<f64>>,
@@ -58,12 +48,7 @@ impl TrialPart {
             })
             .collect();
         TrialPart {
-            method: r.method.clone(),
-            trial: r.trial,
-            rmse: r.rmse,
-            wrmse: r.wrmse,
-            distance: r.distance,
-            mean_vibration: r.mean_vibration,
+            metrics: TrialMetrics::from(r),
             rows,
         }
     }
@@ -326,7 +311,7 @@ pub fn run(args: &RunArgs) -> Result<Vec<SummaryRow>> {
     let mut reference = vec![f64::NAN; config.trials];
     for (job, part) in visible.iter().chain(hidden.iter()) {
         if job.spec.name() == REFERENCE_METHOD {
-            reference[job.trial] = part.mean_vibration;
+            reference[job.trial] = part.metrics.mean_vibration;
         }
     }
     let summary = summary_rows(
@@ -364,20 +349,10 @@ pub fn run(args: &RunArgs) -> Result<Vec<SummaryRow>> {
 }
 
 fn summary_rows(methods: &[MethodSpec], parts: &[TrialPart], reference: &[f64]) -> Vec<SummaryRow> {
-    let rel: Vec<f64> = parts
+    let metrics: Vec<TrialMetrics> = parts.iter().map(|p| p.metrics.clone()).collect();
+    let rel: Vec<f64> = metrics
         .iter()
-        .map(|p| p.mean_vibration / reference[p.trial])
-        .collect();
-    let metrics: Vec<TrialMetrics> = parts
-        .iter()
-        .map(|p| TrialMetrics {
-            method: p.method.clone(),
-            trial: p.trial,
-            rmse: p.rmse,
-            wrmse: p.wrmse,
-            distance: p.distance,
-            mean_vibration: p.mean_vibration,
-        })
+        .map(|m| m.mean_vibration / reference[m.trial])
         .collect();
     summarise(methods, &metrics, &rel)
 }
@@ -394,8 +369,8 @@ fn write_iterations<'a>(
         for p in &parts {
             for row in &p.rows {
                 let mut rec = vec![
-                    p.method.clone(),
-                    p.trial.to_string(),
+                    p.metrics.method.clone(),
+                    p.metrics.trial.to_string(),
                     format!("{}", row[0] as usize),
                 ];
                 rec.extend(row[1..].iter().map(|v| num(*v)));

@@ -32,7 +32,7 @@ pub struct SummaryRow {
 }
 
 /// The per-trial numbers the summary is computed from.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TrialMetrics {
     /// Method name.
     pub method: String,
