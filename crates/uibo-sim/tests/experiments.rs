@@ -149,3 +149,37 @@ fn bad_configs_name_the_key() {
     c.domain.upper = vec![0.0, 1.0];
     assert!(c.validate().unwrap_err().to_string().contains("domain[0]"));
 }
+
+#[test]
+fn field_mode_with_a_simulated_imu_posts_estimates_that_track_the_terrain() {
+    // Path mode through the IMU and the vibration estimator, at field scale (a 30 m square,
+    // terrain lengthscale 3 m, 0.5 m/s inside the estimator's speed band): each posted value is
+    // the RMS of 100 samples of f(p)·N(0, 1) over the last 0.25 m, so it estimates f with a
+    // relative error of about 1/sqrt(200) ≈ 7% plus the variation of f over the window.
+    // (On the unit square of paper-sim the same window spans 2.5 lengthscales and smears f.)
+    let mut config = ExperimentConfig {
+        iterations: 10,
+        ..ExperimentConfig::default()
+    };
+    config.domain.upper = vec![30.0, 30.0];
+    config.terrain.lengthscale = 3.0;
+    config.noise.execution_std = 0.5;
+    config.noise.localisation_std = 0.5;
+    config.noise.query_std = 1.0;
+    config.metrics.grid = 20;
+    config.observations.mode = "path".into();
+    config.observations.imu = true;
+    let r = run_trial(&config, MethodSpec::parse("uibo-ducb").unwrap(), 0).unwrap();
+    let posted = &r.observations[1..]; // the first observation is the plain one at the start
+    assert!(posted.len() >= 5, "{} estimates posted", posted.len());
+    let rel: Vec<f64> = posted
+        .iter()
+        .map(|o| (o.value - o.vibration).abs() / o.vibration)
+        .collect();
+    let mean_rel = rel.iter().sum::<f64>() / rel.len() as f64;
+    assert!(mean_rel < 0.25, "mean relative error {mean_rel}");
+    // consecutive posts are 1/rate_hz = 0.5 s apart in simulated time (or more, across stops)
+    for w in posted.windows(2) {
+        assert!(w[1].time - w[0].time >= 0.5 - 1e-9);
+    }
+}
