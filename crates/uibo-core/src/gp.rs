@@ -225,21 +225,24 @@ impl<K: ExpectedKernelGradient> Gp<K> {
         self.kernel.expected_diag(query, self.diagonal)
     }
 
+    /// Rows `j..n` of column `j` of `K_y`: `k_p(P_j, P_j) + sn²` on the diagonal, `k_p(P_i, P_j)`
+    /// below it. The one place the Gram matrix is computed (for [`Gp::gram`] and [`Gp::fit`]).
+    fn fill_gram_column(&self, inputs: &Inputs, j: usize, col: &mut [f64]) {
+        let xj = inputs.get(j);
+        col[j] = self.kernel.expected_diag(xj, self.diagonal) + self.noise_std * self.noise_std;
+        for (i, v) in col.iter_mut().enumerate().skip(j + 1) {
+            *v = self.kernel.expected(inputs.get(i), xj);
+        }
+    }
+
     /// `K_y = K + sn² I`, the lower triangle filled (upper too, by symmetry).
     pub fn gram(&self, inputs: &Inputs) -> DMatrix<f64> {
         let n = inputs.len();
-        let sn2 = self.noise_std * self.noise_std;
         let mut k = DMatrix::zeros(n, n);
         k.as_mut_slice()
             .par_chunks_mut(n.max(1))
             .enumerate()
-            .for_each(|(j, col)| {
-                let xj = inputs.get(j);
-                col[j] = self.kernel.expected_diag(xj, self.diagonal) + sn2;
-                for (i, v) in col.iter_mut().enumerate().skip(j + 1) {
-                    *v = self.kernel.expected(inputs.get(i), xj);
-                }
-            });
+            .for_each(|(j, col)| self.fill_gram_column(inputs, j, col));
         for c in 1..n {
             for r in 0..c {
                 k[(r, c)] = k[(c, r)];
@@ -263,16 +266,9 @@ impl<K: ExpectedKernelGradient> Gp<K> {
         for (i, &z) in targets.iter().enumerate() {
             check_finite("target", Some(i), z)?;
         }
-        let sn2 = self.noise_std * self.noise_std;
         let factor = Factor::new(inputs.len(), self.kernel.variance(), |j, col| {
-            let xj = inputs.get(j);
-            for (i, v) in col.iter_mut().enumerate() {
-                *v = match i.cmp(&j) {
-                    std::cmp::Ordering::Less => 0.0, // upper triangle: not read
-                    std::cmp::Ordering::Equal => self.kernel.expected_diag(xj, self.diagonal) + sn2,
-                    std::cmp::Ordering::Greater => self.kernel.expected(inputs.get(i), xj),
-                };
-            }
+            col[..j].iter_mut().for_each(|v| *v = 0.0); // upper triangle: not read
+            self.fill_gram_column(inputs, j, col);
         })?;
         let mut fitted = FittedGp {
             gp: self.clone(),
