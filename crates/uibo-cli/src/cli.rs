@@ -27,6 +27,9 @@ pub enum Format {
 pub enum Command {
     /// Run an experiment (the embedded paper-sim protocol unless --config is given).
     Run(RunArgs),
+    /// Combine the folders of the N shards of one run (`uibo run --shard K/N`) into the files
+    /// an unsharded run writes.
+    Merge(MergeArgs),
     /// Print the summary of a results folder as a markdown table (mean ± std).
     Table {
         /// The results folder (holding summary.csv).
@@ -174,6 +177,29 @@ pub struct RunArgs {
     #[arg(long)]
     pub resume: bool,
     /// No progress bar and no summary table.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Run only the K-th of N disjoint slices of the trials (1 ≤ K ≤ N), e.g. `--shard
+    /// $SLURM_ARRAY_TASK_ID/10`; combine the shard folders with `uibo merge`.
+    #[arg(long)]
+    pub shard: Option<crate::run::Shard>,
+    /// Set a configuration value by its dotted key, after the file and before the other
+    /// flags (repeatable), e.g. `--set noise.localisation_std=0.12`. The value is TOML
+    /// (`0.12`, `"gps-denied"`, `[0.0, 1.0]`); anything that is not TOML is a string.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+}
+
+/// Arguments of `uibo merge`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct MergeArgs {
+    /// The shard folders (any order), one per shard of the run.
+    #[arg(required = true)]
+    pub dirs: Vec<PathBuf>,
+    /// The folder that receives the merged results.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// No summary table.
     #[arg(long)]
     pub quiet: bool,
 }

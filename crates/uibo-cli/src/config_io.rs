@@ -28,12 +28,66 @@ pub fn load(path: &Path) -> Result<ExperimentConfig> {
     parse(&text, &path.display().to_string())
 }
 
-/// Defaults < file < flags; validated.
+/// Sets the configuration value at the dotted `key` (e.g. `noise.localisation_std`) to
+/// `value`. Unknown keys and values of the wrong type are errors naming the key.
+pub fn set_value(
+    config: &ExperimentConfig,
+    key: &str,
+    value: serde_json::Value,
+) -> Result<ExperimentConfig> {
+    let mut tree = serde_json::to_value(config).context("serialising the configuration")?;
+    let segments: Vec<&str> = key.split('.').collect();
+    if segments.iter().any(|s| s.is_empty()) {
+        bail!("configuration key {key:?} is not a dotted key such as noise.localisation_std");
+    }
+    let (last, parents) = segments.split_last().context("empty configuration key")?;
+    let mut node = &mut tree;
+    for (depth, segment) in parents.iter().enumerate() {
+        let path = segments[..=depth].join(".");
+        node = match node {
+            serde_json::Value::Object(map) => map
+                .get_mut(*segment)
+                .with_context(|| format!("unknown configuration key {path:?}"))?,
+            _ => bail!("configuration key {path:?} is a value, not a section"),
+        };
+    }
+    let serde_json::Value::Object(map) = node else {
+        bail!(
+            "configuration key {:?} is a value, not a section",
+            parents.join(".")
+        );
+    };
+    map.insert((*last).to_owned(), value);
+    serde_json::from_value(tree).map_err(|e| anyhow::anyhow!("setting {key}: {e}"))
+}
+
+/// Applies one `--set KEY=VALUE` flag; the value is read as TOML, or as a string when it is
+/// not TOML.
+pub fn apply_set(config: &ExperimentConfig, assignment: &str) -> Result<ExperimentConfig> {
+    let (key, text) = assignment
+        .split_once('=')
+        .with_context(|| format!("--set {assignment:?}: expected KEY=VALUE"))?;
+    let (key, text) = (key.trim(), text.trim());
+    let value = match toml::from_str::<toml::Table>(&format!("v = {text}")) {
+        Ok(mut table) => table
+            .remove("v")
+            .map(serde_json::to_value)
+            .transpose()?
+            .unwrap_or(serde_json::Value::Null),
+        Err(_) => serde_json::Value::String(text.to_owned()),
+    };
+    set_value(config, key, value).with_context(|| format!("--set {assignment}"))
+}
+
+/// Defaults < file < `--set` < the other flags; validated.
 pub fn resolve(args: &RunArgs) -> Result<ExperimentConfig> {
     let mut config = match &args.config {
         Some(path) => load(path)?,
         None => parse(DEFAULT_CONFIG, "embedded paper-sim.toml")?,
     };
+    for assignment in &args.set {
+        config = apply_set(&config, assignment)?;
+    }
     if let Some(t) = args.trials {
         config.trials = t;
     }
@@ -93,6 +147,41 @@ mod tests {
             .to_string();
         assert!(err.contains("trials") || err.contains("line 1"), "{err}");
         assert!(err.contains("x.toml"));
+    }
+
+    #[test]
+    fn set_changes_one_value_and_names_unknown_keys() {
+        let c = ExperimentConfig::default();
+        let s = apply_set(&c, "noise.localisation_std=0.12").unwrap();
+        assert_eq!(s.noise.localisation_std, 0.12);
+        assert_eq!(
+            ExperimentConfig {
+                noise: c.noise.clone(),
+                ..s.clone()
+            },
+            c
+        );
+        let s = apply_set(&c, "localisation.kind = gps-denied").unwrap();
+        assert_ne!(s, c);
+        assert_eq!(apply_set(&c, "trials=3").unwrap().trials, 3);
+        assert_eq!(
+            apply_set(&c, "planner.lengthscale=0.2")
+                .unwrap()
+                .planner
+                .lengthscale,
+            Some(0.2)
+        );
+        for (bad, named) in [
+            ("noise.localisation_sd=0.1", "localisation_sd"),
+            ("nosie.localisation_std=0.1", "nosie"),
+            ("trials=many", "trials"),
+            ("seed.x=1", "seed"),
+            ("noise", "KEY=VALUE"),
+            ("noise..x=1", "dotted"),
+        ] {
+            let err = format!("{:#}", apply_set(&c, bad).unwrap_err());
+            assert!(err.contains(named), "{bad}: {err}");
+        }
     }
 
     #[test]

@@ -28,6 +28,7 @@ fn dispatch(command: Command) -> anyhow::Result<()> {
     use std::io::Write;
     match command {
         Command::Run(args) => uibo_cli::run::run(&args).map(|_| ()),
+        Command::Merge(args) => uibo_cli::run::merge(&args).map(|_| ()),
         Command::Table { dir } => {
             let rows = uibo_cli::table::read_summary(&dir)?;
             std::io::stdout().write_all(uibo_cli::table::markdown(&rows).as_bytes())?;

@@ -663,6 +663,8 @@ mod tests {
             format: vec![Format::Csv],
             resume: false,
             quiet: true,
+            shard: None,
+            set: Vec::new(),
         })
         .unwrap();
     }

@@ -1,14 +1,21 @@
 //! `uibo run`: every (method, trial) of an experiment, in parallel, streamed to disk.
 //!
-//! Each finished run leaves a part file `DIR/.parts/<method>/trial-<k>.json` (and, with MCAP
-//! output, `DIR/mcap/<method>/trial-<k>.mcap` before it), each written atomically. When all are
-//! done the parts are combined in (method, trial) order into `iterations.csv` and `summary.csv`
-//! and removed. `--resume` reuses the parts an interrupted run left, so it ends with exactly the
-//! files an uninterrupted run writes; outputs never depend on `--jobs`.
+//! A results folder is a [`RunFolder`]. Each finished run leaves a part file
+//! `DIR/.parts/<method>/trial-<k>.json` (and, with MCAP output, `DIR/mcap/<method>/trial-<k>.mcap`
+//! before it), each written atomically. When all are done the parts are combined in
+//! (method, trial) order into `iterations.csv` and `summary.csv` and removed. `--resume` reuses
+//! the parts an interrupted run left, so it ends with exactly the files an uninterrupted run
+//! writes; outputs never depend on `--jobs`.
+//!
+//! A sharded run (`--shard K/N`) runs the trials of one [`Shard`], keeps its parts and records
+//! the shard in `DIR/shard.toml`; [`merge`] combines the folders of all N shards into the
+//! files of an unsharded run, byte for byte.
 
 use std::fs;
 use std::io::{IsTerminal, Write};
+use std::ops::Range;
 use std::path::{Path, PathBuf};
+use std::str::FromStr;
 use std::sync::Mutex;
 
 use anyhow::{Context, Result, bail};
@@ -17,7 +24,7 @@ use serde::{Deserialize, Serialize};
 use uibo_sim::experiment::{REFERENCE_METHOD, SummaryRow, TrialMetrics, summarise};
 use uibo_sim::{ExperimentConfig, MethodSpec, TrialResult};
 
-use crate::cli::{Format, RunArgs};
+use crate::cli::{Format, MergeArgs, RunArgs};
 use crate::config_io;
 use crate::mcap_out::{RunMeta, TrialMcap};
 use crate::output::{num, write_atomic, write_text};
@@ -87,12 +94,85 @@ pub const SUMMARY_HEADER: [&str; 12] = [
     "mean_vibration_std",
 ];
 
-struct Job {
-    spec: MethodSpec,
-    trial: usize,
+/// One (method, trial) run of an experiment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Job {
+    /// The method.
+    pub spec: MethodSpec,
+    /// The trial (its terrain, start and noise streams).
+    pub trial: usize,
     /// The reference (bo-es) run when it is not among the configured methods: needed for the
-    /// relative vibration, but written nowhere else.
-    hidden: bool,
+    /// relative vibration, but written to no MCAP file and no CSV row.
+    pub hidden: bool,
+}
+
+/// The `K`-th of `N` disjoint, contiguous slices of an experiment's trials (`--shard K/N`,
+/// `1 ≤ K ≤ N`): trials `⌊(K−1)T/N⌋ .. ⌊KT/N⌋` of `T`. The N slices cover every trial once.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Shard {
+    /// K, counted from 1 (a Slurm array `--array=1-N` passes `$SLURM_ARRAY_TASK_ID`).
+    pub index: usize,
+    /// N.
+    pub count: usize,
+}
+
+impl Shard {
+    /// The trials of this shard out of `total`.
+    pub fn trials(&self, total: usize) -> Range<usize> {
+        let cut = |k: usize| ((k as u128 * total as u128) / self.count as u128) as usize;
+        cut(self.index - 1)..cut(self.index)
+    }
+}
+
+impl FromStr for Shard {
+    type Err = String;
+
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        let bad = || format!("shard must be K/N with 1 ≤ K ≤ N, got {s:?}");
+        let (k, n) = s.split_once('/').ok_or_else(bad)?;
+        let index: usize = k.trim().parse().map_err(|_| bad())?;
+        let count: usize = n.trim().parse().map_err(|_| bad())?;
+        if index == 0 || count == 0 || index > count {
+            return Err(bad());
+        }
+        Ok(Shard { index, count })
+    }
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
+
+/// The contents of `shard.toml`, which marks a folder as one shard of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ShardFile {
+    shard: Shard,
+}
+
+/// Every run of `config` for the trials in `trials`, in output order: the configured methods
+/// in order, each over the trials, then the hidden reference runs.
+pub fn jobs(config: &ExperimentConfig, trials: Range<usize>) -> Result<Vec<Job>> {
+    let mut jobs = Vec::new();
+    for spec in config.method_specs()? {
+        jobs.extend(trials.clone().map(|trial| Job {
+            spec,
+            trial,
+            hidden: false,
+        }));
+    }
+    if !config.methods.iter().any(|m| m == REFERENCE_METHOD) {
+        let spec = MethodSpec::parse(REFERENCE_METHOD)?;
+        jobs.extend(trials.map(|trial| Job {
+            spec,
+            trial,
+            hidden: true,
+        }));
+    }
+    Ok(jobs)
 }
 
 fn part_path(dir: &Path, method: &str, trial: usize) -> PathBuf {
@@ -101,7 +181,8 @@ fn part_path(dir: &Path, method: &str, trial: usize) -> PathBuf {
         .join(format!("trial-{trial}.json"))
 }
 
-fn mcap_path(dir: &Path, method: &str, trial: usize) -> PathBuf {
+/// Where the MCAP file of (method, trial) lives in a results folder.
+pub fn mcap_path(dir: &Path, method: &str, trial: usize) -> PathBuf {
     dir.join("mcap")
         .join(method)
         .join(format!("trial-{trial}.mcap"))
@@ -127,131 +208,333 @@ fn remove_temporaries(dir: &Path) {
     }
 }
 
-fn run_job(
+/// Runs one job. With `mcap = Some(path)` (ignored for hidden jobs) the trial is also written
+/// to that MCAP file, atomically: it appears complete or not at all.
+pub fn execute(
     config: &ExperimentConfig,
     config_toml: &str,
-    dir: &Path,
     job: &Job,
-    mcap: bool,
+    mcap: Option<&Path>,
 ) -> Result<TrialPart> {
     let name = job.spec.name();
     let domain = config.domain()?;
     let terrain = uibo_sim::trial::terrain(config, job.trial)?;
     let start = uibo_sim::trial::start(config, job.trial)?;
     let context = || format!("{name} trial {}", job.trial);
-    let result = if mcap && !job.hidden {
-        let path = mcap_path(dir, &name, job.trial);
-        let tmp = crate::output::temporary_path(&path);
-        let meta = RunMeta {
-            version: env!("CARGO_PKG_VERSION"),
-            method: &name,
-            trial: job.trial,
-            seed: config.seed,
-            config_toml,
-        };
-        let mut writer = TrialMcap::create(&tmp, &meta, &terrain, &domain, config.metrics.grid)
-            .with_context(|| format!("creating {}", tmp.display()))?;
-        let result = uibo_sim::run_trial_observed(
-            config,
-            job.spec,
-            job.trial,
-            &terrain,
-            &domain,
-            &start,
-            &mut |view| writer.iteration(view).map_err(|e| format!("{e:#}").into()),
-        );
-        match result {
-            Ok(r) => {
-                writer
-                    .finish()
-                    .with_context(|| format!("finishing {}", tmp.display()))?;
-                fs::rename(&tmp, &path).with_context(|| format!("renaming {}", tmp.display()))?;
-                r
-            }
-            Err(e) => {
-                drop(writer);
-                let _ = fs::remove_file(&tmp);
-                return Err(e).with_context(context);
+    let result = match mcap.filter(|_| !job.hidden) {
+        Some(path) => {
+            let tmp = crate::output::temporary_path(path);
+            let meta = RunMeta {
+                version: env!("CARGO_PKG_VERSION"),
+                method: &name,
+                trial: job.trial,
+                seed: config.seed,
+                config_toml,
+            };
+            let mut writer = TrialMcap::create(&tmp, &meta, &terrain, &domain, config.metrics.grid)
+                .with_context(|| format!("creating {}", tmp.display()))?;
+            let result = uibo_sim::run_trial_observed(
+                config,
+                job.spec,
+                job.trial,
+                &terrain,
+                &domain,
+                &start,
+                &mut |view| writer.iteration(view).map_err(|e| format!("{e:#}").into()),
+            );
+            match result {
+                Ok(r) => {
+                    let finished = writer
+                        .finish()
+                        .with_context(|| format!("finishing {}", tmp.display()))
+                        .and_then(|()| {
+                            fs::rename(&tmp, path)
+                                .with_context(|| format!("renaming {}", tmp.display()))
+                        });
+                    if let Err(e) = finished {
+                        let _ = fs::remove_file(&tmp);
+                        return Err(e);
+                    }
+                    r
+                }
+                Err(e) => {
+                    drop(writer);
+                    let _ = fs::remove_file(&tmp);
+                    return Err(e).with_context(context);
+                }
             }
         }
-    } else {
-        uibo_sim::trial::run_trial_on(config, job.spec, job.trial, &terrain, &domain, &start)
-            .with_context(context)?
+        None => {
+            uibo_sim::trial::run_trial_on(config, job.spec, job.trial, &terrain, &domain, &start)
+                .with_context(context)?
+        }
     };
-    let part = TrialPart::from_result(&result);
-    let path = part_path(dir, &name, job.trial);
-    let text = serde_json::to_string(&part)?;
-    write_text(&path, &text)?;
-    Ok(part)
+    Ok(TrialPart::from_result(&result))
 }
 
-/// Runs the experiment and writes the outputs; returns the summary.
-pub fn run(args: &RunArgs) -> Result<Vec<SummaryRow>> {
-    let started = std::time::Instant::now();
-    let config = config_io::resolve(args)?;
-    let config_toml = config_io::to_toml(&config)?;
-    let dir = &args.out;
-    if dir.exists() && !dir.is_dir() {
-        bail!("output {} exists and is not a directory", dir.display());
+/// A results folder being filled: the resolved configuration, the jobs it holds, and where
+/// their parts and MCAP files go.
+#[derive(Debug)]
+pub struct RunFolder {
+    dir: PathBuf,
+    config: ExperimentConfig,
+    config_toml: String,
+    jobs: Vec<Job>,
+    csv: bool,
+    mcap: bool,
+    shard: Option<Shard>,
+}
+
+impl RunFolder {
+    /// Prepares `dir` for a run of `config` (creating it, writing `config.toml`, and
+    /// `shard.toml` for a shard). Without `resume` earlier parts are discarded; with it the
+    /// folder must hold the same configuration (and shard).
+    pub fn prepare(
+        dir: &Path,
+        config: ExperimentConfig,
+        formats: &[Format],
+        resume: bool,
+        shard: Option<Shard>,
+    ) -> Result<Self> {
+        config.validate().context("invalid configuration")?;
+        let config_toml = config_io::to_toml(&config)?;
+        if dir.exists() && !dir.is_dir() {
+            bail!("output {} exists and is not a directory", dir.display());
+        }
+        fs::create_dir_all(dir)
+            .with_context(|| format!("creating output folder {}", dir.display()))?;
+        let config_path = dir.join("config.toml");
+        let shard_path = dir.join("shard.toml");
+        if resume {
+            if let Ok(previous) = fs::read_to_string(&config_path)
+                && previous != config_toml
+            {
+                bail!(
+                    "--resume: {} holds a different configuration; run without --resume or pick another --out",
+                    config_path.display()
+                );
+            }
+            let previous = fs::read_to_string(&shard_path)
+                .ok()
+                .map(|t| read_shard_file(&t, &shard_path))
+                .transpose()?;
+            if config_path.exists() && previous != shard {
+                let name = |s: Option<Shard>| {
+                    s.map_or("an unsharded run".into(), |s| format!("shard {s}"))
+                };
+                bail!(
+                    "--resume: {} holds {}, not {}",
+                    dir.display(),
+                    name(previous),
+                    name(shard)
+                );
+            }
+        } else {
+            let _ = fs::remove_dir_all(dir.join(".parts"));
+        }
+        remove_temporaries(dir);
+        let trials = match shard {
+            Some(s) => s.trials(config.trials),
+            None => 0..config.trials,
+        };
+        let jobs = jobs(&config, trials)?;
+        let mcap = formats.contains(&Format::Mcap);
+        for job in &jobs {
+            let name = job.spec.name();
+            fs::create_dir_all(dir.join(".parts").join(&name))
+                .with_context(|| format!("creating {}", dir.join(".parts").display()))?;
+            if mcap && !job.hidden {
+                fs::create_dir_all(dir.join("mcap").join(&name))
+                    .with_context(|| format!("creating {}", dir.join("mcap").display()))?;
+            }
+        }
+        write_text(&config_path, &config_toml)?;
+        match shard {
+            Some(s) => write_text(&shard_path, &toml::to_string(&ShardFile { shard: s })?)?,
+            None => {
+                if shard_path.exists() {
+                    fs::remove_file(&shard_path)
+                        .with_context(|| format!("removing {}", shard_path.display()))?;
+                }
+            }
+        }
+        Ok(RunFolder {
+            dir: dir.to_path_buf(),
+            config,
+            config_toml,
+            jobs,
+            csv: formats.contains(&Format::Csv),
+            mcap,
+            shard,
+        })
     }
-    fs::create_dir_all(dir).with_context(|| format!("creating output folder {}", dir.display()))?;
-    let config_path = dir.join("config.toml");
-    if args.resume {
-        if let Ok(previous) = fs::read_to_string(&config_path)
-            && previous != config_toml
-        {
+
+    /// The folder.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// The resolved configuration.
+    pub fn config(&self) -> &ExperimentConfig {
+        &self.config
+    }
+
+    /// The resolved configuration as written to `config.toml`.
+    pub fn config_toml(&self) -> &str {
+        &self.config_toml
+    }
+
+    /// Every job of the folder, in output order.
+    pub fn jobs(&self) -> &[Job] {
+        &self.jobs
+    }
+
+    /// Whether MCAP files are written.
+    pub fn writes_mcap(&self) -> bool {
+        self.mcap
+    }
+
+    /// Whether `job` is complete: its part is stored (and its MCAP file, when written).
+    pub fn is_done(&self, job: &Job) -> bool {
+        let name = job.spec.name();
+        load_part(&part_path(&self.dir, &name, job.trial)).is_some()
+            && (job.hidden || !self.mcap || mcap_path(&self.dir, &name, job.trial).is_file())
+    }
+
+    /// The MCAP file `job` writes to, if any.
+    pub fn mcap_file(&self, job: &Job) -> Option<PathBuf> {
+        (self.mcap && !job.hidden).then(|| mcap_path(&self.dir, &job.spec.name(), job.trial))
+    }
+
+    /// Runs `job` (writing its MCAP file) and stores its part.
+    pub fn run_job(&self, job: &Job) -> Result<()> {
+        let mcap = self.mcap_file(job);
+        let part = execute(&self.config, &self.config_toml, job, mcap.as_deref())?;
+        self.store(job, &part, None)
+    }
+
+    /// Stores a job's result computed elsewhere: its MCAP bytes first (when given), then its
+    /// part, each atomically.
+    pub fn store(&self, job: &Job, part: &TrialPart, mcap: Option<&[u8]>) -> Result<()> {
+        let name = job.spec.name();
+        if part.metrics.method != name || part.metrics.trial != job.trial {
             bail!(
-                "--resume: {} holds a different configuration; run without --resume or pick another --out",
-                config_path.display()
+                "a part of {} trial {} was given for {name} trial {}",
+                part.metrics.method,
+                part.metrics.trial,
+                job.trial
             );
         }
-    } else {
-        let _ = fs::remove_dir_all(dir.join(".parts"));
-    }
-    remove_temporaries(dir);
-    let csv = args.format.contains(&Format::Csv);
-    let mcap = args.format.contains(&Format::Mcap);
-    let methods = config.method_specs()?;
-    let mut jobs: Vec<Job> = Vec::new();
-    for &spec in &methods {
-        for trial in 0..config.trials {
-            jobs.push(Job {
-                spec,
-                trial,
-                hidden: false,
-            });
+        if let (Some(bytes), Some(path)) = (mcap, self.mcap_file(job)) {
+            write_atomic(&path, |w| w.write_all(bytes).context("writing"))?;
         }
+        write_text(
+            &part_path(&self.dir, &name, job.trial),
+            &serde_json::to_string(part)?,
+        )
     }
-    if !config.methods.iter().any(|m| m == REFERENCE_METHOD) {
-        let spec = MethodSpec::parse(REFERENCE_METHOD)?;
-        for trial in 0..config.trials {
-            jobs.push(Job {
-                spec,
-                trial,
-                hidden: true,
-            });
-        }
-    }
-    for job in &jobs {
-        fs::create_dir_all(part_path(dir, &job.spec.name(), 0).parent().unwrap_or(dir))?;
-        if mcap && !job.hidden {
-            fs::create_dir_all(mcap_path(dir, &job.spec.name(), 0).parent().unwrap_or(dir))?;
-        }
-    }
-    write_text(&config_path, &config_toml)?;
 
-    let progress = if !args.quiet && std::io::stderr().is_terminal() {
-        let bar = indicatif::ProgressBar::new(jobs.len() as u64);
+    /// Combines the stored parts. For an unsharded run: writes `iterations.csv` and
+    /// `summary.csv` (with CSV output), removes the parts and returns the summary. A shard
+    /// keeps its parts for [`merge`] and returns the summary of its own trials.
+    pub fn finish(self) -> Result<Vec<SummaryRow>> {
+        let parts = self
+            .jobs
+            .iter()
+            .map(|job| {
+                let path = part_path(&self.dir, &job.spec.name(), job.trial);
+                let text = fs::read_to_string(&path)
+                    .with_context(|| format!("reading {}", path.display()))?;
+                serde_json::from_str::<TrialPart>(&text)
+                    .with_context(|| format!("parsing {}", path.display()))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let summary = write_results(
+            &self.dir,
+            &self.config,
+            &self.jobs,
+            &parts,
+            self.csv && self.shard.is_none(),
+        )?;
+        if self.shard.is_none() {
+            fs::remove_dir_all(self.dir.join(".parts"))
+                .with_context(|| format!("removing {}", self.dir.join(".parts").display()))?;
+        }
+        Ok(summary)
+    }
+}
+
+fn read_shard_file(text: &str, path: &Path) -> Result<Shard> {
+    let file: ShardFile =
+        toml::from_str(text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let s = file.shard;
+    if s.index == 0 || s.count == 0 || s.index > s.count {
+        bail!("{}: shard {s} is not K/N with 1 ≤ K ≤ N", path.display());
+    }
+    Ok(s)
+}
+
+/// The summary of `parts` (one per job, in job order); with `csv`, also `iterations.csv` and
+/// `summary.csv` in `dir`.
+fn write_results(
+    dir: &Path,
+    config: &ExperimentConfig,
+    jobs: &[Job],
+    parts: &[TrialPart],
+    csv: bool,
+) -> Result<Vec<SummaryRow>> {
+    let methods = config.method_specs()?;
+    let mut reference = vec![f64::NAN; config.trials];
+    for (job, part) in jobs.iter().zip(parts) {
+        if job.spec.name() == REFERENCE_METHOD {
+            reference[job.trial] = part.metrics.mean_vibration;
+        }
+    }
+    let visible: Vec<&TrialPart> = jobs
+        .iter()
+        .zip(parts)
+        .filter(|(j, _)| !j.hidden)
+        .map(|(_, p)| p)
+        .collect();
+    let summary = summary_rows(&methods, &visible, &reference);
+    if csv {
+        write_iterations(
+            &dir.join("iterations.csv"),
+            config.domain()?.dim(),
+            &visible,
+        )?;
+        write_summary(&dir.join("summary.csv"), &summary)?;
+    }
+    Ok(summary)
+}
+
+fn progress_bar(len: usize, quiet: bool) -> Option<indicatif::ProgressBar> {
+    (!quiet && std::io::stderr().is_terminal()).then(|| {
+        let bar = indicatif::ProgressBar::new(len as u64);
         bar.set_style(
             indicatif::ProgressStyle::with_template(
                 "{bar:40} {pos}/{len} runs  {elapsed_precise} elapsed, ETA {eta}",
             )
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
-        Some(bar)
-    } else {
-        None
-    };
+        bar
+    })
+}
+
+/// Runs the experiment and writes the outputs; returns the summary.
+pub fn run(args: &RunArgs) -> Result<Vec<SummaryRow>> {
+    let started = std::time::Instant::now();
+    let config = config_io::resolve(args)?;
+    let folder = RunFolder::prepare(&args.out, config, &args.format, args.resume, args.shard)?;
+    let todo: Vec<&Job> = folder
+        .jobs()
+        .iter()
+        .filter(|job| !(args.resume && folder.is_done(job)))
+        .collect();
+    let progress = progress_bar(folder.jobs().len(), args.quiet);
+    if let Some(bar) = &progress {
+        bar.inc((folder.jobs().len() - todo.len()) as u64);
+    }
     let threads = args.jobs.unwrap_or_else(|| {
         std::thread::available_parallelism()
             .map(|n| n.get())
@@ -265,39 +548,22 @@ pub fn run(args: &RunArgs) -> Result<Vec<SummaryRow>> {
         .build()
         .context("starting the thread pool")?;
     let first_error: Mutex<Option<anyhow::Error>> = Mutex::new(None);
-    let parts: Vec<Option<TrialPart>> = pool.install(|| {
-        jobs.par_iter()
-            .map(|job| {
-                if first_error.lock().map(|e| e.is_some()).unwrap_or(true) {
-                    return None;
-                }
-                let name = job.spec.name();
-                let done = args
-                    .resume
-                    .then(|| load_part(&part_path(dir, &name, job.trial)))
-                    .flatten();
-                let done = done
-                    .filter(|_| job.hidden || !mcap || mcap_path(dir, &name, job.trial).is_file());
-                let part = match done {
-                    Some(p) => Ok(p),
-                    None => run_job(&config, &config_toml, dir, job, mcap),
-                };
-                if let Some(bar) = &progress {
-                    bar.inc(1);
-                }
-                match part {
-                    Ok(p) => Some(p),
-                    Err(e) => {
-                        if let Ok(mut slot) = first_error.lock()
-                            && slot.is_none()
-                        {
-                            *slot = Some(e);
-                        }
-                        None
-                    }
-                }
-            })
-            .collect()
+    pool.install(|| {
+        todo.par_iter().for_each(|job| {
+            if first_error.lock().map(|e| e.is_some()).unwrap_or(true) {
+                return;
+            }
+            let result = folder.run_job(job);
+            if let Some(bar) = &progress {
+                bar.inc(1);
+            }
+            if let Err(e) = result
+                && let Ok(mut slot) = first_error.lock()
+                && slot.is_none()
+            {
+                *slot = Some(e);
+            }
+        })
     });
     if let Some(bar) = &progress {
         bar.finish_and_clear();
@@ -305,50 +571,187 @@ pub fn run(args: &RunArgs) -> Result<Vec<SummaryRow>> {
     if let Some(e) = first_error.into_inner().ok().flatten() {
         return Err(e);
     }
-    let parts: Vec<TrialPart> = parts.into_iter().flatten().collect();
-    let (visible, hidden): (Vec<(&Job, &TrialPart)>, Vec<_>) =
-        jobs.iter().zip(&parts).partition(|(j, _)| !j.hidden);
-    let mut reference = vec![f64::NAN; config.trials];
-    for (job, part) in visible.iter().chain(hidden.iter()) {
-        if job.spec.name() == REFERENCE_METHOD {
-            reference[job.trial] = part.metrics.mean_vibration;
+    let runs = folder.jobs().len();
+    let (trials, iterations) = (folder.config().trials, folder.config().iterations);
+    let methods = folder.config().methods.len();
+    let dir = folder.dir().to_path_buf();
+    let summary = folder.finish()?;
+    if !args.quiet {
+        match args.shard {
+            None => {
+                std::io::stdout()
+                    .lock()
+                    .write_all(table::markdown(&summary).as_bytes())?;
+                eprintln!(
+                    "{runs} runs ({trials} trials × {methods} methods × {iterations} iterations) in {:.1} s wall with {threads} jobs; results in {}",
+                    started.elapsed().as_secs_f64(),
+                    dir.display()
+                );
+            }
+            Some(s) => eprintln!(
+                "shard {s}: {runs} runs (trials {:?} of {trials}) in {:.1} s wall with {threads} jobs; combine the shard folders with `uibo merge`",
+                s.trials(trials),
+                started.elapsed().as_secs_f64(),
+            ),
         }
     }
-    let summary = summary_rows(
-        &methods,
-        &visible
-            .iter()
-            .map(|(_, p)| (*p).clone())
-            .collect::<Vec<_>>(),
-        &reference,
-    );
-    if csv {
-        write_iterations(
-            &dir.join("iterations.csv"),
-            config.domain()?.dim(),
-            visible.iter().map(|(_, p)| *p),
-        )?;
-        write_summary(&dir.join("summary.csv"), &summary)?;
+    Ok(summary)
+}
+
+/// Links `from` to `to` (or copies it where links are impossible), atomically.
+fn link_or_copy(from: &Path, to: &Path) -> Result<()> {
+    let tmp = crate::output::temporary_path(to);
+    let _ = fs::remove_file(&tmp);
+    if fs::hard_link(from, &tmp).is_err() {
+        fs::copy(from, &tmp)
+            .with_context(|| format!("copying {} to {}", from.display(), tmp.display()))?;
     }
-    fs::remove_dir_all(dir.join(".parts"))
-        .with_context(|| format!("removing {}", dir.join(".parts").display()))?;
+    fs::rename(&tmp, to).with_context(|| format!("renaming {} to {}", tmp.display(), to.display()))
+}
+
+/// `uibo merge`: combines the folders of the N shards of one run into `--out`, which then holds
+/// exactly the files an unsharded run writes (`config.toml`, `iterations.csv`, `summary.csv`
+/// and the MCAP files the shards wrote). The shard folders are left as they are.
+pub fn merge(args: &MergeArgs) -> Result<Vec<SummaryRow>> {
+    if args.dirs.is_empty() {
+        bail!("merge needs at least one shard folder");
+    }
+    let out_canonical = fs::canonicalize(&args.out).ok();
+    let mut config_toml: Option<(String, &Path)> = None;
+    let mut shards: Vec<(Shard, &Path)> = Vec::new();
+    for dir in &args.dirs {
+        if !dir.is_dir() {
+            bail!("{} is not a folder", dir.display());
+        }
+        if out_canonical.is_some() && fs::canonicalize(dir).ok() == out_canonical {
+            bail!(
+                "--out {} is one of the shard folders; pick a new folder",
+                args.out.display()
+            );
+        }
+        let config_path = dir.join("config.toml");
+        let text = fs::read_to_string(&config_path)
+            .with_context(|| format!("reading {}", config_path.display()))?;
+        match &config_toml {
+            None => config_toml = Some((text, dir)),
+            Some((first, first_dir)) if *first != text => bail!(
+                "{} and {} hold different configurations: shards of one run share config.toml",
+                first_dir.display(),
+                config_path.display()
+            ),
+            Some(_) => {}
+        }
+        let shard_path = dir.join("shard.toml");
+        let text = fs::read_to_string(&shard_path).with_context(|| {
+            format!(
+                "reading {} (is {} a shard folder?)",
+                shard_path.display(),
+                dir.display()
+            )
+        })?;
+        shards.push((read_shard_file(&text, &shard_path)?, dir));
+    }
+    let Some((config_toml, first_dir)) = config_toml else {
+        bail!("merge needs at least one shard folder");
+    };
+    let config = config_io::parse(
+        &config_toml,
+        &first_dir.join("config.toml").display().to_string(),
+    )?;
+    let count = shards[0].0.count;
+    let mut owner: Vec<Option<&Path>> = vec![None; count];
+    for (s, dir) in &shards {
+        if s.count != count {
+            bail!(
+                "{} is shard {s} but {} is shard {}: all shards must share N",
+                dir.display(),
+                shards[0].1.display(),
+                shards[0].0
+            );
+        }
+        if let Some(other) = owner[s.index - 1] {
+            bail!(
+                "shard {s} is given twice: {} and {}",
+                other.display(),
+                dir.display()
+            );
+        }
+        owner[s.index - 1] = Some(dir);
+    }
+    let missing: Vec<String> = (1..=count)
+        .filter(|k| owner[k - 1].is_none())
+        .map(|k| format!("{k}/{count}"))
+        .collect();
+    if !missing.is_empty() {
+        bail!("missing shard folders for shard {}", missing.join(", "));
+    }
+    let shard_of = |trial: usize| -> Option<&Path> {
+        (1..=count).find_map(|k| {
+            Shard { index: k, count }
+                .trials(config.trials)
+                .contains(&trial)
+                .then(|| owner[k - 1])
+                .flatten()
+        })
+    };
+    let all_jobs = jobs(&config, 0..config.trials)?;
+    let mut parts = Vec::with_capacity(all_jobs.len());
+    let mut mcaps: Vec<(PathBuf, PathBuf)> = Vec::new();
+    for job in &all_jobs {
+        let name = job.spec.name();
+        let dir = shard_of(job.trial).context("a trial belongs to no shard")?;
+        let path = part_path(dir, &name, job.trial);
+        let text = fs::read_to_string(&path).with_context(|| {
+            format!(
+                "{} lacks {name} trial {} ({}): did that shard finish?",
+                dir.display(),
+                job.trial,
+                path.display()
+            )
+        })?;
+        let part: TrialPart =
+            serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+        parts.push(part);
+        let mcap = mcap_path(dir, &name, job.trial);
+        if !job.hidden && mcap.is_file() {
+            mcaps.push((mcap, mcap_path(&args.out, &name, job.trial)));
+        }
+    }
+    if args.out.exists() && !args.out.is_dir() {
+        bail!(
+            "output {} exists and is not a directory",
+            args.out.display()
+        );
+    }
+    fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating output folder {}", args.out.display()))?;
+    for (from, to) in &mcaps {
+        if let Some(parent) = to.parent() {
+            fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+        }
+        link_or_copy(from, to)?;
+    }
+    write_text(&args.out.join("config.toml"), &config_toml)?;
+    let summary = write_results(&args.out, &config, &all_jobs, &parts, true)?;
     if !args.quiet {
-        let mut out = std::io::stdout().lock();
-        out.write_all(table::markdown(&summary).as_bytes())?;
+        std::io::stdout()
+            .lock()
+            .write_all(table::markdown(&summary).as_bytes())?;
         eprintln!(
-            "{} runs ({} trials × {} methods × {} iterations) in {:.1} s wall with {threads} jobs; results in {}",
-            jobs.len(),
-            config.trials,
-            methods.len(),
-            config.iterations,
-            started.elapsed().as_secs_f64(),
-            dir.display()
+            "merged {count} shards ({} runs, {} MCAP files) into {}",
+            all_jobs.len(),
+            mcaps.len(),
+            args.out.display()
         );
     }
     Ok(summary)
 }
 
-fn summary_rows(methods: &[MethodSpec], parts: &[TrialPart], reference: &[f64]) -> Vec<SummaryRow> {
+fn summary_rows(
+    methods: &[MethodSpec],
+    parts: &[&TrialPart],
+    reference: &[f64],
+) -> Vec<SummaryRow> {
     let metrics: Vec<TrialMetrics> = parts.iter().map(|p| p.metrics.clone()).collect();
     let rel: Vec<f64> = metrics
         .iter()
@@ -357,16 +760,11 @@ fn summary_rows(methods: &[MethodSpec], parts: &[TrialPart], reference: &[f64]) 
     summarise(methods, &metrics, &rel)
 }
 
-fn write_iterations<'a>(
-    path: &Path,
-    dim: usize,
-    parts: impl Iterator<Item = &'a TrialPart>,
-) -> Result<()> {
-    let parts: Vec<&TrialPart> = parts.collect();
+fn write_iterations(path: &Path, dim: usize, parts: &[&TrialPart]) -> Result<()> {
     write_atomic(path, |w| {
         let mut csv = csv::Writer::from_writer(w);
         csv.write_record(iterations_header(dim))?;
-        for p in &parts {
+        for p in parts {
             for row in &p.rows {
                 let mut rec = vec![
                     p.metrics.method.clone(),
@@ -403,4 +801,37 @@ fn write_summary(path: &Path, summary: &[SummaryRow]) -> Result<()> {
         csv.flush()?;
         Ok(())
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shards_parse_and_reject_bad_specs() {
+        assert_eq!("2/5".parse::<Shard>(), Ok(Shard { index: 2, count: 5 }));
+        for bad in ["0/3", "4/3", "1/0", "3", "a/b", "1/2/3", ""] {
+            assert!(bad.parse::<Shard>().is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn the_shards_of_a_run_cover_every_trial_exactly_once() {
+        for total in [0usize, 1, 2, 7, 30, 31] {
+            for count in 1..=9 {
+                let mut seen = vec![0; total];
+                for index in 1..=count {
+                    let range = Shard { index, count }.trials(total);
+                    assert!(range.len() <= total.div_ceil(count));
+                    for t in range {
+                        seen[t] += 1;
+                    }
+                }
+                assert!(
+                    seen.iter().all(|&c| c == 1),
+                    "{total} trials, {count} shards"
+                );
+            }
+        }
+    }
 }
