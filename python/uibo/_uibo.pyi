@@ -178,3 +178,36 @@ def run_experiment(
 ) -> dict[str, Any]:
     """The CLI's experiment; returns ``iterations``, ``summary``, ``trials`` (dicts of numpy
     arrays) and ``config`` (the resolved TOML)."""
+
+# The native half of uibo.distributed (not public API).
+
+def sweep_config(
+    config: None | str | PathLike[str] | Mapping[str, Any] = None,
+    trials: int | None = None,
+    iterations: int | None = None,
+    seed: int | None = None,
+    methods: Sequence[str] | None = None,
+    overrides: Sequence[tuple[str, str]] = (),
+) -> str:
+    """The resolved configuration TOML; overrides are (dotted key, JSON value) pairs."""
+
+def run_job(
+    config_toml: str, method: str, trial: int, hidden: bool, mcap: bool
+) -> tuple[str, bytes | None]:
+    """Runs one (method, trial) job: its part (JSON) and its MCAP bytes."""
+
+class _RunFolder:
+    """A results folder laid out as ``uibo run`` does."""
+
+    def __init__(
+        self, out: str, config_toml: str, formats: Sequence[str] = ("csv",), resume: bool = False
+    ) -> None: ...
+    @property
+    def config_toml(self) -> str: ...
+    @property
+    def writes_mcap(self) -> bool: ...
+    def pending(self) -> list[tuple[str, int, bool]]: ...
+    def store(
+        self, method: str, trial: int, hidden: bool, part: str, mcap: bytes | None = None
+    ) -> None: ...
+    def finish(self) -> dict[str, Any]: ...

@@ -437,7 +437,7 @@ impl RunFolder {
     /// Combines the stored parts. For an unsharded run: writes `iterations.csv` and
     /// `summary.csv` (with CSV output), removes the parts and returns the summary. A shard
     /// keeps its parts for [`merge`] and returns the summary of its own trials.
-    pub fn finish(self) -> Result<Vec<SummaryRow>> {
+    pub fn finish(&self) -> Result<Vec<SummaryRow>> {
         let parts = self
             .jobs
             .iter()

@@ -128,6 +128,9 @@ pub(crate) enum Error {
     NotFitted(String),
     /// A Python exception raised while converting (passed through unchanged).
     Python(PyErr),
+    /// From the results-folder writer of `uibo-cli`: an `OSError` when the cause is I/O, else
+    /// the class of its `uibo-sim` cause, else `UiboError`.
+    Run(anyhow::Error),
 }
 
 /// `Result` with [`Error`].
@@ -198,6 +201,17 @@ impl From<Error> for PyErr {
             Error::Value(m) => (Kind::InvalidInput, m),
             Error::Config(m) => (Kind::Config, m),
             Error::NotFitted(m) => (Kind::NotFitted, m),
+            Error::Run(err) => {
+                let message = format!("{err:#}");
+                if err.chain().any(|c| c.is::<std::io::Error>()) {
+                    return pyo3::exceptions::PyOSError::new_err(message);
+                }
+                let kind = err
+                    .chain()
+                    .find_map(|c| c.downcast_ref::<uibo_sim::Error>())
+                    .map_or(Kind::Base, sim_kind);
+                (kind, message)
+            }
         };
         Python::attach(|py| match exceptions(py) {
             Ok(x) => {

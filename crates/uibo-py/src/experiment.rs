@@ -35,7 +35,10 @@ fn load(path: &Path) -> Result<ExperimentConfig> {
 
 /// `None` (the paper's protocol), a dict, a TOML string, or a path (`str` or `os.PathLike`).
 /// A `str` holding a newline or `=` is TOML text, any other `str` a path.
-fn resolve_config(py: Python<'_>, config: Option<&Bound<'_, PyAny>>) -> Result<ExperimentConfig> {
+pub(crate) fn resolve_config(
+    py: Python<'_>,
+    config: Option<&Bound<'_, PyAny>>,
+) -> Result<ExperimentConfig> {
     let Some(config) = config.filter(|c| !c.is_none()) else {
         return Ok(ExperimentConfig::default());
     };
@@ -109,7 +112,7 @@ pub(crate) fn run_experiment<'py>(
     let dim = config.domain.lower.len();
     let out = PyDict::new(py);
     out.set_item("iterations", iteration_columns(py, &result, dim)?)?;
-    out.set_item("summary", summary_columns(py, &result)?)?;
+    out.set_item("summary", summary_columns(py, &result.summary)?)?;
     out.set_item("trials", trial_columns(py, &result)?)?;
     let resolved =
         toml::to_string(&config).map_err(|e| Error::Config(format!("serialising: {e}")))?;
@@ -183,11 +186,10 @@ fn iteration_columns<'py>(
 }
 
 /// The columns of the CLI's `summary.csv`.
-fn summary_columns<'py>(
+pub(crate) fn summary_columns<'py>(
     py: Python<'py>,
-    result: &ExperimentResult,
+    s: &[uibo_sim::SummaryRow],
 ) -> PyResult<Bound<'py, PyDict>> {
-    let s = &result.summary;
     let d = PyDict::new(py);
     d.set_item(
         "method",

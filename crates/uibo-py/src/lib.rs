@@ -18,6 +18,7 @@ mod experiment;
 mod functions;
 mod gp;
 mod planner;
+mod sweep;
 
 pub use gp::GaussianProcess;
 pub use planner::Planner;
@@ -34,6 +35,9 @@ fn uibo_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(functions::expected_se_kernel, m)?)?;
     m.add_function(wrap_pyfunction!(functions::sigma_points, m)?)?;
     m.add_function(wrap_pyfunction!(experiment::run_experiment, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep::sweep_config, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep::run_job, m)?)?;
+    m.add_class::<sweep::PyRunFolder>()?;
     let x = errors::exceptions(py)?;
     m.add("UiboError", x.base.bind(py))?;
     m.add("InvalidInputError", x.invalid_input.bind(py))?;

@@ -1,0 +1,184 @@
+//! The native half of `uibo.distributed.run_sweep`: resolve a configuration with dotted-key
+//! overrides, run one (method, trial) job with the GIL released (inside a Ray task), and fill a
+//! results folder exactly as `uibo run` does (`uibo_cli::run::RunFolder`).
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyDict};
+use uibo_cli::cli::Format;
+use uibo_cli::run::{Job, RunFolder, TrialPart};
+use uibo_sim::MethodSpec;
+
+use crate::errors::{Error, Result, extract_count, extract_usize};
+use crate::experiment::{resolve_config, summary_columns};
+
+fn formats(names: &[String]) -> Result<Vec<Format>> {
+    names
+        .iter()
+        .map(|n| match n.as_str() {
+            "csv" => Ok(Format::Csv),
+            "mcap" => Ok(Format::Mcap),
+            other => Err(Error::Value(format!(
+                "unknown format {other:?}: expected \"csv\" or \"mcap\""
+            ))),
+        })
+        .collect()
+}
+
+fn parse_toml(text: &str) -> Result<uibo_sim::ExperimentConfig> {
+    uibo_cli::config_io::parse(text, "config").map_err(|e| Error::Config(format!("{e:#}")))
+}
+
+/// The resolved configuration as the TOML `uibo run` writes to `config.toml`. Precedence:
+/// defaults < `config` < `overrides` (dotted keys with JSON-encoded values, in order) <
+/// `trials`, `iterations`, `seed`, `methods`.
+#[pyfunction]
+#[pyo3(signature = (config=None, trials=None, iterations=None, seed=None, methods=None, overrides=Vec::new()))]
+pub(crate) fn sweep_config(
+    py: Python<'_>,
+    config: Option<&Bound<'_, PyAny>>,
+    trials: Option<&Bound<'_, PyAny>>,
+    iterations: Option<&Bound<'_, PyAny>>,
+    seed: Option<&Bound<'_, PyAny>>,
+    methods: Option<Vec<String>>,
+    overrides: Vec<(String, String)>,
+) -> Result<String> {
+    let mut config = resolve_config(py, config)?;
+    for (key, json) in &overrides {
+        let value: serde_json::Value = serde_json::from_str(json)
+            .map_err(|e| Error::Config(format!("grid value of {key}: {e}")))?;
+        config = uibo_cli::config_io::set_value(&config, key, value)
+            .map_err(|e| Error::Config(format!("{e:#}")))?;
+    }
+    if let Some(t) = trials.filter(|o| !o.is_none()) {
+        config.trials = extract_usize(t, "trials")?;
+    }
+    if let Some(i) = iterations.filter(|o| !o.is_none()) {
+        config.iterations = extract_usize(i, "iterations")?;
+    }
+    if let Some(s) = seed.filter(|o| !o.is_none()) {
+        config.seed = extract_count(s, "seed")?;
+    }
+    if let Some(m) = methods {
+        config.methods = m;
+    }
+    config.validate()?;
+    uibo_cli::config_io::to_toml(&config).map_err(|e| Error::Config(format!("{e:#}")))
+}
+
+fn job(method: &str, trial: usize, hidden: bool) -> Result<Job> {
+    Ok(Job {
+        spec: MethodSpec::parse(method)?,
+        trial,
+        hidden,
+    })
+}
+
+static SCRATCH: AtomicU64 = AtomicU64::new(0);
+
+/// Runs one job of the configuration `config_toml` with the GIL released and returns its part
+/// (JSON) and, with `mcap` (and a visible job), the bytes of its MCAP file — the same bytes
+/// `uibo run` writes. Meant to run inside a Ray task, so nothing is written to the results
+/// folder here (a worker may not share the driver's file system).
+#[pyfunction]
+pub(crate) fn run_job<'py>(
+    py: Python<'py>,
+    config_toml: &str,
+    method: &str,
+    trial: usize,
+    hidden: bool,
+    mcap: bool,
+) -> Result<(String, Option<Bound<'py, PyBytes>>)> {
+    let config = parse_toml(config_toml)?;
+    config.validate()?;
+    let job = job(method, trial, hidden)?;
+    let scratch = (mcap && !hidden).then(|| {
+        std::env::temp_dir().join(format!(
+            "uibo-{}-{}-{method}-{trial}.mcap",
+            std::process::id(),
+            SCRATCH.fetch_add(1, Ordering::Relaxed)
+        ))
+    });
+    let outcome: anyhow::Result<(String, Option<Vec<u8>>)> = py.detach(|| {
+        let part = uibo_cli::run::execute(&config, config_toml, &job, scratch.as_deref())?;
+        let bytes = match &scratch {
+            Some(path) => {
+                let bytes = std::fs::read(path);
+                let _ = std::fs::remove_file(path);
+                Some(bytes?)
+            }
+            None => None,
+        };
+        Ok((serde_json::to_string(&part)?, bytes))
+    });
+    let (part, bytes) = outcome.map_err(Error::Run)?;
+    Ok((part, bytes.map(|b| PyBytes::new(py, &b))))
+}
+
+/// A results folder filled by a Python driver: `uibo_cli::run::RunFolder`.
+#[pyclass(name = "_RunFolder", module = "uibo._uibo", frozen)]
+pub(crate) struct PyRunFolder {
+    inner: RunFolder,
+}
+
+#[pymethods]
+impl PyRunFolder {
+    /// Prepares `out` for the configuration `config_toml` (see `uibo run --resume`).
+    #[new]
+    #[pyo3(signature = (out, config_toml, formats=vec!["csv".to_owned()], resume=false))]
+    fn new(out: PathBuf, config_toml: &str, formats: Vec<String>, resume: bool) -> Result<Self> {
+        let formats = self::formats(&formats)?;
+        let config = parse_toml(config_toml)?;
+        let inner = RunFolder::prepare(&out, config, &formats, resume, None).map_err(Error::Run)?;
+        Ok(PyRunFolder { inner })
+    }
+
+    /// The resolved configuration as written to `config.toml`.
+    #[getter]
+    fn config_toml(&self) -> String {
+        self.inner.config_toml().to_owned()
+    }
+
+    /// Whether MCAP files are written.
+    #[getter]
+    fn writes_mcap(&self) -> bool {
+        self.inner.writes_mcap()
+    }
+
+    /// The jobs still to run, as `(method, trial, hidden)` in output order.
+    fn pending(&self) -> Vec<(String, usize, bool)> {
+        self.inner
+            .jobs()
+            .iter()
+            .filter(|j| !self.inner.is_done(j))
+            .map(|j| (j.spec.name(), j.trial, j.hidden))
+            .collect()
+    }
+
+    /// Stores one job's result (from [`run_job`]) atomically: MCAP bytes first, then the part.
+    #[pyo3(signature = (method, trial, hidden, part, mcap=None))]
+    fn store(
+        &self,
+        py: Python<'_>,
+        method: &str,
+        trial: usize,
+        hidden: bool,
+        part: &str,
+        mcap: Option<Vec<u8>>,
+    ) -> Result<()> {
+        let job = job(method, trial, hidden)?;
+        let part: TrialPart = serde_json::from_str(part)
+            .map_err(|e| Error::Value(format!("part of {method} trial {trial}: {e}")))?;
+        py.detach(|| self.inner.store(&job, &part, mcap.as_deref()))
+            .map_err(Error::Run)
+    }
+
+    /// Writes `iterations.csv` and `summary.csv` from the stored parts and returns the summary
+    /// columns (as `run_experiment(...)["summary"]`).
+    fn finish<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyDict>> {
+        let summary = py.detach(|| self.inner.finish()).map_err(Error::Run)?;
+        Ok(summary_columns(py, &summary)?)
+    }
+}

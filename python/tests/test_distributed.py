@@ -1,0 +1,134 @@
+"""uibo.distributed.run_sweep on a local Ray instance gives exactly the CLI's files.
+
+The reference is the real `uibo` binary (`cargo run -p uibo-cli -- run`), run on the same
+configuration and seed; the sweep's folders must match it byte for byte.
+"""
+
+from __future__ import annotations
+
+import csv
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+import ray
+
+import uibo
+from uibo import distributed
+
+ROOT = Path(__file__).resolve().parents[2]
+SMALL = ["--trials", "3", "--iterations", "5", "--methods", "bo-ducb,uibo-ducb", "--seed", "4"]
+
+
+def cli_run(out: Path, *extra: str) -> None:
+    if shutil.which("cargo") is None:
+        pytest.fail("cargo is needed to run the CLI reference")
+    subprocess.run(
+        ["cargo", "run", "-q", "-p", "uibo-cli", "--", "run", "--out", str(out), "--quiet",
+         *SMALL, *extra],
+        cwd=ROOT,
+        check=True,
+    )
+
+
+def tree(d: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(d)): p.read_bytes() for p in sorted(d.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    ray.init(num_cpus=2, include_dashboard=False)
+    yield
+    ray.shutdown()
+
+
+def test_a_ray_sweep_writes_the_cli_files_byte_for_byte(tmp_path, local_ray):
+    cli_run(tmp_path / "cli", "--format", "csv,mcap")
+    summary = distributed.run_sweep(
+        trials=3,
+        iterations=5,
+        seed=4,
+        methods=["bo-ducb", "uibo-ducb"],
+        out=tmp_path / "ray",
+        formats=["csv", "mcap"],
+    )
+    want, got = tree(tmp_path / "cli"), tree(tmp_path / "ray")
+    assert sorted(got) == sorted(want)
+    assert sum(name.endswith(".mcap") for name in got) == 6
+    for name in want:
+        assert got[name] == want[name], f"{name} differs from the CLI's"
+    # The returned columns are summary.csv's.
+    with open(tmp_path / "cli" / "summary.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert list(summary["method"]) == [r["method"] for r in rows]
+    np.testing.assert_array_equal(summary["rmse_mean"], [float(r["rmse_mean"]) for r in rows])
+
+
+def test_a_grid_gives_one_cli_folder_per_point_and_a_combined_summary(tmp_path, local_ray):
+    values = [0.03, 0.12]
+    summary = distributed.run_sweep(
+        trials=3,
+        iterations=5,
+        seed=4,
+        methods=["bo-ducb", "uibo-ducb"],
+        out=tmp_path / "grid",
+        grid={"noise.localisation_std": values},
+    )
+    for v in values:
+        point = tmp_path / "grid" / f"noise.localisation_std={v}"
+        cli_run(tmp_path / f"cli-{v}", "--format", "csv", "--set", f"noise.localisation_std={v}")
+        assert tree(point) == tree(tmp_path / f"cli-{v}")
+    with open(tmp_path / "grid" / "summary.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["noise.localisation_std"] for r in rows] == ["0.03", "0.03", "0.12", "0.12"]
+    assert [r["method"] for r in rows] == ["bo-ducb", "uibo-ducb"] * 2
+    np.testing.assert_array_equal(summary["noise.localisation_std"], [0.03, 0.03, 0.12, 0.12])
+    np.testing.assert_array_equal(summary["wrmse_mean"], [float(r["wrmse_mean"]) for r in rows])
+    # More localisation noise cannot leave every method's result unchanged.
+    assert not np.array_equal(summary["rmse_mean"][:2], summary["rmse_mean"][2:])
+
+
+def test_resume_runs_only_the_missing_trials(tmp_path, local_ray):
+    out = tmp_path / "resume"
+    distributed.run_sweep(trials=3, iterations=5, seed=4, methods=["uibo-ducb"], out=out)
+    before = tree(out)
+    config = (out / "config.toml").read_text()
+    folder = uibo._uibo._RunFolder(str(out), config, ["csv"], True)
+    # A finished run keeps no parts: everything would run again; store two by hand, then
+    # resume runs only the rest.
+    jobs = folder.pending()
+    assert len(jobs) == 6  # 3 uibo-ducb + 3 hidden bo-es reference runs
+    for method, trial, hidden in jobs[:2]:
+        part, _ = uibo._uibo.run_job(config, method, trial, hidden, False)
+        folder.store(method, trial, hidden, part)
+    assert len(folder.pending()) == 4
+    distributed.run_sweep(
+        trials=3, iterations=5, seed=4, methods=["uibo-ducb"], out=out, resume=True
+    )
+    assert tree(out) == before
+
+
+def test_bad_sweeps_fail_before_any_task_with_the_key_named(tmp_path):
+    with pytest.raises(uibo.ConfigError, match="localisaton_std"):
+        distributed.run_sweep(out=tmp_path / "a", grid={"noise.localisaton_std": [0.1]})
+    with pytest.raises(uibo.ConfigError, match="non-empty list"):
+        distributed.run_sweep(out=tmp_path / "b", grid={"noise.localisation_std": []})
+    with pytest.raises(uibo.ConfigError, match="trials"):
+        distributed.run_sweep(out=tmp_path / "c", grid={"trials": ["many"]})
+    with pytest.raises(uibo.ConfigError, match="trials"):
+        distributed.run_sweep(out=tmp_path / "d", trials=0)
+    with pytest.raises(uibo.InvalidInputError, match="format"):
+        distributed.run_sweep(out=tmp_path / "e", formats=["parquet"])
+    (tmp_path / "file").write_text("not a folder")
+    with pytest.raises(uibo.UiboError, match="not a directory"):
+        distributed.run_sweep(out=tmp_path / "file", trials=1, iterations=1)
+
+
+def test_grid_points_are_the_cartesian_product_in_key_order():
+    points = distributed.grid_points({"a.b": [1, 2], "c": ["x", "y", "z"]})
+    assert points[:2] == [{"a.b": 1, "c": "x"}, {"a.b": 1, "c": "y"}]
+    assert len(points) == 6
+    assert distributed.point_name(points[-1]) == "a.b=2,c=z"
+    assert distributed.grid_points(None) == [{}]
