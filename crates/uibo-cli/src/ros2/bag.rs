@@ -10,11 +10,12 @@
 
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{BufReader, BufWriter};
+use std::io::{BufReader, BufWriter, Read};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use mcap::records::MessageHeader;
+use mcap::sans_io::LinearReaderOptions;
 use mcap::{Compression, WriteOptions, Writer};
 
 use super::cdr::{self, CdrError, Endianness, Imu, Odometry, PoseWithCovarianceStamped};
@@ -169,10 +170,50 @@ pub fn read_bag(
     path: &Path,
     topics: &BTreeMap<String, MessageKind>,
     on_bad: OnBadMessage,
+    handle: impl FnMut(BagEvent<'_>) -> Result<()>,
+) -> Result<BagStats> {
+    if path.is_dir() {
+        bail!(
+            "{} is a directory, expected an MCAP bag file",
+            path.display()
+        );
+    }
+    let file = File::open(path).with_context(|| format!("cannot open bag {}", path.display()))?;
+    let size = file
+        .metadata()
+        .with_context(|| format!("cannot read the size of bag {}", path.display()))?
+        .len();
+    read_bag_from(
+        BufReader::with_capacity(1 << 16, file),
+        size,
+        path,
+        topics,
+        on_bad,
+        handle,
+    )
+}
+
+/// Records up to this long are accepted whatever the file size (a record inside a compressed
+/// chunk can be longer than the whole file: an occupancy grid of unknown cells compresses a
+/// thousandfold).
+pub const MIN_RECORD_LIMIT: u64 = 256 << 20;
+
+/// [`read_bag`] on any byte stream of `size` bytes; `path` only names the source in errors.
+///
+/// A record longer than both `size` and [`MIN_RECORD_LIMIT`] is an error: the streaming reader
+/// sizes its buffer from a record's length before reading it, so a garbled length (a 1 TiB
+/// record in a 1 kB file) would otherwise abort the process on a failed allocation.
+pub fn read_bag_from(
+    source: impl Read,
+    size: u64,
+    path: &Path,
+    topics: &BTreeMap<String, MessageKind>,
+    on_bad: OnBadMessage,
     mut handle: impl FnMut(BagEvent<'_>) -> Result<()>,
 ) -> Result<BagStats> {
-    let file = File::open(path).with_context(|| format!("cannot open bag {}", path.display()))?;
-    let reader = mcap::io::MessageReader::new(BufReader::with_capacity(1 << 16, file));
+    let limit = usize::try_from(size.max(MIN_RECORD_LIMIT)).unwrap_or(usize::MAX);
+    let options = LinearReaderOptions::default().with_record_length_limit(limit);
+    let reader = mcap::io::MessageReader::new_with_options(FramingGuard::new(source), options);
     let mut stats = BagStats::default();
     // channel id → (kind), checked once per channel
     let mut checked: BTreeMap<u16, Option<MessageKind>> = BTreeMap::new();
@@ -243,6 +284,232 @@ pub fn read_bag(
         }
     }
     Ok(stats)
+}
+
+/// What [`FramingGuard`] is reading.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Frame {
+    /// The 8-byte leading magic.
+    Magic,
+    /// A top-level record's opcode and length.
+    Record,
+    /// The fixed 32 bytes of a chunk header (times, sizes, CRC, compression length).
+    ChunkHead,
+    /// The compressed size of an uncompressed chunk.
+    ChunkSize,
+    /// An opcode and length inside an uncompressed chunk.
+    Inner,
+    /// After the footer (or a framing the `mcap` reader will reject itself): unchecked.
+    Pass,
+}
+
+const OPCODE_CHUNK: u8 = 0x06;
+const OPCODE_FOOTER: u8 = 0x02;
+/// Opcode and length of a record.
+const RECORD_HEAD: usize = 9;
+/// Start time, end time, uncompressed size, uncompressed CRC, compression length.
+const CHUNK_HEAD: usize = 32;
+
+/// Checks the framing of the records inside uncompressed chunks as the bytes stream past, and
+/// stops the stream (an [`std::io::ErrorKind::InvalidData`] error naming the offsets) before
+/// the `mcap` reader sees a record that overruns its chunk: `mcap` 0.26 subtracts the record
+/// length from the chunk's remaining size unchecked, which panics in debug builds (overflow)
+/// and runs past the chunk in release builds. Everything else is left to `mcap`'s own checks.
+struct FramingGuard<R> {
+    inner: R,
+    /// Stream offset of the next byte read from `inner`.
+    offset: u64,
+    frame: Frame,
+    /// The bytes of the piece being gathered (`frame` says how many it needs).
+    piece: Vec<u8>,
+    /// Stream offset of the first byte of `piece`.
+    piece_start: u64,
+    /// Bytes to pass unchecked before the next piece.
+    skip: u64,
+    /// Stream offset of the current chunk record.
+    chunk_start: u64,
+    /// Bytes of the current chunk record after the piece being read.
+    chunk_left: u64,
+    /// Bytes of the current uncompressed chunk's record area not yet framed.
+    records_left: u64,
+    /// The error, once found; every later read returns it again.
+    failed: Option<String>,
+}
+
+impl<R: Read> FramingGuard<R> {
+    fn new(inner: R) -> Self {
+        FramingGuard {
+            inner,
+            offset: 0,
+            frame: Frame::Magic,
+            piece: Vec::with_capacity(CHUNK_HEAD),
+            piece_start: 0,
+            skip: 0,
+            chunk_start: 0,
+            chunk_left: 0,
+            records_left: 0,
+            failed: None,
+        }
+    }
+
+    fn piece_len(&self) -> usize {
+        match self.frame {
+            Frame::Magic => 8,
+            Frame::Record | Frame::Inner => RECORD_HEAD,
+            Frame::ChunkHead => CHUNK_HEAD,
+            Frame::ChunkSize => 8,
+            Frame::Pass => 0,
+        }
+    }
+
+    /// Leaves the current chunk: skip what is left of it, then a top-level record.
+    fn end_chunk(&mut self) {
+        self.skip = self.skip.saturating_add(self.chunk_left);
+        self.chunk_left = 0;
+        self.frame = Frame::Record;
+    }
+
+    /// Takes in a complete piece.
+    fn handle_piece(&mut self) -> Result<(), (u64, String)> {
+        let word = |bytes: &[u8], at: usize| -> u64 {
+            bytes
+                .get(at..at + 8)
+                .and_then(|b| <[u8; 8]>::try_from(b).ok())
+                .map_or(0, u64::from_le_bytes)
+        };
+        match self.frame {
+            Frame::Magic => self.frame = Frame::Record,
+            Frame::Record => {
+                let opcode = self.piece.first().copied().unwrap_or(0);
+                let len = word(&self.piece, 1);
+                match opcode {
+                    OPCODE_FOOTER => self.frame = Frame::Pass,
+                    OPCODE_CHUNK if len >= CHUNK_HEAD as u64 => {
+                        self.chunk_start = self.piece_start;
+                        self.chunk_left = len - CHUNK_HEAD as u64;
+                        self.frame = Frame::ChunkHead;
+                    }
+                    _ => self.skip = len,
+                }
+            }
+            Frame::ChunkHead => {
+                let compression_len = self
+                    .piece
+                    .get(28..32)
+                    .and_then(|b| <[u8; 4]>::try_from(b).ok())
+                    .map_or(0, u32::from_le_bytes);
+                if compression_len == 0 && self.chunk_left >= 8 {
+                    self.chunk_left -= 8;
+                    self.frame = Frame::ChunkSize;
+                } else {
+                    // compressed (records framed after decompression) or malformed (left to mcap)
+                    self.end_chunk();
+                }
+            }
+            Frame::ChunkSize => {
+                let size = word(&self.piece, 0);
+                if size > self.chunk_left {
+                    self.end_chunk();
+                } else {
+                    self.records_left = size;
+                    self.chunk_left -= size;
+                    self.next_inner();
+                }
+            }
+            Frame::Inner => {
+                let opcode = self.piece.first().copied().unwrap_or(0);
+                let len = word(&self.piece, 1);
+                let area = self.records_left - RECORD_HEAD as u64;
+                if len > area {
+                    return Err((
+                        self.piece_start,
+                        format!(
+                            "the chunk at byte {} holds a record at byte {} (opcode {opcode:#04x}) \
+                             of {len} bytes, but only {area} bytes of the chunk are left",
+                            self.chunk_start, self.piece_start
+                        ),
+                    ));
+                }
+                self.records_left = area - len;
+                self.skip = len;
+                self.next_inner();
+            }
+            Frame::Pass => {}
+        }
+        Ok(())
+    }
+
+    /// After a record of an uncompressed chunk: the next one, or the end of the chunk.
+    fn next_inner(&mut self) {
+        if self.records_left == 0 {
+            self.end_chunk();
+        } else {
+            self.frame = Frame::Inner;
+        }
+    }
+
+    /// Frames `bytes`, which start at stream offset `self.offset`; on an error, the offset of
+    /// the first byte the `mcap` reader must not see.
+    fn scan(&mut self, bytes: &[u8]) -> Result<(), (u64, String)> {
+        let mut i = 0usize;
+        while i < bytes.len() && self.frame != Frame::Pass {
+            if self.skip > 0 {
+                let k = usize::try_from(self.skip)
+                    .unwrap_or(usize::MAX)
+                    .min(bytes.len() - i);
+                self.skip -= k as u64;
+                i += k;
+                continue;
+            }
+            if self.piece.is_empty() {
+                self.piece_start = self.offset + i as u64;
+                if self.frame == Frame::Inner && self.records_left < RECORD_HEAD as u64 {
+                    return Err((
+                        self.piece_start,
+                        format!(
+                            "the chunk at byte {} ends {} bytes into a record header at byte {}",
+                            self.chunk_start, self.records_left, self.piece_start
+                        ),
+                    ));
+                }
+            }
+            let want = self.piece_len() - self.piece.len();
+            let k = want.min(bytes.len() - i);
+            self.piece.extend(bytes.iter().skip(i).take(k));
+            i += k;
+            if self.piece.len() == self.piece_len() {
+                self.handle_piece()?;
+                self.piece.clear();
+            }
+        }
+        Ok(())
+    }
+}
+
+impl<R: Read> Read for FramingGuard<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let invalid = |m: &str| std::io::Error::new(std::io::ErrorKind::InvalidData, m.to_string());
+        if let Some(message) = &self.failed {
+            return Err(invalid(message));
+        }
+        let n = self.inner.read(buf)?;
+        let read = buf.get(..n).unwrap_or_default();
+        match self.scan(read) {
+            Ok(()) => {
+                self.offset += n as u64;
+                Ok(n)
+            }
+            Err((at, message)) => {
+                let keep = usize::try_from(at.saturating_sub(self.offset))
+                    .unwrap_or(usize::MAX)
+                    .min(n);
+                self.offset += keep as u64;
+                let error = invalid(&message);
+                self.failed = Some(message);
+                if keep == 0 { Err(error) } else { Ok(keep) }
+            }
+        }
+    }
 }
 
 fn schema_name(channel: &mcap::Channel<'_>) -> String {
