@@ -40,9 +40,18 @@ struct Report {
 /// Errors, naming the file, if it cannot be read or is not a complete, valid MCAP file
 /// (truncated, bad magic, chunk CRC mismatch, a message on an undeclared channel).
 pub fn inspect(path: &Path, out: &mut dyn Write) -> Result<()> {
+    if path.is_dir() {
+        bail!("{} is a directory, expected an MCAP file", path.display());
+    }
     let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    inspect_bytes(&bytes, path, out)
+}
+
+/// [`inspect`] on the bytes of an MCAP file already in memory; `path` only names it in the
+/// report and in errors.
+pub fn inspect_bytes(bytes: &[u8], path: &Path, out: &mut dyn Write) -> Result<()> {
     let report =
-        scan(&bytes).with_context(|| format!("{} is not a valid MCAP file", path.display()))?;
+        scan(bytes).with_context(|| format!("{} is not a valid MCAP file", path.display()))?;
     print(&report, path, out)
         .with_context(|| format!("cannot print the report on {}", path.display()))
 }

@@ -361,11 +361,29 @@ pub struct ValidationRow {
 /// Reads a validation CSV with columns `x`, `y`, `vibration` (any order, other columns
 /// ignored): the points as an `n × 2` matrix and the measured values.
 pub fn read_validation(path: &Path) -> Result<(DMatrix<f64>, Vec<f64>)> {
+    if path.is_dir() {
+        bail!(
+            "validation file {} is a directory, expected a CSV file",
+            path.display()
+        );
+    }
+    let file = fs::File::open(path)
+        .with_context(|| format!("cannot read validation file {}", path.display()))?;
+    read_validation_from(file, path)
+}
+
+/// [`read_validation`] on any byte stream; `path` only names the source in errors.
+pub fn read_validation_from(
+    source: impl std::io::Read,
+    path: &Path,
+) -> Result<(DMatrix<f64>, Vec<f64>)> {
     let mut reader = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
-        .from_path(path)
-        .with_context(|| format!("cannot read validation file {}", path.display()))?;
-    let headers = reader.headers()?.clone();
+        .from_reader(source);
+    let headers = reader
+        .headers()
+        .with_context(|| format!("{}: cannot read the header row", path.display()))?
+        .clone();
     let column = |name: &str| {
         headers
             .iter()
