@@ -438,22 +438,12 @@ impl RunFolder {
     /// `summary.csv` (with CSV output), removes the parts and returns the summary. A shard
     /// keeps its parts for [`merge`] and returns the summary of its own trials.
     pub fn finish(&self) -> Result<Vec<SummaryRow>> {
-        let parts = self
-            .jobs
-            .iter()
-            .map(|job| {
-                let path = part_path(&self.dir, &job.spec.name(), job.trial);
-                let text = fs::read_to_string(&path)
-                    .with_context(|| format!("reading {}", path.display()))?;
-                serde_json::from_str::<TrialPart>(&text)
-                    .with_context(|| format!("parsing {}", path.display()))
-            })
-            .collect::<Result<Vec<_>>>()?;
+        let load = |job: &Job| read_part(&part_path(&self.dir, &job.spec.name(), job.trial));
         let summary = write_results(
             &self.dir,
             &self.config,
             &self.jobs,
-            &parts,
+            &load,
             self.csv && self.shard.is_none(),
         )?;
         if self.shard.is_none() {
@@ -462,6 +452,11 @@ impl RunFolder {
         }
         Ok(summary)
     }
+}
+
+fn read_part(path: &Path) -> Result<TrialPart> {
+    let text = fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
 }
 
 fn read_shard_file(text: &str, path: &Path) -> Result<Shard> {
@@ -474,35 +469,53 @@ fn read_shard_file(text: &str, path: &Path) -> Result<Shard> {
     Ok(s)
 }
 
-/// The summary of `parts` (one per job, in job order); with `csv`, also `iterations.csv` and
-/// `summary.csv` in `dir`.
+/// The summary of the jobs' parts, each read by `load` in job order; with `csv`, also
+/// `iterations.csv` (streamed: one part in memory at a time) and `summary.csv` in `dir`.
 fn write_results(
     dir: &Path,
     config: &ExperimentConfig,
     jobs: &[Job],
-    parts: &[TrialPart],
+    load: &dyn Fn(&Job) -> Result<TrialPart>,
     csv: bool,
 ) -> Result<Vec<SummaryRow>> {
     let methods = config.method_specs()?;
     let mut reference = vec![f64::NAN; config.trials];
-    for (job, part) in jobs.iter().zip(parts) {
-        if job.spec.name() == REFERENCE_METHOD {
-            reference[job.trial] = part.metrics.mean_vibration;
+    let mut metrics: Vec<TrialMetrics> = Vec::new();
+    let mut consume = |mut rows: Option<&mut csv::Writer<&mut dyn Write>>| -> Result<()> {
+        for job in jobs {
+            let part = load(job)?;
+            if job.spec.name() == REFERENCE_METHOD
+                && let Some(slot) = reference.get_mut(job.trial)
+            {
+                *slot = part.metrics.mean_vibration;
+            }
+            if !job.hidden {
+                if let Some(writer) = rows.as_deref_mut() {
+                    write_rows(writer, &part)?;
+                }
+                metrics.push(part.metrics);
+            }
         }
-    }
-    let visible: Vec<&TrialPart> = jobs
-        .iter()
-        .zip(parts)
-        .filter(|(j, _)| !j.hidden)
-        .map(|(_, p)| p)
-        .collect();
-    let summary = summary_rows(&methods, &visible, &reference);
+        Ok(())
+    };
     if csv {
-        write_iterations(
-            &dir.join("iterations.csv"),
-            config.domain()?.dim(),
-            &visible,
-        )?;
+        let dim = config.domain()?.dim();
+        write_atomic(&dir.join("iterations.csv"), |w| {
+            let mut writer = csv::Writer::from_writer(w);
+            writer.write_record(iterations_header(dim))?;
+            consume(Some(&mut writer))?;
+            writer.flush()?;
+            Ok(())
+        })?;
+    } else {
+        consume(None)?;
+    }
+    let rel: Vec<f64> = metrics
+        .iter()
+        .map(|m| m.mean_vibration / reference.get(m.trial).copied().unwrap_or(f64::NAN))
+        .collect();
+    let summary = summarise(&methods, &metrics, &rel);
+    if csv {
         write_summary(&dir.join("summary.csv"), &summary)?;
     }
     Ok(summary)
@@ -695,28 +708,30 @@ pub fn merge(args: &MergeArgs) -> Result<Vec<SummaryRow>> {
         })
     };
     let all_jobs = jobs(&config, 0..config.trials)?;
-    let mut parts = Vec::with_capacity(all_jobs.len());
+    // Every part must exist before anything is written; they are read (one at a time) while
+    // iterations.csv is written.
     let mut mcaps: Vec<(PathBuf, PathBuf)> = Vec::new();
     for job in &all_jobs {
         let name = job.spec.name();
         let dir = shard_of(job.trial).context("a trial belongs to no shard")?;
         let path = part_path(dir, &name, job.trial);
-        let text = fs::read_to_string(&path).with_context(|| {
-            format!(
+        if !path.is_file() {
+            bail!(
                 "{} lacks {name} trial {} ({}): did that shard finish?",
                 dir.display(),
                 job.trial,
                 path.display()
-            )
-        })?;
-        let part: TrialPart =
-            serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
-        parts.push(part);
+            );
+        }
         let mcap = mcap_path(dir, &name, job.trial);
         if !job.hidden && mcap.is_file() {
             mcaps.push((mcap, mcap_path(&args.out, &name, job.trial)));
         }
     }
+    let load = |job: &Job| -> Result<TrialPart> {
+        let dir = shard_of(job.trial).context("a trial belongs to no shard")?;
+        read_part(&part_path(dir, &job.spec.name(), job.trial))
+    };
     if args.out.exists() && !args.out.is_dir() {
         bail!(
             "output {} exists and is not a directory",
@@ -732,7 +747,7 @@ pub fn merge(args: &MergeArgs) -> Result<Vec<SummaryRow>> {
         link_or_copy(from, to)?;
     }
     write_text(&args.out.join("config.toml"), &config_toml)?;
-    let summary = write_results(&args.out, &config, &all_jobs, &parts, true)?;
+    let summary = write_results(&args.out, &config, &all_jobs, &load, true)?;
     if !args.quiet {
         std::io::stdout()
             .lock()
@@ -747,37 +762,17 @@ pub fn merge(args: &MergeArgs) -> Result<Vec<SummaryRow>> {
     Ok(summary)
 }
 
-fn summary_rows(
-    methods: &[MethodSpec],
-    parts: &[&TrialPart],
-    reference: &[f64],
-) -> Vec<SummaryRow> {
-    let metrics: Vec<TrialMetrics> = parts.iter().map(|p| p.metrics.clone()).collect();
-    let rel: Vec<f64> = metrics
-        .iter()
-        .map(|m| m.mean_vibration / reference[m.trial])
-        .collect();
-    summarise(methods, &metrics, &rel)
-}
-
-fn write_iterations(path: &Path, dim: usize, parts: &[&TrialPart]) -> Result<()> {
-    write_atomic(path, |w| {
-        let mut csv = csv::Writer::from_writer(w);
-        csv.write_record(iterations_header(dim))?;
-        for p in parts {
-            for row in &p.rows {
-                let mut rec = vec![
-                    p.metrics.method.clone(),
-                    p.metrics.trial.to_string(),
-                    format!("{}", row[0] as usize),
-                ];
-                rec.extend(row[1..].iter().map(|v| num(*v)));
-                csv.write_record(&rec)?;
-            }
-        }
-        csv.flush()?;
-        Ok(())
-    })
+fn write_rows(writer: &mut csv::Writer<&mut dyn Write>, part: &TrialPart) -> Result<()> {
+    for row in &part.rows {
+        let mut rec = vec![
+            part.metrics.method.clone(),
+            part.metrics.trial.to_string(),
+            format!("{}", row.first().copied().unwrap_or(f64::NAN) as usize),
+        ];
+        rec.extend(row.iter().skip(1).map(|v| num(*v)));
+        writer.write_record(&rec)?;
+    }
+    Ok(())
 }
 
 fn write_summary(path: &Path, summary: &[SummaryRow]) -> Result<()> {
