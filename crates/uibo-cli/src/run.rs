@@ -232,7 +232,7 @@ pub fn execute(
                 config_toml,
             };
             let mut writer = TrialMcap::create(&tmp, &meta, &terrain, &domain, config.metrics.grid)
-                .with_context(|| format!("creating {}", tmp.display()))?;
+                .with_context(|| format!("creating {}", path.display()))?;
             let result = uibo_sim::run_trial_observed(
                 config,
                 job.spec,
@@ -246,7 +246,7 @@ pub fn execute(
                 Ok(r) => {
                     let finished = writer
                         .finish()
-                        .with_context(|| format!("finishing {}", tmp.display()))
+                        .with_context(|| format!("writing {}", path.display()))
                         .and_then(|()| {
                             fs::rename(&tmp, path)
                                 .with_context(|| format!("renaming {}", tmp.display()))
