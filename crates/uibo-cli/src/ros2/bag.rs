@@ -7,6 +7,10 @@
 //! order; a message that does not decode is an error naming its topic and sequence, or, with
 //! [`OnBadMessage::Skip`], counted and skipped. [`BagWriter`] writes bags the same way rosbag2
 //! does (used by `uibo simulate-bag` and the tests).
+//!
+//! Indexing and slicing are denied in this module (bytes are read with `get`).
+
+#![deny(clippy::indexing_slicing)]
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -638,7 +642,12 @@ impl BagWriter {
 
 #[cfg(test)]
 mod tests {
-    #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+    #![allow(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::panic,
+        clippy::indexing_slicing
+    )]
     use super::*;
     use crate::ros2::cdr::{Header, Time, Vector3};
 

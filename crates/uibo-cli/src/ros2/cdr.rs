@@ -9,6 +9,9 @@
 //! arrays (`float64[9]`, `float64[36]`) have no length prefix.
 //!
 //! Decoding never panics: a truncated or garbled message is a [`CdrError`] naming the field.
+//! Indexing and slicing are denied in this module (bytes are read with `get`).
+
+#![deny(clippy::indexing_slicing)]
 
 use thiserror::Error;
 
@@ -243,10 +246,10 @@ pub struct CdrReader<'a> {
 impl<'a> CdrReader<'a> {
     /// Reads the encapsulation header of `message`.
     pub fn new(message: &'a [u8]) -> Result<Self, CdrError> {
-        let (Some(head), Some(body)) = (message.get(..4), message.get(4..)) else {
+        let Some((&[id_high, id_low, _, _], body)) = message.split_first_chunk::<4>() else {
             return Err(CdrError::NoHeader { len: message.len() });
         };
-        let endianness = match u16::from_be_bytes([head[0], head[1]]) {
+        let endianness = match u16::from_be_bytes([id_high, id_low]) {
             0x0000 => Endianness::Big,
             0x0001 => Endianness::Little,
             id => return Err(CdrError::Encapsulation { id }),
@@ -331,13 +334,12 @@ impl<'a> CdrReader<'a> {
                 needed: len,
                 available: self.body.len().saturating_sub(start),
             })?;
-        let (text, nul) = bytes.split_at(len - 1);
-        if nul != [0] {
+        let Some((&0, text)) = bytes.split_last() else {
             return Err(CdrError::BadString {
                 field,
                 reason: "missing terminating NUL".into(),
             });
-        }
+        };
         self.pos = start + len;
         Ok(String::from_utf8_lossy(text).into_owned())
     }
@@ -494,7 +496,10 @@ impl CdrWriter {
     /// A `string` (length with the NUL, bytes, NUL). Strings longer than `u32::MAX - 1` bytes
     /// are truncated.
     pub fn string(&mut self, s: &str) {
-        let bytes = &s.as_bytes()[..s.len().min(u32::MAX as usize - 1)];
+        let bytes = s.as_bytes();
+        let bytes = bytes
+            .get(..bytes.len().min(u32::MAX as usize - 1))
+            .unwrap_or(bytes);
         self.u32(bytes.len() as u32 + 1);
         self.buf.extend_from_slice(bytes);
         self.buf.push(0);
@@ -565,7 +570,12 @@ pub fn encode_pose_with_covariance_stamped(
 
 #[cfg(test)]
 mod tests {
-    #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+    #![allow(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::panic,
+        clippy::indexing_slicing
+    )]
     use super::*;
 
     fn imu() -> Imu {
