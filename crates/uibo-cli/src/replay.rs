@@ -472,6 +472,12 @@ pub struct ReplayReport {
 
 /// Runs `uibo replay` (see the [module docs](self)).
 pub fn replay(args: &ReplayArgs) -> Result<ReplayReport> {
+    // The validation file is read first: a bad one is an error before minutes of fitting.
+    let validation_set = args
+        .validation
+        .as_deref()
+        .map(read_validation)
+        .transpose()?;
     let started = Instant::now();
     let data = read_field_data(args)?;
     let read_seconds = started.elapsed().as_secs_f64();
@@ -515,9 +521,8 @@ pub fn replay(args: &ReplayArgs) -> Result<ReplayReport> {
     let map = predict_map(&models, &grid)?;
     write_map_csv(&args.out.join("map.csv"), &grid, &map)?;
     write_map_mcap(&args.out.join("map.mcap"), &grid, &map, &data)?;
-    let validation = match &args.validation {
-        Some(path) => {
-            let (points, truth) = read_validation(path)?;
+    let validation = match validation_set {
+        Some((points, truth)) => {
             let rows = validate(&models, &points, &truth)?;
             let mut csv = String::from("model,rmse,wrmse\n");
             for r in &rows {
