@@ -299,6 +299,29 @@ proptest! {
         check_config(&text);
     }
 
+    /// `uibo run --set KEY=VALUE`: dotted keys (known, unknown, malformed) with values of
+    /// every type; errors name the assignment.
+    #[test]
+    fn config_set_assignments(
+        key in prop_oneof![
+            (0..KEYS.len()).prop_map(|k| match KEYS[k] {
+                ("", key) => key.to_string(),
+                (table, key) => format!("{table}.{key}"),
+            }),
+            "[a-z_.]{0,20}",
+            ".{0,12}",
+        ],
+        value in prop_oneof![toml_value(), ".{0,16}"],
+        separator in prop::sample::select(vec!["=", " = ", "==", ""]),
+    ) {
+        let base = config_io::parse(config_io::DEFAULT_CONFIG, "default").unwrap();
+        let assignment = format!("{key}{separator}{value}");
+        if let Err(e) = config_io::apply_set(&base, &assignment) {
+            let message = format!("{e:#}");
+            prop_assert!(message.contains("--set"), "{}", message);
+        }
+    }
+
     #[test]
     fn config_validation_errors_name_a_key(
         entries in prop::collection::vec((0..KEYS.len(), toml_value()), 1..4)
@@ -819,4 +842,63 @@ proptest! {
         write_and_read_table_files(&bytes);
         write_and_read_table_files(table.as_bytes());
     }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Seeds for the cargo-fuzz targets
+
+/// Writes the valid samples above as seed inputs of the cargo-fuzz targets:
+/// `UIBO_FUZZ_SEEDS=fuzz/seeds cargo test -p uibo-cli --test fuzz_parsers -- --ignored`.
+#[test]
+#[ignore = "writes the seed corpus of fuzz/ when UIBO_FUZZ_SEEDS is set"]
+fn write_fuzz_seeds() {
+    let Some(root) = std::env::var_os("UIBO_FUZZ_SEEDS") else {
+        return;
+    };
+    let root = Path::new(&root);
+    let write = |target: &str, name: &str, bytes: &[u8]| {
+        let dir = root.join(target);
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join(name), bytes).unwrap();
+    };
+    for (name, text) in ["paper-sim", "gps-degraded", "field-bag"]
+        .iter()
+        .zip(CONFIGS)
+    {
+        write("config", &format!("{name}.toml"), text.as_bytes());
+    }
+    for e in [Endianness::Little, Endianness::Big] {
+        let tag = match e {
+            Endianness::Little => "le",
+            Endianness::Big => "be",
+        };
+        let o = sample_odometry(3);
+        write(
+            "cdr",
+            &format!("imu-{tag}"),
+            &cdr::encode_imu(&sample_imu(3), e),
+        );
+        write(
+            "cdr",
+            &format!("odometry-{tag}"),
+            &cdr::encode_odometry(&o, e),
+        );
+        let p = PoseWithCovarianceStamped {
+            header: o.header.clone(),
+            pose: o.pose,
+        };
+        write(
+            "cdr",
+            &format!("pose-{tag}"),
+            &cdr::encode_pose_with_covariance_stamped(&p, e),
+        );
+    }
+    for (name, bytes) in ["zstd", "uncompressed", "lz4", "unchunked"]
+        .iter()
+        .zip(bags())
+    {
+        write("bag", &format!("{name}.mcap"), bytes);
+        write("inspect", &format!("{name}.mcap"), bytes);
+    }
+    write("validation_csv", "validation.csv", VALIDATION.as_bytes());
 }
