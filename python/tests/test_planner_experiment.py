@@ -80,7 +80,7 @@ def test_run_experiment_returns_equal_length_columns():
     assert r["summary"]["trials"].tolist() == [2, 2]
     assert len(r["trials"]["rmse"]) == 4
     assert "seed = 5" in r["config"]
-    pd = pytest.importorskip("pandas")
+    import pandas as pd  # installed by requirements-test.txt: the columns must be DataFrame-ready
     assert pd.DataFrame(r["iterations"]).shape[0] == 16
 
 
