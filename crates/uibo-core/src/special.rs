@@ -1,4 +1,4 @@
-//! Special functions: the complementary error function.
+//! Special functions: the complementary error function, and a branch-free `exp` for loops.
 //!
 //! `erfc` is a port of FreeBSD's `s_erf.c` (via the `libm` crate), accurate to about one ulp:
 //!
@@ -171,9 +171,84 @@ pub(crate) fn erfc(x: f64) -> f64 {
     }
 }
 
+/// `e^x` to about one ulp (within 2 ulp, tested) with no branches and no table, so that a loop
+/// applying it to a slice vectorises; the kernels use it for blocks of cross-covariances.
+///
+/// `x = k ln 2 + r` with `k` the nearest integer to `x / ln 2` (found by the `1.5·2⁵²` shift) and
+/// `|r| ≤ ½ ln 2` (Cody–Waite split of `ln 2`), `e^r` by its Taylor series to degree 13
+/// (truncation below `5e-18`), and `2^k` built from exponent bits in two factors so that
+/// subnormal results come out right. Arguments are clamped to `[-746, 709.78]`: below, `e^x`
+/// rounds to 0; above, it overflows (the kernels only pass `x ≤ 0`). NaN gives NaN.
+#[inline(always)]
+pub(crate) fn exp(x: f64) -> f64 {
+    const LN2_HI: f64 = 6.93147180369123816490e-01; // the top 32 bits of ln 2, so k·LN2_HI is exact
+    const LN2_LO: f64 = 1.90821492927058770002e-10;
+    const SHIFT: f64 = 6755399441055744.0; // 1.5·2⁵²: adding it rounds to an integer
+    const C: [f64; 12] = [
+        1.0 / 2.0,
+        1.0 / 6.0,
+        1.0 / 24.0,
+        1.0 / 120.0,
+        1.0 / 720.0,
+        1.0 / 5040.0,
+        1.0 / 40320.0,
+        1.0 / 362880.0,
+        1.0 / 3628800.0,
+        1.0 / 39916800.0,
+        1.0 / 479001600.0,
+        1.0 / 6227020800.0,
+    ];
+    let x = x.clamp(-746.0, 709.78);
+    let t = x * std::f64::consts::LOG2_E + SHIFT;
+    let kf = t - SHIFT;
+    let r = (x - kf * LN2_HI) - kf * LN2_LO;
+    let mut p = C[11];
+    for &c in C[..11].iter().rev() {
+        p = p * r + c;
+    }
+    let p = (p * r + 1.0) * r + 1.0;
+    // k from the low mantissa bits of t (both t and SHIFT have exponent 52)
+    let k = t.to_bits() as i64 - SHIFT.to_bits() as i64;
+    let k1 = k >> 1;
+    let scale = |e: i64| f64::from_bits(((e + 1023) as u64) << 52);
+    p * scale(k1) * scale(k - k1)
+}
+
 #[cfg(test)]
 mod tests {
     use super::erfc;
+
+    #[test]
+    fn exp_is_within_two_ulp_of_std_and_handles_the_ends() {
+        let mut worst = 0.0f64;
+        let mut x = -745.5;
+        while x < 709.4 {
+            for dx in [0.0, 1e-9, 0.3466, 0.5 * std::f64::consts::LN_2] {
+                let (got, want) = (super::exp(x + dx), (x + dx).exp());
+                if want > f64::MIN_POSITIVE {
+                    worst = worst.max((got - want).abs() / want);
+                } else {
+                    assert!(
+                        (got - want).abs() <= 2.0 * 4.9e-324,
+                        "exp({}) = {got}",
+                        x + dx
+                    );
+                }
+            }
+            x += 0.0137;
+        }
+        for i in -20_000..=20_000 {
+            let x = i as f64 * 1e-4; // the kernels' usual range, densely
+            let (got, want) = (super::exp(x), x.exp());
+            worst = worst.max((got - want).abs() / want);
+        }
+        assert!(worst < 2.0 * f64::EPSILON, "worst relative error {worst:e}");
+        assert_eq!(super::exp(0.0), 1.0);
+        assert_eq!(super::exp(-800.0), 0.0);
+        assert_eq!(super::exp(f64::NEG_INFINITY), 0.0);
+        assert!(super::exp(f64::NAN).is_nan());
+        assert!((super::exp(709.78) / 709.78f64.exp() - 1.0).abs() < 1e-15);
+    }
 
     #[test]
     fn erfc_matches_reference_values() {

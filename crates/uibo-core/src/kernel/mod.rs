@@ -15,8 +15,10 @@ mod se;
 
 pub use se::SquaredExponential;
 
+use std::ops::Range;
+
 use crate::error::{Error, Result};
-use crate::input::InputRef;
+use crate::input::{InputRef, Inputs};
 
 /// Which value the expected kernel takes on the diagonal of a Gram matrix, where an input is
 /// paired with *itself* (METHOD.md §1).
@@ -86,6 +88,47 @@ pub trait ExpectedKernel: Kernel {
 
     /// The diagonal entry `k_p(P, P)` under `diagonal`.
     fn expected_diag(&self, a: InputRef<'_>, diagonal: Diagonal) -> f64;
+
+    /// A block of cross-covariances: for each query `queries[c]`, `c ∈ cols`, one column of
+    /// `k_p(queries[c], inputs[r])`, `r ∈ rows`, written to
+    /// `out[j * stride + (r - rows.start)]` with `j = c - cols.start` (`stride ≥ rows.len()`;
+    /// the gaps are left alone).
+    ///
+    /// Every entry equals [`ExpectedKernel::expected`] up to rounding, and each column's
+    /// arithmetic does not depend on the other columns of the block. The default evaluates the
+    /// pairs one by one; kernels override it with a vectorised path (the GP's predictions spend
+    /// most of their kernel time here).
+    fn expected_cross(
+        &self,
+        inputs: &Inputs,
+        rows: Range<usize>,
+        queries: &Inputs,
+        cols: Range<usize>,
+        out: &mut [f64],
+        stride: usize,
+    ) {
+        cross_by_pairs(self, inputs, rows, queries, cols, out, stride);
+    }
+}
+
+/// [`ExpectedKernel::expected_cross`] by one [`ExpectedKernel::expected`] call per entry.
+pub(crate) fn cross_by_pairs<K: ExpectedKernel>(
+    kernel: &K,
+    inputs: &Inputs,
+    rows: Range<usize>,
+    queries: &Inputs,
+    cols: Range<usize>,
+    out: &mut [f64],
+    stride: usize,
+) {
+    let nr = rows.len();
+    for (j, c) in cols.enumerate() {
+        let q = queries.get(c);
+        let col = &mut out[j * stride..j * stride + nr];
+        for (v, r) in col.iter_mut().zip(rows.clone()) {
+            *v = kernel.expected(q, inputs.get(r));
+        }
+    }
 }
 
 /// Analytic gradients of an [`ExpectedKernel`].

@@ -1,9 +1,12 @@
 //! The squared-exponential (SE) kernel with ARD lengthscales and its expectation under
 //! Gaussian inputs.
 
-use super::{Diagonal, ExpectedKernel, ExpectedKernelGradient, Kernel};
+use std::ops::Range;
+
+use super::{Diagonal, ExpectedKernel, ExpectedKernelGradient, Kernel, cross_by_pairs};
 use crate::error::{Error, Result, check_dim, check_positive};
-use crate::input::{CovRef, InputRef};
+use crate::input::{CovRef, Covariance, InputRef, Inputs};
+use crate::special;
 
 /// Squared exponential with ARD lengthscales `l_q` and signal std `sf`:
 ///
@@ -255,6 +258,94 @@ impl ExpectedKernel for SquaredExponential {
             Diagonal::Embedding => self.pair(a.mean, a.mean, a.cov, a.cov, None, None),
         }
     }
+
+    /// Vectorised when no input or query has a full covariance (points and diagonal
+    /// covariances): the inputs' means (and variances) are laid out one dimension at a time, each
+    /// column accumulates `Σ_q d_q² / A_q` and `Π_q (1 + c_q / l_q²)` over contiguous slices,
+    /// then takes `sf² exp(-½ Σ) / sqrt(Π)` with the branch-free `exp`. Agrees with
+    /// [`ExpectedKernel::expected`] to a few ulp. Full covariances take the pairwise path.
+    fn expected_cross(
+        &self,
+        inputs: &Inputs,
+        rows: Range<usize>,
+        queries: &Inputs,
+        cols: Range<usize>,
+        out: &mut [f64],
+        stride: usize,
+    ) {
+        let full = |c: &Covariance| matches!(c, Covariance::Full(_));
+        if inputs.covs[rows.clone()].iter().any(full) || queries.covs[cols.clone()].iter().any(full)
+        {
+            return cross_by_pairs(self, inputs, rows, queries, cols, out, stride);
+        }
+        let (dim, nr, sf2) = (self.dim(), rows.len(), self.variance());
+        let inv_l: Vec<f64> = self.lengthscales.iter().map(|l| 1.0 / l).collect();
+        let l2: Vec<f64> = self.lengthscales.iter().map(|l| l * l).collect();
+        // the inputs, dimension-major: means[q * nr + k] = u_{rows.start + k, q}
+        let mut means = vec![0.0; dim * nr];
+        for (k, r) in rows.clone().enumerate() {
+            for (q, &u) in inputs.get(r).mean.iter().enumerate() {
+                means[q * nr + k] = u;
+            }
+        }
+        let diagonal = |c: &Covariance| matches!(c, Covariance::Diagonal(_));
+        let input_vars = inputs.covs[rows.clone()].iter().any(diagonal);
+        let (mut vars, mut det) = (Vec::new(), Vec::new());
+        if input_vars || queries.covs[cols.clone()].iter().any(diagonal) {
+            vars = vec![0.0; dim * nr];
+            for (k, r) in rows.clone().enumerate() {
+                if let Covariance::Diagonal(v) = &inputs.covs[r] {
+                    for (q, &c) in v.iter().enumerate() {
+                        vars[q * nr + k] = c;
+                    }
+                }
+            }
+            det = vec![0.0; nr];
+        }
+        for (j, c) in cols.enumerate() {
+            let query = queries.get(c);
+            let col = &mut out[j * stride..j * stride + nr];
+            col.iter_mut().for_each(|v| *v = 0.0);
+            match query.cov {
+                CovRef::Zero if !input_vars => {
+                    // points against points: sf² exp(-½ Σ_q ((u_q - x_q) / l_q)²)
+                    for q in 0..dim {
+                        let (u, il) = (query.mean[q], inv_l[q]);
+                        for (v, &x) in col.iter_mut().zip(&means[q * nr..(q + 1) * nr]) {
+                            let d = (u - x) * il;
+                            *v += d * d;
+                        }
+                    }
+                    for v in col.iter_mut() {
+                        *v = sf2 * special::exp(-0.5 * *v);
+                    }
+                }
+                _ => {
+                    det.iter_mut().for_each(|v| *v = 1.0);
+                    for q in 0..dim {
+                        let u = query.mean[q];
+                        let cq = match query.cov {
+                            CovRef::Diagonal(v) => v[q],
+                            _ => 0.0,
+                        };
+                        let (l2q, il2) = (l2[q], inv_l[q] * inv_l[q]);
+                        let xs = &means[q * nr..(q + 1) * nr];
+                        let cs = &vars[q * nr..(q + 1) * nr];
+                        for ((v, dt), (&x, &s)) in
+                            col.iter_mut().zip(det.iter_mut()).zip(xs.iter().zip(cs))
+                        {
+                            let (d, cc) = (u - x, cq + s);
+                            *v += d * d / (l2q + cc);
+                            *dt *= 1.0 + cc * il2;
+                        }
+                    }
+                    for (v, dt) in col.iter_mut().zip(&det) {
+                        *v = sf2 * special::exp(-0.5 * *v) / dt.sqrt();
+                    }
+                }
+            }
+        }
+    }
 }
 
 impl ExpectedKernelGradient for SquaredExponential {
@@ -386,6 +477,80 @@ mod tests {
                 < 1e-14
         );
         assert_eq!(kernel.expected_diag(a.as_ref(), Diagonal::SameInput), 4.0);
+    }
+
+    #[test]
+    fn cross_covariance_blocks_equal_the_pairwise_expected_kernel() {
+        use rand::RngExt;
+        let kernel = SquaredExponential::new(&[0.3, 0.7, 0.2], 1.3).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut draw = |kind: usize| {
+            let u: Vec<f64> = (0..3).map(|_| rng.random::<f64>() * 2.0 - 1.0).collect();
+            let v: Vec<f64> = (0..3).map(|_| rng.random::<f64>() * 0.05).collect();
+            match kind {
+                0 => GaussianInput::point(&u).unwrap(),
+                1 => GaussianInput::diagonal(&u, &v).unwrap(),
+                _ => full_input(
+                    &u,
+                    &[
+                        v[0] + 0.02,
+                        0.01,
+                        0.0,
+                        0.01,
+                        v[1] + 0.02,
+                        0.0,
+                        0.0,
+                        0.0,
+                        v[2],
+                    ],
+                ),
+            }
+        };
+        // (input kinds, query kinds): points only, diagonal mixed with points, some full
+        for (ik, qk) in [
+            (&[0][..], &[0][..]),
+            (&[0, 1], &[0, 1]),
+            (&[0], &[1]),
+            (&[0, 1, 2], &[0]),
+        ] {
+            let inputs: Vec<GaussianInput> = (0..37).map(|i| draw(ik[i % ik.len()])).collect();
+            let queries: Vec<GaussianInput> = (0..11).map(|j| draw(qk[j % qk.len()])).collect();
+            let (inputs, queries) = (
+                Inputs::from_gaussians(&inputs).unwrap(),
+                Inputs::from_gaussians(&queries).unwrap(),
+            );
+            let (rows, cols, stride) = (3..37, 2..9, 40);
+            let mut out = vec![f64::NAN; stride * cols.len()];
+            kernel.expected_cross(
+                &inputs,
+                rows.clone(),
+                &queries,
+                cols.clone(),
+                &mut out,
+                stride,
+            );
+            for (j, c) in cols.clone().enumerate() {
+                for (k, r) in rows.clone().enumerate() {
+                    let want = kernel.expected(queries.get(c), inputs.get(r));
+                    let got = out[j * stride + k];
+                    // the exponent's rounding, relative to its size, carries over to the value
+                    let exponent = (kernel.variance() / want).ln();
+                    assert!(
+                        (got - want).abs() <= 4e-16 * (4.0 + exponent) * want,
+                        "{ik:?} {qk:?} ({r}, {c}): {got} vs {want}"
+                    );
+                }
+                assert!(
+                    out[j * stride + rows.len()..(j + 1) * stride]
+                        .iter()
+                        .all(|v| v.is_nan())
+                );
+            }
+            // a column does not depend on the block it is computed in
+            let mut one = vec![0.0; rows.len()];
+            kernel.expected_cross(&inputs, rows.clone(), &queries, 5..6, &mut one, rows.len());
+            assert_eq!(one[..], out[3 * stride..3 * stride + rows.len()]);
+        }
     }
 
     #[test]
