@@ -228,10 +228,13 @@ impl<K: ExpectedKernelGradient> Gp<K> {
     /// Rows `j..n` of column `j` of `K_y`: `k_p(P_j, P_j) + sn²` on the diagonal, `k_p(P_i, P_j)`
     /// below it. The one place the Gram matrix is computed (for [`Gp::gram`] and [`Gp::fit`]).
     fn fill_gram_column(&self, inputs: &Inputs, j: usize, col: &mut [f64]) {
-        let xj = inputs.get(j);
-        col[j] = self.kernel.expected_diag(xj, self.diagonal) + self.noise_std * self.noise_std;
-        for (i, v) in col.iter_mut().enumerate().skip(j + 1) {
-            *v = self.kernel.expected(inputs.get(i), xj);
+        let n = inputs.len();
+        col[j] = self.kernel.expected_diag(inputs.get(j), self.diagonal)
+            + self.noise_std * self.noise_std;
+        if j + 1 < n {
+            let below = &mut col[j + 1..n];
+            self.kernel
+                .expected_cross(inputs, j + 1..n, inputs, j..j + 1, below, n - j - 1);
         }
     }
 
@@ -304,8 +307,31 @@ pub struct FittedGp<K> {
     mean: f64,
 }
 
-/// Queries are processed in blocks of this many, bounding memory at `n × QUERY_BLOCK` floats.
-const QUERY_BLOCK: usize = 2048;
+/// Queries are processed in blocks of this many columns (cross-covariances, triangular solve,
+/// column norms, one block per task), bounding the scratch memory at `n × PREDICT_BLOCK` floats
+/// per thread. The blocks are fixed by the query index, not the thread count, so results do not
+/// depend on the number of threads.
+const PREDICT_BLOCK: usize = 256;
+
+/// `(Σ v_i b_i, Σ v_i²)`, summed in eight interleaved partial sums (so the loop vectorises) in
+/// an order fixed by the length alone.
+fn dot_and_norm(v: &[f64], b: &[f64]) -> (f64, f64) {
+    let (mut dot, mut sq) = ([0.0; 8], [0.0; 8]);
+    let (vc, bc) = (v.chunks_exact(8), b.chunks_exact(8));
+    let (vr, br) = (vc.remainder(), bc.remainder());
+    for (v8, b8) in vc.zip(bc) {
+        for k in 0..8 {
+            dot[k] += v8[k] * b8[k];
+            sq[k] += v8[k] * v8[k];
+        }
+    }
+    for (k, (x, y)) in vr.iter().zip(br).enumerate() {
+        dot[k] += x * y;
+        sq[k] += x * x;
+    }
+    let sum = |a: [f64; 8]| ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
+    (sum(dot), sum(sq))
+}
 
 impl<K: ExpectedKernelGradient> FittedGp<K> {
     /// The prior this posterior was fitted with.
@@ -406,56 +432,59 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
         Ok(())
     }
 
-    /// Cross-covariances `k_p(P*_j, P_i)`: an `n × m` matrix, column `j` for query `j`.
-    fn cross(&self, queries: &Inputs, start: usize, end: usize) -> DMatrix<f64> {
+    /// `V = L⁻¹ K*` for the queries `first..first + cols` (`K*_ij = k_p(P*_j, P_i)`), written to
+    /// `out` with column stride `stride`; sequential (callers parallelise over blocks).
+    fn whitened_cross(
+        &self,
+        queries: &Inputs,
+        first: usize,
+        cols: usize,
+        out: &mut [f64],
+        stride: usize,
+    ) {
         let n = self.len();
-        let mut ks = DMatrix::zeros(n, end - start);
-        ks.as_mut_slice()
-            .par_chunks_mut(n)
-            .enumerate()
-            .for_each(|(j, col)| {
-                let q = queries.get(start + j);
-                for (i, v) in col.iter_mut().enumerate() {
-                    *v = self.gp.kernel.expected(q, self.inputs.get(i));
-                }
-            });
-        ks
+        self.gp.kernel.expected_cross(
+            &self.inputs,
+            0..n,
+            queries,
+            first..first + cols,
+            out,
+            stride,
+        );
+        self.factor.solve_lower_block(out, cols, stride);
     }
 
     /// Posterior mean and latent/noisy variance at each query (points or Gaussian queries), and
     /// the full latent covariance between them when `full_covariance` is set.
     pub fn predict(&self, queries: &Inputs, full_covariance: bool) -> Result<Prediction> {
         check_dim("query dimension", self.gp.dim(), queries.dim())?;
-        let m = queries.len();
+        let (n, m) = (self.len(), queries.len());
         let sn2 = self.gp.noise_std * self.gp.noise_std;
         let mut mean = DVector::zeros(m);
         let mut var = DVector::zeros(m);
-        let mut vs = Vec::new();
-        let block = if full_covariance {
-            m.max(1)
-        } else {
-            QUERY_BLOCK
-        };
         let beta = self.beta();
-        let mut start = 0;
-        while start < m {
-            let end = (start + block).min(m);
-            let mut ks = self.cross(queries, start, end);
-            self.factor.solve_lower_in_place(&mut ks);
-            let mu = ks.tr_mul(&beta); // k*ᵀα = (L⁻¹k*)ᵀ β
-            for j in 0..(end - start) {
-                let prior = self.gp.prior_variance(queries.get(start + j));
-                let explained = ks.column(j).norm_squared();
-                mean[start + j] = self.mean + mu[j];
-                var[start + j] = (prior - explained).clamp(0.0, prior);
+        // One block of queries from `first`: `V = L⁻¹ K*` into `v` (column stride n), then
+        // `m = m0 + k*ᵀα = m0 + (L⁻¹k*)ᵀβ` and `v = prior - |L⁻¹k*|²` per column.
+        let block = |first: usize, v: &mut [f64], mean: &mut [f64], var: &mut [f64]| {
+            self.whitened_cross(queries, first, mean.len(), v, n);
+            for (j, (mu, vj)) in mean.iter_mut().zip(var.iter_mut()).enumerate() {
+                let (dot, explained) = dot_and_norm(&v[j * n..(j + 1) * n], beta.as_slice());
+                let prior = self.gp.prior_variance(queries.get(first + j));
+                *mu = self.mean + dot;
+                *vj = (prior - explained).clamp(0.0, prior);
             }
-            if full_covariance {
-                vs.push(ks);
-            }
-            start = end;
-        }
+        };
+        let blocks = mean
+            .as_mut_slice()
+            .par_chunks_mut(PREDICT_BLOCK)
+            .zip(var.as_mut_slice().par_chunks_mut(PREDICT_BLOCK))
+            .enumerate();
         let covariance = if full_covariance {
-            let v = vs.pop().unwrap_or_else(|| DMatrix::zeros(self.len(), 0));
+            let mut v = DMatrix::zeros(n, m);
+            v.as_mut_slice()
+                .par_chunks_mut(n * PREDICT_BLOCK)
+                .zip(blocks)
+                .for_each(|(v, (b, (mc, vc)))| block(b * PREDICT_BLOCK, v, mc, vc));
             let mut c = linalg::mul_tn(&v, &v);
             let prior = self.gp.gram(queries);
             for col in 0..m {
@@ -471,6 +500,11 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
             }
             Some(c)
         } else {
+            // scratch for one block per task, reused across the blocks a task takes
+            blocks.for_each_init(Vec::new, |v, (b, (mc, vc))| {
+                v.resize(n * mc.len(), 0.0);
+                block(b * PREDICT_BLOCK, v, mc, vc);
+            });
             None
         };
         if mean.iter().chain(var.iter()).any(|v| !v.is_finite()) {
@@ -539,15 +573,21 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
         check_dim("input dimension", self.gp.dim(), input.dim())?;
         check_finite("target", Some(self.len()), target)?;
         let n = self.len();
-        let x = input.as_ref();
-        let mut kn = DMatrix::zeros(n, 1);
-        for i in 0..n {
-            kn[(i, 0)] = self.gp.kernel.expected(self.inputs.get(i), x);
-        }
+        let one = Inputs::from_gaussians(std::slice::from_ref(input))?;
+        let mut kn = vec![0.0; n];
+        self.gp
+            .kernel
+            .expected_cross(&self.inputs, 0..n, &one, 0..1, &mut kn, n);
         let sn2 = self.gp.noise_std * self.gp.noise_std;
-        let knn = self.gp.kernel.expected_diag(x, self.gp.diagonal) + sn2 + self.factor.jitter();
-        self.factor.solve_lower_in_place(&mut kn);
-        let pivot = knn - kn.column(0).norm_squared();
+        let knn = self
+            .gp
+            .kernel
+            .expected_diag(input.as_ref(), self.gp.diagonal)
+            + sn2
+            + self.factor.jitter();
+        self.factor.solve_lower_block(&mut kn, 1, n);
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        let pivot = knn - dot(&kn, &kn);
         if !(pivot > 0.0 && pivot.is_finite()) || pivot < 1e-12 * knn {
             let mut inputs = self.inputs.clone();
             inputs.push(input)?;
@@ -559,10 +599,9 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
         self.inputs.push(input)?;
         self.targets.push(target);
         let lnn = pivot.sqrt();
-        let l = kn.column(0);
-        let bz_n = (target - l.dot(&self.bz)) / lnn;
-        let b1_n = (1.0 - l.dot(&self.b1)) / lnn;
-        self.factor.push_row(kn.as_slice(), lnn);
+        let bz_n = (target - dot(&kn, self.bz.as_slice())) / lnn;
+        let b1_n = (1.0 - dot(&kn, self.b1.as_slice())) / lnn;
+        self.factor.push_row(&kn, lnn);
         self.bz = self.bz.push(bz_n);
         self.b1 = self.b1.push(b1_n);
         self.update_mean()
@@ -689,16 +728,22 @@ impl QueryCache {
 
     fn rebuild<K: ExpectedKernelGradient>(&mut self, post: &FittedGp<K>) {
         let (n, q) = (post.len(), self.queries.len());
-        let mut ks = post.cross(&self.queries, 0, q);
-        post.factor.solve_lower_in_place(&mut ks);
-        self.cap = n + 64 + n / 4;
-        self.v = vec![0.0; self.cap * q];
+        let cap = n + 64 + n / 4;
+        self.cap = cap;
+        self.v = vec![0.0; cap * q];
         self.colnorm = vec![0.0; q];
-        for j in 0..q {
-            let col = ks.column(j);
-            self.v[j * self.cap..j * self.cap + n].copy_from_slice(col.as_slice());
-            self.colnorm[j] = col.norm_squared();
-        }
+        let queries = &self.queries;
+        self.v
+            .par_chunks_mut(cap * PREDICT_BLOCK)
+            .zip(self.colnorm.par_chunks_mut(PREDICT_BLOCK))
+            .enumerate()
+            .for_each(|(b, (v, norms))| {
+                post.whitened_cross(queries, b * PREDICT_BLOCK, norms.len(), v, cap);
+                for (j, norm) in norms.iter_mut().enumerate() {
+                    let col = &v[j * cap..j * cap + n];
+                    *norm = dot_and_norm(col, col).1;
+                }
+            });
         self.rows = n;
         self.params = post.gp.log_params();
         self.jitter = post.jitter();
@@ -784,7 +829,7 @@ impl QueryCache {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kernel::SquaredExponential;
+    use crate::kernel::{ExpectedKernel, SquaredExponential};
     use rand::{RngExt, SeedableRng};
 
     fn random_inputs(n: usize, seed: u64, with_cov: bool) -> (Inputs, Vec<f64>) {
@@ -906,6 +951,109 @@ mod tests {
             .unwrap();
         check(&mut cache, &other);
         check(&mut cache, &fitted);
+    }
+
+    /// The posterior by the textbook route, one pair at a time: nalgebra's Cholesky of the
+    /// dense `K_y`, `m = m0 + k*ᵀ K_y⁻¹ r`, `v = prior - k*ᵀ K_y⁻¹ k*`.
+    fn dense_reference(
+        gp: &Gp<SquaredExponential>,
+        inputs: &Inputs,
+        z: &[f64],
+        queries: &Inputs,
+    ) -> (Vec<f64>, Vec<f64>) {
+        let n = inputs.len();
+        let k = gp.kernel();
+        let ky = DMatrix::from_fn(n, n, |i, j| {
+            if i == j {
+                gp.prior_variance(inputs.get(i)) + gp.noise_std() * gp.noise_std()
+            } else {
+                k.expected(inputs.get(i), inputs.get(j))
+            }
+        });
+        let chol = ky.cholesky().unwrap();
+        let alpha = chol.solve(&DVector::from_fn(n, |i, _| z[i] - gp.mean()));
+        (0..queries.len())
+            .map(|j| {
+                let q = queries.get(j);
+                let ks = DVector::from_fn(n, |i, _| k.expected(q, inputs.get(i)));
+                let prior = gp.prior_variance(q);
+                (gp.mean() + ks.dot(&alpha), prior - ks.dot(&chol.solve(&ks)))
+            })
+            .unzip()
+    }
+
+    #[test]
+    fn blocked_predictions_equal_the_dense_reference_and_each_query_alone() {
+        // more queries than one block, and a partial last block; points, diagonal and full
+        // covariances (the last take the pairwise kernel path)
+        for kind in 0..3 {
+            let (inputs, z) = match kind {
+                0 => random_inputs(300, 11, false),
+                1 => {
+                    let (p, z) = random_inputs(300, 11, false);
+                    let g: Vec<GaussianInput> = (0..300)
+                        .map(|i| {
+                            let u = p.get(i).mean;
+                            GaussianInput::diagonal(u, &[1e-3 * (i % 7) as f64, 2e-3]).unwrap()
+                        })
+                        .collect();
+                    (Inputs::from_gaussians(&g).unwrap(), z)
+                }
+                _ => random_inputs(300, 11, true),
+            };
+            let (queries, _) = random_inputs(PREDICT_BLOCK * 2 + 37, 12, kind == 2);
+            let gp = gp();
+            let fitted = gp.fit(&inputs, &z).unwrap();
+            let p = fitted.predict(&queries, false).unwrap();
+            let (mean, var) = dense_reference(&gp, &inputs, &z, &queries);
+            for j in 0..queries.len() {
+                let scale = 1.0 + mean[j].abs();
+                assert!(
+                    (p.mean[j] - mean[j]).abs() < 1e-12 * scale,
+                    "{kind} mean {j}"
+                );
+                let prior = gp.prior_variance(queries.get(j));
+                assert!(
+                    (p.latent_variance[j] - var[j].clamp(0.0, prior)).abs() < 1e-12 * prior,
+                    "{kind} variance {j}"
+                );
+            }
+            for j in [0, 1, PREDICT_BLOCK - 1, PREDICT_BLOCK, queries.len() - 1] {
+                let alone = Inputs::from_gaussians(&[queries.gaussian(j).unwrap()]).unwrap();
+                let a = fitted.predict(&alone, false).unwrap();
+                assert!((a.mean[0] - p.mean[j]).abs() < 1e-13 * (1.0 + p.mean[j].abs()));
+                assert!((a.latent_variance[0] - p.latent_variance[j]).abs() < 1e-13);
+            }
+        }
+    }
+
+    #[test]
+    fn predictions_do_not_depend_on_the_number_of_threads_or_the_covariance_request() {
+        let (inputs, z) = random_inputs(400, 13, true);
+        let (points, zp) = random_inputs(400, 14, false);
+        let (queries, _) = random_inputs(PREDICT_BLOCK * 3 + 5, 15, false);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        for (inputs, z) in [(&inputs, &z), (&points, &zp)] {
+            let fitted = gp().fit(inputs, z).unwrap();
+            let par = fitted.predict(&queries, false).unwrap();
+            let seq = pool.install(|| fitted.predict(&queries, false).unwrap());
+            assert_eq!(
+                par, seq,
+                "predictions must be bitwise equal on 1 and more threads"
+            );
+            let full = fitted.predict(&queries, true).unwrap();
+            assert_eq!(
+                (&full.mean, &full.latent_variance),
+                (&par.mean, &par.latent_variance)
+            );
+            let mut cache = QueryCache::new(queries.clone());
+            let cached = cache.moments(&fitted).unwrap();
+            let mut cache = QueryCache::new(queries.clone());
+            assert_eq!(cached, pool.install(|| cache.moments(&fitted).unwrap()));
+        }
     }
 
     #[test]

@@ -164,6 +164,20 @@ impl Factor {
         );
     }
 
+    /// Solves `L X = B` in place, sequentially, for the `cols` columns of `b` stored with column
+    /// stride `stride` (column `j` is `b[j * stride..j * stride + n]`). Callers parallelise over
+    /// blocks of columns; each column's arithmetic is then fixed by the block it is in.
+    pub(crate) fn solve_lower_block(&self, b: &mut [f64], cols: usize, stride: usize) {
+        if cols == 0 {
+            return;
+        }
+        faer::linalg::triangular_solve::solve_lower_triangular_in_place(
+            self.view(),
+            MatMut::from_column_major_slice_with_stride_mut(b, self.n, cols, stride),
+            Par::Seq,
+        );
+    }
+
     /// Solves `Lᵀ X = B` in place.
     pub(crate) fn solve_lower_transpose_in_place(&self, b: &mut DMatrix<f64>) {
         let par = par_for(self.n.max(b.ncols()));
