@@ -302,49 +302,22 @@ impl ExpectedKernel for SquaredExponential {
             }
             det = vec![0.0; nr];
         }
-        for (j, c) in cols.enumerate() {
-            let query = queries.get(c);
-            let col = &mut out[j * stride..j * stride + nr];
-            col.iter_mut().for_each(|v| *v = 0.0);
-            match query.cov {
-                CovRef::Zero if !input_vars => {
-                    // points against points: sf² exp(-½ Σ_q ((u_q - x_q) / l_q)²)
-                    for q in 0..dim {
-                        let (u, il) = (query.mean[q], inv_l[q]);
-                        for (v, &x) in col.iter_mut().zip(&means[q * nr..(q + 1) * nr]) {
-                            let d = (u - x) * il;
-                            *v += d * d;
-                        }
-                    }
-                    for v in col.iter_mut() {
-                        *v = sf2 * special::exp(-0.5 * *v);
-                    }
-                }
-                _ => {
-                    det.iter_mut().for_each(|v| *v = 1.0);
-                    for q in 0..dim {
-                        let u = query.mean[q];
-                        let cq = match query.cov {
-                            CovRef::Diagonal(v) => v[q],
-                            _ => 0.0,
-                        };
-                        let (l2q, il2) = (l2[q], inv_l[q] * inv_l[q]);
-                        let xs = &means[q * nr..(q + 1) * nr];
-                        let cs = &vars[q * nr..(q + 1) * nr];
-                        for ((v, dt), (&x, &s)) in
-                            col.iter_mut().zip(det.iter_mut()).zip(xs.iter().zip(cs))
-                        {
-                            let (d, cc) = (u - x, cq + s);
-                            *v += d * d / (l2q + cc);
-                            *dt *= 1.0 + cc * il2;
-                        }
-                    }
-                    for (v, dt) in col.iter_mut().zip(&det) {
-                        *v = sf2 * special::exp(-0.5 * *v) / dt.sqrt();
-                    }
-                }
-            }
-        }
+        // the column loops are compiled for the best instruction set found at run time (AVX2 or
+        // the baseline): the same IEEE operations either way, no fused multiply-adds, so the
+        // results do not depend on the machine
+        pulp::Arch::new().dispatch(CrossColumns {
+            sf2,
+            inv_l: &inv_l,
+            l2: &l2,
+            means: &means,
+            vars: &vars,
+            det: &mut det,
+            input_vars,
+            queries,
+            cols,
+            out,
+            stride,
+        });
     }
 }
 
@@ -380,6 +353,79 @@ impl ExpectedKernelGradient for SquaredExponential {
     /// `∂k_p/∂u_a = -k_p A⁻¹ d`.
     fn expected_mean_grad(&self, a: InputRef<'_>, b: InputRef<'_>, grad: &mut [f64]) -> f64 {
         self.pair(a.mean, b.mean, a.cov, b.cov, None, Some(grad))
+    }
+}
+
+/// The column loop of [`SquaredExponential::expected_cross`]'s vectorised path, a
+/// [`pulp::WithSimd`] so that it is compiled (inlined) for each instruction set pulp dispatches to.
+struct CrossColumns<'a> {
+    sf2: f64,
+    inv_l: &'a [f64],
+    l2: &'a [f64],
+    /// inputs' means (and variances), dimension-major, `nr` per dimension
+    means: &'a [f64],
+    vars: &'a [f64],
+    det: &'a mut [f64],
+    input_vars: bool,
+    queries: &'a Inputs,
+    cols: Range<usize>,
+    out: &'a mut [f64],
+    stride: usize,
+}
+
+impl pulp::WithSimd for CrossColumns<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let dim = self.inv_l.len();
+        let nr = self.means.len() / dim;
+        let stride = self.stride;
+        for (j, c) in self.cols.enumerate() {
+            let query = self.queries.get(c);
+            let col = &mut self.out[j * stride..j * stride + nr];
+            col.iter_mut().for_each(|v| *v = 0.0);
+            match query.cov {
+                CovRef::Zero if !self.input_vars => {
+                    // points against points: sf² exp(-½ Σ_q ((u_q - x_q) / l_q)²)
+                    for q in 0..dim {
+                        let (u, il) = (query.mean[q], self.inv_l[q]);
+                        for (v, &x) in col.iter_mut().zip(&self.means[q * nr..(q + 1) * nr]) {
+                            let d = (u - x) * il;
+                            *v += d * d;
+                        }
+                    }
+                    for v in col.iter_mut() {
+                        *v = self.sf2 * special::exp(-0.5 * *v);
+                    }
+                }
+                _ => {
+                    self.det.iter_mut().for_each(|v| *v = 1.0);
+                    for q in 0..dim {
+                        let u = query.mean[q];
+                        let cq = match query.cov {
+                            CovRef::Diagonal(v) => v[q],
+                            _ => 0.0,
+                        };
+                        let (l2q, il2) = (self.l2[q], self.inv_l[q] * self.inv_l[q]);
+                        let xs = &self.means[q * nr..(q + 1) * nr];
+                        let cs = &self.vars[q * nr..(q + 1) * nr];
+                        for ((v, dt), (&x, &s)) in col
+                            .iter_mut()
+                            .zip(self.det.iter_mut())
+                            .zip(xs.iter().zip(cs))
+                        {
+                            let (d, cc) = (u - x, cq + s);
+                            *v += d * d / (l2q + cc);
+                            *dt *= 1.0 + cc * il2;
+                        }
+                    }
+                    for (v, dt) in col.iter_mut().zip(self.det.iter()) {
+                        *v = self.sf2 * special::exp(-0.5 * *v) / dt.sqrt();
+                    }
+                }
+            }
+        }
     }
 }
 
