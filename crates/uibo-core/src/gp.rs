@@ -311,7 +311,7 @@ pub struct FittedGp<K> {
 /// column norms, one block per task), bounding the scratch memory at `n × PREDICT_BLOCK` floats
 /// per thread. The blocks are fixed by the query index, not the thread count, so results do not
 /// depend on the number of threads.
-const PREDICT_BLOCK: usize = 256;
+const PREDICT_BLOCK: usize = 512;
 
 /// `(Σ v_i b_i, Σ v_i²)`, summed in eight interleaved partial sums (so the loop vectorises) in
 /// an order fixed by the length alone.
