@@ -350,12 +350,10 @@ fn simulate_bag_flags_out_of_range_name_the_flag() {
     );
 }
 
-/// Not fixed yet (outside this change's files; see the gaps in `docs/inputs.md`):
-/// `VibrationEstimator::new` (uibo-sim/src/vibration.rs) preallocates `window` samples, so
-/// `--window 18446744073709551615` panics with "capacity overflow" (exit 101) and
-/// `--window 1099511627776` aborts on a failed 8 TiB allocation (exit 134).
+/// `VibrationEstimator::new` used to preallocate `window` samples, so `--window
+/// 18446744073709551615` panicked with "capacity overflow" (exit 101) and `--window
+/// 1099511627776` aborted on a failed 8 TiB allocation (exit 134).
 #[test]
-#[ignore = "crashes until uibo-sim bounds the vibration window's preallocation"]
 fn replay_a_huge_window_is_an_error_or_runs_but_never_crashes() {
     for window in ["18446744073709551615", "1099511627776"] {
         let (code, stderr) = uibo(&[

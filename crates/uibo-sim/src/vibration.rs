@@ -75,7 +75,9 @@ impl VibrationEstimator {
     /// A new estimator (settings validated).
     pub fn new(settings: VibrationSettings) -> Result<Self> {
         settings.validate()?;
-        let cap = settings.window;
+        // The window grows as samples arrive; a huge window (a typo, a fuzzer) must not
+        // reserve its whole size up front.
+        let cap = settings.window.min(1 << 16);
         Ok(VibrationEstimator {
             settings,
             samples: VecDeque::with_capacity(cap),
