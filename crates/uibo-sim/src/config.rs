@@ -293,11 +293,59 @@ pub enum ObservationMode {
     Path,
 }
 
+/// Most trials one configuration may hold.
+pub const MAX_TRIALS: usize = 1_000_000;
+/// Most planner iterations per trial.
+pub const MAX_ITERATIONS: usize = 20_000;
+/// Most RKHS terrain centres.
+pub const MAX_CENTRES: usize = 10_000;
+/// Largest metrics grid side.
+pub const MAX_GRID: usize = 2_000;
+/// Longest vibration-estimator window (samples).
+pub const MAX_WINDOW: usize = 10_000_000;
+
 impl ExperimentConfig {
     /// Checks every value and name; errors name the dotted key.
     pub fn validate(&self) -> Result<()> {
         if self.trials == 0 {
             return Err(invalid("trials", 0, "must be ≥ 1"));
+        }
+        // Upper bounds: a typo such as 10¹² must fail here, not exhaust memory or time later.
+        for (key, value, max, why) in [
+            (
+                "trials",
+                self.trials,
+                MAX_TRIALS,
+                "split larger sweeps with --shard",
+            ),
+            (
+                "iterations",
+                self.iterations,
+                MAX_ITERATIONS,
+                "the GP of n observations holds an n × n factor",
+            ),
+            (
+                "terrain.centres",
+                self.terrain.centres,
+                MAX_CENTRES,
+                "sampling the terrain factors a centres × centres Gram matrix",
+            ),
+            (
+                "metrics.grid",
+                self.metrics.grid,
+                MAX_GRID,
+                "the metrics predict at grid² points per trial",
+            ),
+            (
+                "observations.window",
+                self.observations.window,
+                MAX_WINDOW,
+                "a window longer than hours of IMU samples",
+            ),
+        ] {
+            if value > max {
+                return Err(invalid(key, value, &format!("must be ≤ {max} ({why})")));
+            }
         }
         if self.methods.is_empty() {
             return Err(invalid("methods", "[]", "needs at least one method"));

@@ -23,3 +23,31 @@ fn empty_flat_inverted_and_infinite_domains_are_typed_errors_naming_the_axis() {
         assert!(err.contains(named), "validate {lower:?}..{upper:?}: {err}");
     }
 }
+
+#[test]
+fn counts_past_their_bounds_are_refused_naming_the_key_and_the_bound() {
+    use uibo_sim::config::{MAX_CENTRES, MAX_GRID, MAX_ITERATIONS, MAX_TRIALS, MAX_WINDOW};
+    type Set = fn(&mut ExperimentConfig, usize);
+    let cases: [(&str, usize, Set); 5] = [
+        ("trials", MAX_TRIALS, |c, v| c.trials = v),
+        ("iterations", MAX_ITERATIONS, |c, v| c.iterations = v),
+        ("terrain.centres", MAX_CENTRES, |c, v| c.terrain.centres = v),
+        ("metrics.grid", MAX_GRID, |c, v| c.metrics.grid = v),
+        ("observations.window", MAX_WINDOW, |c, v| {
+            c.observations.window = v
+        }),
+    ];
+    for (key, max, set) in cases {
+        let mut config = ExperimentConfig::default();
+        set(&mut config, max);
+        config.validate().unwrap();
+        for too_many in [max + 1, usize::MAX] {
+            set(&mut config, too_many);
+            let err = config.validate().unwrap_err().to_string();
+            assert!(
+                err.contains(key) && err.contains(&format!("≤ {max}")),
+                "{err}"
+            );
+        }
+    }
+}
