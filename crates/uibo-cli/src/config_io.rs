@@ -29,13 +29,14 @@ pub fn load(path: &Path) -> Result<ExperimentConfig> {
 }
 
 /// Sets the configuration value at the dotted `key` (e.g. `noise.localisation_std`) to
-/// `value`. Unknown keys and values of the wrong type are errors naming the key.
+/// `value`. Unknown keys and values of the wrong type are errors naming the key. (The tree is
+/// TOML, not JSON, so non-finite values elsewhere in the configuration survive.)
 pub fn set_value(
     config: &ExperimentConfig,
     key: &str,
-    value: serde_json::Value,
+    value: toml::Value,
 ) -> Result<ExperimentConfig> {
-    let mut tree = serde_json::to_value(config).context("serialising the configuration")?;
+    let mut tree = toml::Value::try_from(config).context("serialising the configuration")?;
     let segments: Vec<&str> = key.split('.').collect();
     if segments.iter().any(|s| s.is_empty()) {
         bail!("configuration key {key:?} is not a dotted key such as noise.localisation_std");
@@ -45,20 +46,32 @@ pub fn set_value(
     for (depth, segment) in parents.iter().enumerate() {
         let path = segments[..=depth].join(".");
         node = match node {
-            serde_json::Value::Object(map) => map
+            toml::Value::Table(map) => map
                 .get_mut(*segment)
                 .with_context(|| format!("unknown configuration key {path:?}"))?,
             _ => bail!("configuration key {path:?} is a value, not a section"),
         };
     }
-    let serde_json::Value::Object(map) = node else {
+    let toml::Value::Table(map) = node else {
         bail!(
             "configuration key {:?} is a value, not a section",
             parents.join(".")
         );
     };
     map.insert((*last).to_owned(), value);
-    serde_json::from_value(tree).map_err(|e| anyhow::anyhow!("setting {key}: {e}"))
+    tree.try_into()
+        .map_err(|e: toml::de::Error| anyhow::anyhow!("setting {key}: {}", e.message()))
+}
+
+/// As [`set_value`] with a JSON value (from Python); `null` is refused.
+pub fn set_json_value(
+    config: &ExperimentConfig,
+    key: &str,
+    value: serde_json::Value,
+) -> Result<ExperimentConfig> {
+    let value = toml::Value::try_from(&value)
+        .map_err(|e| anyhow::anyhow!("setting {key}: {value} is not a TOML value ({e})"))?;
+    set_value(config, key, value)
 }
 
 /// Applies one `--set KEY=VALUE` flag; the value is read as TOML, or as a string when it is
@@ -71,10 +84,8 @@ pub fn apply_set(config: &ExperimentConfig, assignment: &str) -> Result<Experime
     let value = match toml::from_str::<toml::Table>(&format!("v = {text}")) {
         Ok(mut table) => table
             .remove("v")
-            .map(serde_json::to_value)
-            .transpose()?
-            .unwrap_or(serde_json::Value::Null),
-        Err(_) => serde_json::Value::String(text.to_owned()),
+            .unwrap_or_else(|| toml::Value::String(text.to_owned())),
+        Err(_) => toml::Value::String(text.to_owned()),
     };
     set_value(config, key, value).with_context(|| format!("--set {assignment}"))
 }
@@ -164,6 +175,21 @@ mod tests {
         let s = apply_set(&c, "localisation.kind = gps-denied").unwrap();
         assert_ne!(s, c);
         assert_eq!(apply_set(&c, "trials=3").unwrap().trials, 3);
+        // Non-finite values elsewhere in the configuration survive a --set.
+        let mut odd = c.clone();
+        odd.terrain.mean = f64::INFINITY;
+        assert_eq!(
+            apply_set(&odd, "trials=3").unwrap().terrain.mean,
+            f64::INFINITY
+        );
+        assert!(
+            set_json_value(&c, "noise.query_std", serde_json::json!(0.2))
+                .unwrap()
+                .noise
+                .query_std
+                == 0.2
+        );
+        assert!(set_json_value(&c, "noise.query_std", serde_json::Value::Null).is_err());
         assert_eq!(
             apply_set(&c, "planner.lengthscale=0.2")
                 .unwrap()

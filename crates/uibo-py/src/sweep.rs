@@ -49,7 +49,7 @@ pub(crate) fn sweep_config(
     for (key, json) in &overrides {
         let value: serde_json::Value = serde_json::from_str(json)
             .map_err(|e| Error::Config(format!("grid value of {key}: {e}")))?;
-        config = uibo_cli::config_io::set_value(&config, key, value)
+        config = uibo_cli::config_io::set_json_value(&config, key, value)
             .map_err(|e| Error::Config(format!("{e:#}")))?;
     }
     if let Some(t) = trials.filter(|o| !o.is_none()) {
