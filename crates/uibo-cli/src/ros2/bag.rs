@@ -22,7 +22,7 @@ use mcap::records::MessageHeader;
 use mcap::sans_io::LinearReaderOptions;
 use mcap::{Compression, WriteOptions, Writer};
 
-use super::cdr::{self, CdrError, Endianness, Imu, Odometry, PoseWithCovarianceStamped};
+use super::cdr::{self, Endianness, Imu, Odometry, PoseWithCovarianceStamped};
 
 /// A message type the pipeline reads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -133,7 +133,7 @@ pub struct BagEvent<'a> {
     pub message: BagMessage,
 }
 
-/// What to do with a message that does not decode.
+/// What to do with a message that does not decode or holds a non-finite value.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum OnBadMessage {
     /// Stop with an error naming the topic and sequence.
@@ -154,14 +154,45 @@ pub struct BagStats {
     pub ignored: u64,
 }
 
-fn decode(kind: MessageKind, data: &[u8]) -> Result<BagMessage, CdrError> {
-    Ok(match kind {
+fn decode(kind: MessageKind, data: &[u8]) -> Result<BagMessage> {
+    let message = match kind {
         MessageKind::Imu => BagMessage::Imu(Box::new(cdr::decode_imu(data)?)),
         MessageKind::Odometry => BagMessage::Odometry(Box::new(cdr::decode_odometry(data)?)),
         MessageKind::PoseWithCovarianceStamped => BagMessage::PoseWithCovarianceStamped(Box::new(
             cdr::decode_pose_with_covariance_stamped(data)?,
         )),
-    })
+    };
+    check_finite(&message)?;
+    Ok(message)
+}
+
+/// The fields the field pipeline reads must be finite: a NaN or inf there is a bad message
+/// (named by topic and sequence, or skipped with [`OnBadMessage::Skip`]), not a NaN that
+/// surfaces later in the GPs.
+fn check_finite(message: &BagMessage) -> Result<()> {
+    fn pose(p: &cdr::PoseWithCovariance, fields: &mut Vec<(&'static str, f64)>) {
+        let q = &p.pose.position;
+        fields.extend([("pose.position.x", q.x), ("pose.position.y", q.y)]);
+        fields.extend([
+            ("pose.covariance[0] (xx)", p.covariance[0]),
+            ("pose.covariance[1] (xy)", p.covariance[1]),
+            ("pose.covariance[7] (yy)", p.covariance[7]),
+        ]);
+    }
+    let mut fields: Vec<(&'static str, f64)> = Vec::new();
+    match message {
+        BagMessage::Imu(m) => fields.push(("linear_acceleration.z", m.linear_acceleration.z)),
+        BagMessage::Odometry(m) => {
+            pose(&m.pose, &mut fields);
+            let l = &m.twist.twist.linear;
+            fields.extend([("twist.linear.x", l.x), ("twist.linear.y", l.y)]);
+        }
+        BagMessage::PoseWithCovarianceStamped(m) => pose(&m.pose, &mut fields),
+    }
+    match fields.iter().find(|(_, v)| !v.is_finite()) {
+        Some((name, v)) => bail!("{name} is {v}"),
+        None => Ok(()),
+    }
 }
 
 /// Streams the messages of the subscribed `topics` (topic → expected type) from the bag at
@@ -259,7 +290,7 @@ pub fn read_bag_from(
                 OnBadMessage::Error => {
                     return Err(e).with_context(|| {
                         format!(
-                            "topic {} sequence {} (log time {} ns) does not decode as {}",
+                            "topic {} sequence {} (log time {} ns) is not a valid {}",
                             channel.topic,
                             message.sequence,
                             message.log_time,
@@ -731,6 +762,47 @@ mod tests {
         let stats = read_bag(&path, &topics(), OnBadMessage::Skip, |_| Ok(())).unwrap();
         assert_eq!(stats.skipped["/imu"], 1);
         assert_eq!(stats.decoded["/imu"], 9);
+    }
+
+    #[test]
+    fn a_non_finite_reading_names_topic_sequence_and_field_or_is_skipped_and_counted() {
+        let dir = tempfile::tempdir().unwrap();
+        for (bad, field) in [
+            (f64::NAN, "linear_acceleration.z is NaN"),
+            (f64::INFINITY, "linear_acceleration.z is inf"),
+        ] {
+            let path = dir.path().join("nan.mcap");
+            let mut w = BagWriter::create(&path).unwrap();
+            let imu = w.add_topic("/imu", MessageKind::Imu).unwrap();
+            let odom = w.add_topic("/odom", MessageKind::Odometry).unwrap();
+            for k in 0..4 {
+                w.write_imu(imu, &imu_at(k, if k == 2 { bad } else { 9.8 }))
+                    .unwrap();
+            }
+            let mut o = Odometry::default();
+            w.write_odometry(odom, &o).unwrap();
+            o.pose.covariance[7] = f64::NAN;
+            w.write_odometry(odom, &o).unwrap();
+            w.finish().unwrap();
+            let err = read_bag(&path, &topics(), OnBadMessage::Error, |_| Ok(())).unwrap_err();
+            let text = format!("{err:#}");
+            assert!(
+                text.contains("topic /imu sequence 3") && text.contains(field),
+                "{text}"
+            );
+            let stats = read_bag(&path, &topics(), OnBadMessage::Skip, |_| Ok(())).unwrap();
+            assert_eq!(stats.skipped["/imu"], 1);
+            assert_eq!(stats.skipped["/odom"], 1);
+            assert_eq!((stats.decoded["/imu"], stats.decoded["/odom"]), (3, 1));
+            let only_odom: BTreeMap<String, MessageKind> =
+                [("/odom".to_string(), MessageKind::Odometry)].into();
+            let err = read_bag(&path, &only_odom, OnBadMessage::Error, |_| Ok(())).unwrap_err();
+            let text = format!("{err:#}");
+            assert!(
+                text.contains("topic /odom sequence 2") && text.contains("(yy) is NaN"),
+                "{text}"
+            );
+        }
     }
 
     #[test]
