@@ -254,6 +254,10 @@ def test_bad_experiment_arguments_raise_config_or_value_errors(tmp_path):
         uibo.run_experiment(tmp_path / "missing.toml")
     with pytest.raises(uibo.ConfigError):
         uibo.run_experiment("missing.toml")
+    with pytest.raises(uibo.ConfigError, match="is a directory"):
+        uibo.run_experiment(tmp_path)
+    with pytest.raises(uibo.ConfigError, match=r"trials = .*≤ 1000000"):
+        uibo.run_experiment(trials=10**12)
     with pytest.raises(uibo.ConfigError):
         uibo.run_experiment(42)
     with pytest.raises(uibo.ConfigError):

@@ -28,6 +28,12 @@ fn parse_toml(text: &str, origin: &str) -> Result<ExperimentConfig> {
 }
 
 fn load(path: &Path) -> Result<ExperimentConfig> {
+    if path.is_dir() {
+        return Err(Error::Config(format!(
+            "config {} is a directory, expected a TOML file",
+            path.display()
+        )));
+    }
     let text = std::fs::read_to_string(path)
         .map_err(|e| Error::Config(format!("reading config {}: {e}", path.display())))?;
     parse_toml(&text, &path.display().to_string())
