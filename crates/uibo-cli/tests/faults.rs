@@ -88,7 +88,11 @@ fn a_full_disk_fails_cleanly_and_keeps_the_files_already_complete() {
     // The same run with MCAP output on a disk that takes no file above 64 KiB (each MCAP
     // file here is larger): an error naming the file and the cause, exit 1.
     let full = uibo_run(&out, &["--format", "csv,mcap", "--resume"], Some(64));
-    assert_eq!(full.status.code(), Some(1), "a write failure must fail the run");
+    assert_eq!(
+        full.status.code(),
+        Some(1),
+        "a write failure must fail the run"
+    );
     let err = String::from_utf8_lossy(&full.stderr);
     assert!(err.contains(".mcap") && err.contains("too large"), "{err}");
     // The files the first run completed are untouched; nothing half-written is left.
@@ -96,7 +100,8 @@ fn a_full_disk_fails_cleanly_and_keeps_the_files_already_complete() {
     assert_eq!(fs::read(out.join("summary.csv")).unwrap(), summary_before);
     let left = files(&out);
     assert!(
-        left.iter().all(|f| !f.contains(".tmp-") && !f.ends_with(".mcap")),
+        left.iter()
+            .all(|f| !f.contains(".tmp-") && !f.ends_with(".mcap")),
         "{left:?}"
     );
 
@@ -104,7 +109,11 @@ fn a_full_disk_fails_cleanly_and_keeps_the_files_already_complete() {
     let resumed = uibo_run(&out, &["--format", "csv,mcap", "--resume"], None);
     assert!(resumed.status.success());
     let clean = tmp.path().join("clean");
-    assert!(uibo_run(&clean, &["--format", "csv,mcap"], None).status.success());
+    assert!(
+        uibo_run(&clean, &["--format", "csv,mcap"], None)
+            .status
+            .success()
+    );
     assert_eq!(files(&out), files(&clean));
     for f in files(&clean) {
         assert_eq!(
