@@ -270,8 +270,7 @@ impl<K: ExpectedKernelGradient> Gp<K> {
             check_finite("target", Some(i), z)?;
         }
         let factor = Factor::new(inputs.len(), self.kernel.variance(), |j, col| {
-            col[..j].iter_mut().for_each(|v| *v = 0.0); // upper triangle: not read
-            self.fill_gram_column(inputs, j, col);
+            self.fill_gram_column(inputs, j, col)
         })?;
         let mut fitted = FittedGp {
             gp: self.clone(),

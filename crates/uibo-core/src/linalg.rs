@@ -43,7 +43,10 @@ pub(crate) fn view_mut(m: &mut DMatrix<f64>) -> MatMut<'_, f64> {
 
 /// A lower Cholesky factor `L` (`L Lᵀ = K_y + jitter·I`) stored in the top-left `n×n` block of a
 /// larger `cap×cap` column-major buffer, so that adding an observation writes one row in place
-/// instead of copying the whole factor. Only the lower triangle of the block is meaningful.
+/// instead of copying the whole factor. Only the lower triangle of the block is meaningful and
+/// only it is read or written (faer's factorisation, solves and inverse touch the lower triangle
+/// alone, tested below with NaN above the diagonal); the rest of the buffer stays as allocated,
+/// zero, so its pages are never touched.
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub(crate) struct Factor {
@@ -59,9 +62,9 @@ fn headroom(n: usize) -> usize {
 }
 
 impl Factor {
-    /// Factorises the symmetric matrix written by `fill` (which receives a column-major `n×n`
-    /// block with column stride `cap`, as `(column index, column slice of length n)`), trying
-    /// the jitters `JITTER_SCHEDULE · scale` in turn; `fill` is called again for each retry.
+    /// Factorises the symmetric matrix whose lower triangle is written by `fill`: it receives
+    /// `(j, column j of length n)` and must write rows `j..n` (rows above are ignored). Tries the
+    /// jitters `JITTER_SCHEDULE · scale` in turn; `fill` is called again for each retry.
     pub(crate) fn new<F>(n: usize, scale: f64, fill: F) -> Result<Self>
     where
         F: Fn(usize, &mut [f64]) + Sync,
@@ -96,7 +99,6 @@ impl Factor {
                 jitter,
             };
             if ok && factor.lower_is_finite() {
-                factor.zero_upper();
                 return Ok(factor);
             }
             buf = std::mem::take(&mut factor.buf);
@@ -112,14 +114,6 @@ impl Factor {
                 .iter()
                 .all(|v| v.is_finite())
         })
-    }
-
-    fn zero_upper(&mut self) {
-        for c in 1..self.n {
-            self.buf[c * self.cap..c * self.cap + c]
-                .iter_mut()
-                .for_each(|v| *v = 0.0);
-        }
     }
 
     /// The jitter that was added to the diagonal.
@@ -261,9 +255,11 @@ mod tests {
         a
     }
 
+    /// Factorises `a`, with NaN written above the diagonal: nothing may read it.
     fn factor(a: &DMatrix<f64>) -> Result<Factor> {
         Factor::new(a.nrows(), 1.0, |j, col| {
-            col.copy_from_slice(a.column(j).as_slice())
+            col.copy_from_slice(a.column(j).as_slice());
+            col[..j].iter_mut().for_each(|v| *v = f64::NAN);
         })
     }
 
