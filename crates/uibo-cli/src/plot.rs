@@ -225,6 +225,9 @@ pub fn plot(dir: &Path, png: bool) -> Result<Vec<PathBuf>> {
 /// (and `.png` versions with `png`) from `DIR/config.toml` and `DIR/iterations.csv`; returns the
 /// files written.
 pub fn plot_trial(dir: &Path, png: bool, trial: usize) -> Result<Vec<PathBuf>> {
+    if dir.exists() && !dir.is_dir() {
+        bail!("{} is a file, expected a results folder", dir.display());
+    }
     if !dir.is_dir() {
         bail!("results folder {} does not exist", dir.display());
     }

@@ -257,6 +257,9 @@ pub struct FittedModel {
     pub report: LearnReport,
 }
 
+/// Most extra random starts `uibo replay --restarts` accepts.
+pub const MAX_RESTARTS: usize = 1000;
+
 /// The x-y covariance of an observation as a PSD 2×2 matrix: negative variances clamp to 0 and
 /// the correlation to `[-1, 1]` (EKF covariances can be off by rounding).
 fn covariance_matrix(cov: [f64; 3]) -> DMatrix<f64> {
@@ -472,7 +475,19 @@ pub struct ReplayReport {
 
 /// Runs `uibo replay` (see the [module docs](self)).
 pub fn replay(args: &ReplayArgs) -> Result<ReplayReport> {
-    // The validation file is read first: a bad one is an error before minutes of fitting.
+    // Settings and the validation file are checked first: a bad one is an error before
+    // minutes of reading and fitting.
+    ensure!(args.learn_max >= 2, "--learn-max must be at least 2");
+    ensure!(
+        args.restarts <= MAX_RESTARTS,
+        "--restarts must be at most {MAX_RESTARTS}, got {}",
+        args.restarts
+    );
+    ensure!(
+        (2..=4096).contains(&args.grid),
+        "--grid needs 2 to 4096 cells per side, got {}",
+        args.grid
+    );
     let validation_set = args
         .validation
         .as_deref()

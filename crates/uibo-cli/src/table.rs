@@ -29,6 +29,9 @@ pub fn markdown(summary: &[SummaryRow]) -> String {
 
 /// Reads `DIR/summary.csv`.
 pub fn read_summary(dir: &Path) -> Result<Vec<SummaryRow>> {
+    if dir.is_file() {
+        anyhow::bail!("{} is a file, expected a results folder", dir.display());
+    }
     let path = dir.join("summary.csv");
     let mut reader =
         csv::Reader::from_path(&path).with_context(|| format!("opening {}", path.display()))?;

@@ -369,3 +369,43 @@ fn replay_a_huge_window_is_an_error_or_runs_but_never_crashes() {
         assert_eq!(code, 1, "--window {window}: {stderr}");
     }
 }
+
+#[test]
+fn a_file_where_a_folder_is_expected_and_out_of_range_replay_settings_are_named_up_front() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("summary.csv");
+    fs::write(&file, "method,trials\n").unwrap();
+    for command in ["table", "plot"] {
+        let (code, stderr) = uibo(&[command, file.to_str().unwrap()]);
+        assert_eq!(code, 1, "{command}: {stderr}");
+        assert!(
+            stderr.contains("is a file, expected a results folder"),
+            "{command}: {stderr}"
+        );
+    }
+    // Replay settings are checked before the bag is opened (the bag here does not exist).
+    for (flag, value, named) in [
+        ("--learn-max", "1", "--learn-max must be at least 2"),
+        (
+            "--restarts",
+            "100000000000",
+            "--restarts must be at most 1000",
+        ),
+        ("--grid", "0", "--grid needs 2 to 4096"),
+        ("--grid", "1", "--grid needs 2 to 4096"),
+        ("--grid", "5000", "--grid needs 2 to 4096"),
+    ] {
+        let (code, stderr) = uibo(&[
+            "replay",
+            "missing.mcap",
+            "--imu-topic",
+            "/imu",
+            "--pose-topic",
+            "/odom",
+            flag,
+            value,
+        ]);
+        assert_eq!(code, 1, "{flag} {value}: {stderr}");
+        assert!(stderr.contains(named), "{flag} {value}: {stderr}");
+    }
+}
