@@ -568,6 +568,10 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
     ///
     /// Gives the same posterior as a refit (to rounding) as long as no extra jitter is needed;
     /// if the new pivot is not positive, falls back to a full refit with jitter escalation.
+    ///
+    /// The solve reads the factor's lower triangle once (16 MB at n = 2000) and is bound by memory
+    /// bandwidth; it stays sequential, since two threads do not stream faster on a shared memory
+    /// bus and stall when a core is busy (`examples/add_one_floor.rs` measures both).
     pub fn add(&mut self, input: &GaussianInput, target: f64) -> Result<()> {
         check_dim("input dimension", self.gp.dim(), input.dim())?;
         check_finite("target", Some(self.len()), target)?;
