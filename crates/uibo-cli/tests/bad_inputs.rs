@@ -383,6 +383,26 @@ fn a_file_where_a_folder_is_expected_and_out_of_range_replay_settings_are_named_
             "{command}: {stderr}"
         );
     }
+    let run = tmp.path().join("run");
+    let (code, stderr) = uibo(&[
+        "run",
+        "--out",
+        run.to_str().unwrap(),
+        "--trials",
+        "1",
+        "--iterations",
+        "2",
+        "--quiet",
+        "--format",
+        "csv",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let (code, stderr) = uibo(&["plot", run.to_str().unwrap(), "--trial", "5"]);
+    assert_eq!(code, 1);
+    assert!(
+        stderr.contains("trial 5 is not in iterations.csv (trials there: 0)"),
+        "{stderr}"
+    );
     // Replay settings are checked before the bag is opened (the bag here does not exist).
     for (flag, value, named) in [
         ("--learn-max", "1", "--learn-max must be at least 2"),
