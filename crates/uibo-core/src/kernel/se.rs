@@ -274,12 +274,16 @@ impl ExpectedKernel for SquaredExponential {
         stride: usize,
     ) {
         let full = |c: &Covariance| matches!(c, Covariance::Full(_));
-        if inputs.covs[rows.clone()].iter().any(full) || queries.covs[cols.clone()].iter().any(full)
+        let inv_l: Vec<f64> = self.lengthscales.iter().map(|l| 1.0 / l).collect();
+        // 1/l² must be finite for the products below (l ≳ 1e-154; smaller lengthscales are
+        // legal but degenerate and go pair by pair, which divides instead)
+        if inputs.covs[rows.clone()].iter().any(full)
+            || queries.covs[cols.clone()].iter().any(full)
+            || inv_l.iter().any(|il| !(il * il).is_finite())
         {
             return cross_by_pairs(self, inputs, rows, queries, cols, out, stride);
         }
         let (dim, nr, sf2) = (self.dim(), rows.len(), self.variance());
-        let inv_l: Vec<f64> = self.lengthscales.iter().map(|l| 1.0 / l).collect();
         let l2: Vec<f64> = self.lengthscales.iter().map(|l| l * l).collect();
         // the inputs, dimension-major: means[q * nr + k] = u_{rows.start + k, q}
         let mut means = vec![0.0; dim * nr];
@@ -596,6 +600,33 @@ mod tests {
             let mut one = vec![0.0; rows.len()];
             kernel.expected_cross(&inputs, rows.clone(), &queries, 5..6, &mut one, rows.len());
             assert_eq!(one[..], out[3 * stride..3 * stride + rows.len()]);
+        }
+    }
+
+    #[test]
+    fn cross_covariances_with_degenerate_lengthscales_equal_the_pairwise_kernel() {
+        // 1/l² overflows below ~1e-154 (and 1/l for subnormal l): with duplicated inputs,
+        // 0·∞ would give NaN where the pairwise formula gives sf²
+        let x = [[0.5], [0.5], [0.25]];
+        let inputs = Inputs::from_gaussians(&[
+            GaussianInput::point(&x[0]).unwrap(),
+            GaussianInput::diagonal(&x[1], &[0.0]).unwrap(),
+            GaussianInput::diagonal(&x[2], &[1e-3]).unwrap(),
+        ])
+        .unwrap();
+        for l in [1e-310, 1e-200, 1e-160, 1e150, 1e300] {
+            let kernel = SquaredExponential::new(&[l], 2.0).unwrap();
+            let mut out = [0.0; 9];
+            kernel.expected_cross(&inputs, 0..3, &inputs, 0..3, &mut out, 3);
+            for (j, col) in out.chunks(3).enumerate() {
+                for (i, &got) in col.iter().enumerate() {
+                    let want = kernel.expected(inputs.get(j), inputs.get(i));
+                    assert!(
+                        !got.is_nan() && (got - want).abs() <= 1e-14 * want,
+                        "{l}: {got} {want}"
+                    );
+                }
+            }
         }
     }
 
