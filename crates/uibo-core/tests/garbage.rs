@@ -22,6 +22,19 @@ fn value() -> impl Strategy<Value = f64> {
     ]
 }
 
+/// A matrix that is usually clean (finite, moderate) and sometimes garbage.
+fn mostly_clean(
+    rows: std::ops::Range<usize>,
+    cols: std::ops::Range<usize>,
+) -> impl Strategy<Value = DMatrix<f64>> {
+    prop_oneof![
+        3 => (rows.clone(), cols.clone()).prop_flat_map(|(r, c)| {
+            prop::collection::vec(-2.0..2.0f64, r * c).prop_map(move |v| DMatrix::from_vec(r, c, v))
+        }),
+        1 => matrix(rows, cols),
+    ]
+}
+
 fn matrix(
     rows: std::ops::Range<usize>,
     cols: std::ops::Range<usize>,
@@ -41,11 +54,19 @@ static FITTED: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::
 #[test]
 fn the_fit_property_reaches_fitted_models() {
     fit_and_predict_give_finite_results_or_typed_errors();
-    assert!(FITTED.load(std::sync::atomic::Ordering::Relaxed) >= 50);
+    // Both this call and the #[test] itself may run the property; either way at least a
+    // quarter of one run's cases must reach a fitted model.
+    let fitted = FITTED.load(std::sync::atomic::Ordering::Relaxed);
+    assert!(fitted >= 64, "only {fitted} cases reached a fitted model");
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+    // A fixed seed: the cases (and so the count of fitted models) are the same every run.
+    #![proptest_config(ProptestConfig {
+        cases: 256,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(20171010),
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn constructors_accept_valid_data_and_name_the_rest(
@@ -76,18 +97,19 @@ proptest! {
 
     #[test]
     fn fit_and_predict_give_finite_results_or_typed_errors(
-        (x, y) in matrix(0..8, 1..3).prop_flat_map(|x| {
+        (x, y) in mostly_clean(1..8, 1..3).prop_flat_map(|x| {
             let n = x.nrows();
             (Just(x), prop_oneof![
-                4 => prop::collection::vec(value(), n..=n),
+                6 => prop::collection::vec(-5.0..5.0f64, n..=n),
+                2 => prop::collection::vec(value(), n..=n),
                 1 => prop::collection::vec(value(), 0..9),
             ])
         }),
-        var in value(),
-        lengthscale in prop_oneof![3 => 1e-3..10.0f64, 1 => value()],
-        signal_std in prop_oneof![3 => 1e-3..10.0f64, 1 => value()],
-        noise_std in prop_oneof![3 => 1e-6..1.0f64, 1 => value()],
-        queries in matrix(0..5, 1..3),
+        var in prop_oneof![3 => 0.0..0.1f64, 1 => value()],
+        lengthscale in prop_oneof![9 => 1e-3..10.0f64, 1 => value()],
+        signal_std in prop_oneof![9 => 1e-3..10.0f64, 1 => value()],
+        noise_std in prop_oneof![9 => 1e-6..1.0f64, 1 => value()],
+        queries in mostly_clean(0..5, 1..3),
     ) {
         let Ok(kernel) = SquaredExponential::isotropic(x.ncols(), lengthscale, signal_std) else {
             return Ok(());
