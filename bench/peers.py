@@ -676,7 +676,8 @@ def wl_complexity(rep, quick):
         v = np.array(v)
         e_big = float(np.polyfit(np.log(ns_arr[big]), np.log(v[big]), 1)[0])
         e_all = float(np.polyfit(np.log(ns_arr), np.log(v), 1)[0])
-        expo[k] = dict(exponent_n_ge_1000=e_big, exponent_all=e_all, times_s=v.tolist())
+        e_last = float(np.log(v[-1] / v[-2]) / np.log(ns_arr[-1] / ns_arr[-2]))
+        expo[k] = dict(exponent_n_ge_1000=e_big, exponent_all=e_all, exponent_last_pair=e_last, times_s=v.tolist())
     rep.extra["complexity"] = dict(n=list(ns), m=m, **expo)
 
 
@@ -685,13 +686,18 @@ def complexity_markdown(extra):
     if not c:
         return ""
     out = ["\n### complexity (uibo via Python, min time [ms])\n"]
-    out.append("| n | " + " | ".join(f"{n}" for n in c["n"]) + " | exponent (n ≥ 1000) | exponent (all n) | expected |")
-    out.append("| --- | " + " | ".join("---:" for _ in c["n"]) + " | ---: | ---: | ---: |")
+    last = f"{c['n'][-2]}→{c['n'][-1]}"
+    out.append(
+        "| n | " + " | ".join(f"{n}" for n in c["n"])
+        + f" | exponent (LS, n ≥ 1000) | exponent (LS, all n) | slope {last} | expected |"
+    )
+    out.append("| --- | " + " | ".join("---:" for _ in c["n"]) + " | ---: | ---: | ---: | ---: |")
     for k, exp in (("fit", 3), ("add", 2), ("predict", 2)):
         label = f"predict (m={c['m']})" if k == "predict" else ("add one" if k == "add" else "fit")
         cells = " | ".join(f"{1e3 * t:.3f}" for t in c[k]["times_s"])
         out.append(
-            f"| {label} | {cells} | {c[k]['exponent_n_ge_1000']:.2f} | {c[k]['exponent_all']:.2f} | {exp} |"
+            f"| {label} | {cells} | {c[k]['exponent_n_ge_1000']:.2f} | {c[k]['exponent_all']:.2f} | "
+            f"{c[k]['exponent_last_pair']:.2f} | {exp} |"
         )
     return "\n".join(out)
 
@@ -701,7 +707,20 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="small repeat counts (and fewer trials, queries)")
     ap.add_argument("--only", default=None, help=f"comma-separated subset of {','.join(WORKLOADS)}")
     ap.add_argument("--json", default=None, help="also write the results to this JSON file")
+    ap.add_argument(
+        "--wait-load",
+        type=float,
+        default=None,
+        metavar="L",
+        help="first wait (polling each minute, at most --wait-max minutes) for a 1-minute load average below L",
+    )
+    ap.add_argument("--wait-max", type=float, default=30.0, metavar="MIN")
     args = ap.parse_args(argv)
+    if args.wait_load is not None:
+        deadline = time.time() + 60.0 * args.wait_max
+        while os.getloadavg()[0] >= args.wait_load and time.time() < deadline:
+            print(f"load average {os.getloadavg()[0]:.2f} ≥ {args.wait_load}: waiting a minute", flush=True)
+            time.sleep(60)
     chosen = WORKLOADS if args.only is None else tuple(w.strip() for w in args.only.split(","))
     for w in chosen:
         if w not in WORKLOADS:
