@@ -129,7 +129,11 @@ fn radical_inverse(mut i: u64, b: u32) -> f64 {
     r
 }
 
-/// The scan's candidates in `bounds` as rows of a matrix (see [`CandidateSet`]).
+/// The scan's candidates in `bounds` as rows of a matrix (see [`CandidateSet`]), followed by
+/// the `2^D` corners of the box when `D ≤ MAX_CORNER_DIM`. Acquisitions often peak on the
+/// boundary (a variance term grows towards the box's far corners), and neither a shifted Halton
+/// sequence nor cell centres ever reach a corner, from which projected L-BFGS refinement
+/// cannot always walk back.
 ///
 /// Errors on invalid bounds, `count = 0`, or a Halton set in more than 32 dimensions.
 pub fn candidates(
@@ -145,6 +149,35 @@ pub fn candidates(
         });
     }
     check_bounds(bounds, dim)?;
+    let inner = inner_candidates(bounds, count, set, seed)?;
+    if dim > MAX_CORNER_DIM {
+        return Ok(inner);
+    }
+    let base = inner.nrows();
+    let corners = 1usize << dim;
+    let mut all = inner.resize_vertically(base + corners, 0.0);
+    for c in 0..corners {
+        for q in 0..dim {
+            all[(base + c, q)] = if (c >> q) & 1 == 0 {
+                bounds[q].0
+            } else {
+                bounds[q].1
+            };
+        }
+    }
+    Ok(all)
+}
+
+/// Up to this dimension [`candidates`] adds the box corners (`2^10 = 1024` of them).
+pub const MAX_CORNER_DIM: usize = 10;
+
+fn inner_candidates(
+    bounds: &[(f64, f64)],
+    count: usize,
+    set: CandidateSet,
+    seed: u64,
+) -> Result<DMatrix<f64>> {
+    let dim = bounds.len();
     let scale = |q: usize, t: f64| bounds[q].0 + (bounds[q].1 - bounds[q].0) * t;
     match set {
         CandidateSet::Halton => {
@@ -402,24 +435,36 @@ mod tests {
 
     #[test]
     fn refinement_improves_on_the_scan_and_the_result_is_deterministic_for_a_seed() {
-        let post = random_posterior(7, 10, false);
-        let acq = Acquisition::new(&post, Lcb { kappa: 2.0 }, QueryModel::Point).unwrap();
-        let bounds = [(0.0, 1.0), (0.0, 1.0)];
-        let options = AcqOptimOptions {
-            candidates: 64,
-            ..AcqOptimOptions::default()
-        };
-        let a = maximize(&acq, &bounds, &[], &options).unwrap();
-        let b = maximize(&acq, &bounds, &[], &options).unwrap();
-        assert_eq!(a, b);
-        assert!(a.value > a.scan_value, "{} vs {}", a.value, a.scan_value);
-        // the refined optimum is a stationary point or on the boundary
-        let mut g = [0.0; 2];
-        acq.value_and_gradient(&a.x, &mut g).unwrap();
-        for q in 0..2 {
-            let inside = a.x[q] > 1e-9 && a.x[q] < 1.0 - 1e-9;
-            assert!(!inside || g[q].abs() < 1e-4, "gradient {g:?} at {:?}", a.x);
+        let mut improved = 0;
+        for seed in 1..=10 {
+            let post = random_posterior(seed, 10, false);
+            let acq = Acquisition::new(&post, Lcb { kappa: 2.0 }, QueryModel::Point).unwrap();
+            let bounds = [(0.0, 1.0), (0.0, 1.0)];
+            let options = AcqOptimOptions {
+                candidates: 64,
+                ..AcqOptimOptions::default()
+            };
+            let a = maximize(&acq, &bounds, &[], &options).unwrap();
+            let b = maximize(&acq, &bounds, &[], &options).unwrap();
+            assert_eq!(a, b);
+            // Never worse than the scan; strictly better whenever the optimum is not a
+            // scanned point (a corner).
+            assert!(a.value >= a.scan_value, "{} vs {}", a.value, a.scan_value);
+            if a.value > a.scan_value {
+                improved += 1;
+            }
+            // the refined optimum is a stationary point or on the boundary
+            let mut g = [0.0; 2];
+            acq.value_and_gradient(&a.x, &mut g).unwrap();
+            for q in 0..2 {
+                let inside = a.x[q] > 1e-9 && a.x[q] < 1.0 - 1e-9;
+                assert!(!inside || g[q].abs() < 1e-4, "gradient {g:?} at {:?}", a.x);
+            }
         }
+        assert!(
+            improved >= 3,
+            "refinement improved on the scan in only {improved} of 10"
+        );
     }
 
     #[test]
@@ -427,7 +472,19 @@ mod tests {
         let bounds = [(-1.0, 1.0), (2.0, 3.0), (0.0, 0.0)];
         for set in [CandidateSet::Halton, CandidateSet::Grid] {
             let c = candidates(&bounds, 100, set, 3).unwrap();
-            assert!(c.nrows() >= 100);
+            assert!(c.nrows() >= 100 + 8);
+            // The last 2^D rows are the corners, each once.
+            let mut corners: Vec<Vec<f64>> = (c.nrows() - 8..c.nrows())
+                .map(|i| c.row(i).iter().copied().collect())
+                .collect();
+            corners.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            corners.dedup();
+            assert_eq!(corners.len(), 4, "(0, 0) is degenerate: 4 distinct of 8");
+            for x in &corners {
+                for q in 0..3 {
+                    assert!(x[q] == bounds[q].0 || x[q] == bounds[q].1, "{x:?}");
+                }
+            }
             for i in 0..c.nrows() {
                 for q in 0..3 {
                     assert!(c[(i, q)] >= bounds[q].0 && c[(i, q)] <= bounds[q].1);
