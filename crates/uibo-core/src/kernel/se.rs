@@ -61,6 +61,89 @@ impl SquaredExponential {
         self.signal_std
     }
 
+    /// [`ExpectedKernel::expected_cross`] for inputs with full covariances and point queries
+    /// (a map predicted from uncertain observations). With a point query, `A = W + S_r`
+    /// depends only on the input, so its Cholesky factor and `log |A|` are computed once per
+    /// input instead of once per pair; each pair then costs one forward substitution and one
+    /// `exp`, with exactly the operations of [`Self::pair`] (so the entries are bitwise equal to
+    /// [`ExpectedKernel::expected`]). Inputs without a full covariance go pair by pair.
+    fn cross_full_inputs_point_queries(
+        &self,
+        inputs: &Inputs,
+        rows: Range<usize>,
+        queries: &Inputs,
+        cols: Range<usize>,
+        out: &mut [f64],
+        stride: usize,
+    ) {
+        let dim = self.lengthscales.len();
+        let sf2 = self.signal_std * self.signal_std;
+        let mut log_det_w = 0.0;
+        for q in 0..dim {
+            log_det_w += 2.0 * self.lengthscales[q].ln();
+        }
+        // per input: its factor L (column-major, D×D) and log |A|, or None (not full)
+        let factors: Vec<Option<([f64; STACK_DIM * STACK_DIM], f64)>> = rows
+            .clone()
+            .map(|r| {
+                let input = inputs.get(r);
+                let CovRef::Full(_) = input.cov else {
+                    return None;
+                };
+                let mut l = [0.0f64; STACK_DIM * STACK_DIM];
+                for c in 0..dim {
+                    for rr in c..dim {
+                        let mut v = 0.0 + input.cov.entry(rr, c, dim);
+                        if rr == c {
+                            v += self.lengthscales[rr] * self.lengthscales[rr];
+                        }
+                        l[c * dim + rr] = v;
+                    }
+                }
+                let mut log_det_a = 0.0;
+                for j in 0..dim {
+                    let mut djj = l[j * dim + j];
+                    for k in 0..j {
+                        djj -= l[k * dim + j] * l[k * dim + j];
+                    }
+                    let ljj = djj.max(f64::MIN_POSITIVE).sqrt();
+                    l[j * dim + j] = ljj;
+                    log_det_a += 2.0 * ljj.ln();
+                    for i in (j + 1)..dim {
+                        let mut v = l[j * dim + i];
+                        for k in 0..j {
+                            v -= l[k * dim + i] * l[k * dim + j];
+                        }
+                        l[j * dim + i] = v / ljj;
+                    }
+                }
+                Some((l, log_det_a))
+            })
+            .collect();
+        let nr = rows.len();
+        let mut tmp = [0.0f64; STACK_DIM];
+        for (j, c) in cols.enumerate() {
+            let query = queries.get(c);
+            let col = &mut out[j * stride..j * stride + nr];
+            for ((v, r), factor) in col.iter_mut().zip(rows.clone()).zip(&factors) {
+                let input = inputs.get(r);
+                let Some((l, log_det_a)) = factor else {
+                    *v = self.expected(query, input);
+                    continue;
+                };
+                for i in 0..dim {
+                    let mut t = query.mean[i] - input.mean[i];
+                    for k in 0..i {
+                        t -= l[k * dim + i] * tmp[k];
+                    }
+                    tmp[i] = t / l[i * dim + i];
+                }
+                let quad: f64 = tmp[..dim].iter().map(|t| t * t).sum();
+                *v = sf2 * (-0.5 * (quad + log_det_a - log_det_w)).exp();
+            }
+        }
+    }
+
     /// Core of every expected-kernel evaluation. Returns `k_p` and, when asked, fills
     /// `∂k_p/∂log l_q` (`lgrad`, length D) and `∂k_p/∂u_a = -k_p A⁻¹ d` (`mgrad`, length D).
     fn pair(
@@ -277,9 +360,20 @@ impl ExpectedKernel for SquaredExponential {
         let inv_l: Vec<f64> = self.lengthscales.iter().map(|l| 1.0 / l).collect();
         // 1/l² must be finite for the products below (l ≳ 1e-154; smaller lengthscales are
         // legal but degenerate and go pair by pair, which divides instead)
+        let degenerate = inv_l.iter().any(|il| !(il * il).is_finite());
+        let point_queries = queries.covs[cols.clone()]
+            .iter()
+            .all(|c| matches!(c, Covariance::Zero));
+        if inputs.covs[rows.clone()].iter().any(full)
+            && point_queries
+            && !degenerate
+            && self.dim() <= STACK_DIM
+        {
+            return self.cross_full_inputs_point_queries(inputs, rows, queries, cols, out, stride);
+        }
         if inputs.covs[rows.clone()].iter().any(full)
             || queries.covs[cols.clone()].iter().any(full)
-            || inv_l.iter().any(|il| !(il * il).is_finite())
+            || degenerate
         {
             return cross_by_pairs(self, inputs, rows, queries, cols, out, stride);
         }
@@ -595,6 +689,16 @@ mod tests {
                         .iter()
                         .all(|v| v.is_nan())
                 );
+            }
+            // full covariances with point queries take the per-input factor path, which
+            // performs exactly the pairwise operations
+            if ik.contains(&2) && qk == [0] {
+                for (j, c) in cols.clone().enumerate() {
+                    for (k, r) in rows.clone().enumerate() {
+                        let want = kernel.expected(queries.get(c), inputs.get(r));
+                        assert_eq!(out[j * stride + k].to_bits(), want.to_bits(), "({r}, {c})");
+                    }
+                }
             }
             // a column does not depend on the block it is computed in
             let mut one = vec![0.0; rows.len()];
