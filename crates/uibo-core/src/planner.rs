@@ -212,7 +212,17 @@ impl Default for LargePosterior {
 /// The candidate scan's cache: the candidate points and their posterior moments, extended
 /// incrementally as observations arrive. Interior mutability keeps `suggest(&self)`.
 #[derive(Debug, Default)]
-struct ScanCache(Mutex<Option<(DMatrix<f64>, QueryCache)>>);
+struct ScanCache(Mutex<Option<(ScanKey, DMatrix<f64>, QueryCache)>>);
+
+/// What the candidate set is a pure function of ([`candidates`]): comparing keys instead of
+/// regenerating the candidates on every suggest saves ~7% of a paper-sim trial.
+#[derive(Debug, Clone, PartialEq)]
+struct ScanKey {
+    bounds: Vec<(f64, f64)>,
+    count: usize,
+    set: crate::acq_optim::CandidateSet,
+    seed: u64,
+}
 
 impl Clone for ScanCache {
     fn clone(&self) -> Self {
@@ -695,19 +705,26 @@ impl<K: ExpectedKernelGradient> Planner<K> {
         options: &AcqOptimOptions,
     ) -> Result<AcqOptimum> {
         let bounds = &self.config.bounds;
-        let cand = candidates(
-            bounds,
-            options.candidates,
-            options.candidate_set,
-            options.seed,
-        )?;
+        let key = ScanKey {
+            bounds: bounds.clone(),
+            count: options.candidates,
+            set: options.candidate_set,
+            seed: options.seed,
+        };
         let mut guard = self.scan.0.lock().map_err(|_| Error::Numerical {
             what: "scan cache (poisoned lock)".into(),
         })?;
-        if guard.as_ref().is_none_or(|(c, _)| *c != cand) {
-            *guard = Some((cand.clone(), QueryCache::new(acq.query_inputs(&cand)?)));
+        if guard.as_ref().is_none_or(|(k, _, _)| *k != key) {
+            let cand = candidates(
+                bounds,
+                options.candidates,
+                options.candidate_set,
+                options.seed,
+            )?;
+            let cache = QueryCache::new(acq.query_inputs(&cand)?);
+            *guard = Some((key, cand, cache));
         }
-        let Some((cand, cache)) = guard.as_mut() else {
+        let Some((_, cand, cache)) = guard.as_mut() else {
             return Err(Error::Numerical {
                 what: "scan cache".into(),
             });
