@@ -61,6 +61,39 @@ impl SquaredExponential {
         self.signal_std
     }
 
+    /// Writes the lower Cholesky factor of `A = W + S_a + S_b` (column-major, `D×D`) into `l`
+    /// and returns `log |A|`. `A ⪰ W ≻ 0`, so pivots stay positive.
+    fn factor_a(&self, sa: CovRef<'_>, sb: CovRef<'_>, l: &mut [f64]) -> f64 {
+        let dim = self.lengthscales.len();
+        for c in 0..dim {
+            for r in c..dim {
+                let mut v = sa.entry(r, c, dim) + sb.entry(r, c, dim);
+                if r == c {
+                    v += self.lengthscales[r] * self.lengthscales[r];
+                }
+                l[c * dim + r] = v;
+            }
+        }
+        let mut log_det_a = 0.0;
+        for j in 0..dim {
+            let mut djj = l[j * dim + j];
+            for k in 0..j {
+                djj -= l[k * dim + j] * l[k * dim + j];
+            }
+            let ljj = djj.max(f64::MIN_POSITIVE).sqrt();
+            l[j * dim + j] = ljj;
+            log_det_a += 2.0 * ljj.ln();
+            for i in (j + 1)..dim {
+                let mut v = l[j * dim + i];
+                for k in 0..j {
+                    v -= l[k * dim + i] * l[k * dim + j];
+                }
+                l[j * dim + i] = v / ljj;
+            }
+        }
+        log_det_a
+    }
+
     /// [`ExpectedKernel::expected_cross`] for inputs with full covariances and point queries
     /// (a map predicted from uncertain observations). With a point query, `A = W + S_r`
     /// depends only on the input, so its Cholesky factor and `log |A|` are computed once per
@@ -91,32 +124,7 @@ impl SquaredExponential {
                     return None;
                 };
                 let mut l = [0.0f64; STACK_DIM * STACK_DIM];
-                for c in 0..dim {
-                    for rr in c..dim {
-                        let mut v = 0.0 + input.cov.entry(rr, c, dim);
-                        if rr == c {
-                            v += self.lengthscales[rr] * self.lengthscales[rr];
-                        }
-                        l[c * dim + rr] = v;
-                    }
-                }
-                let mut log_det_a = 0.0;
-                for j in 0..dim {
-                    let mut djj = l[j * dim + j];
-                    for k in 0..j {
-                        djj -= l[k * dim + j] * l[k * dim + j];
-                    }
-                    let ljj = djj.max(f64::MIN_POSITIVE).sqrt();
-                    l[j * dim + j] = ljj;
-                    log_det_a += 2.0 * ljj.ln();
-                    for i in (j + 1)..dim {
-                        let mut v = l[j * dim + i];
-                        for k in 0..j {
-                            v -= l[k * dim + i] * l[k * dim + j];
-                        }
-                        l[j * dim + i] = v / ljj;
-                    }
-                }
+                let log_det_a = self.factor_a(CovRef::Zero, input.cov, &mut l[..dim * dim]);
                 Some((l, log_det_a))
             })
             .collect();
@@ -201,33 +209,7 @@ impl SquaredExponential {
         };
         let (l, rest) = buf.split_at_mut(dim * dim);
         let (a, tmp) = rest.split_at_mut(dim);
-        for c in 0..dim {
-            for r in c..dim {
-                let mut v = sa.entry(r, c, dim) + sb.entry(r, c, dim);
-                if r == c {
-                    v += self.lengthscales[r] * self.lengthscales[r];
-                }
-                l[c * dim + r] = v;
-            }
-        }
-        // In-place lower Cholesky (column-major). A ⪰ W ≻ 0, so pivots stay positive.
-        let mut log_det_a = 0.0;
-        for j in 0..dim {
-            let mut djj = l[j * dim + j];
-            for k in 0..j {
-                djj -= l[k * dim + j] * l[k * dim + j];
-            }
-            let ljj = djj.max(f64::MIN_POSITIVE).sqrt();
-            l[j * dim + j] = ljj;
-            log_det_a += 2.0 * ljj.ln();
-            for i in (j + 1)..dim {
-                let mut v = l[j * dim + i];
-                for k in 0..j {
-                    v -= l[k * dim + i] * l[k * dim + j];
-                }
-                l[j * dim + i] = v / ljj;
-            }
-        }
+        let log_det_a = self.factor_a(sa, sb, l);
         let mut log_det_w = 0.0;
         for q in 0..dim {
             log_det_w += 2.0 * self.lengthscales[q].ln();
