@@ -75,6 +75,31 @@ pub(crate) fn resolve_config(
     load(Path::new(&path))
 }
 
+/// The keyword overrides of `run_experiment` and `run_sweep` (`None` leaves a value as it is),
+/// then validation.
+pub(crate) fn apply_overrides(
+    config: &mut ExperimentConfig,
+    trials: Option<&Bound<'_, PyAny>>,
+    iterations: Option<&Bound<'_, PyAny>>,
+    seed: Option<&Bound<'_, PyAny>>,
+    methods: Option<Vec<String>>,
+) -> Result<()> {
+    if let Some(t) = trials.filter(|o| !o.is_none()) {
+        config.trials = extract_usize(t, "trials")?;
+    }
+    if let Some(i) = iterations.filter(|o| !o.is_none()) {
+        config.iterations = extract_usize(i, "iterations")?;
+    }
+    if let Some(s) = seed.filter(|o| !o.is_none()) {
+        config.seed = extract_count(s, "seed")?;
+    }
+    if let Some(m) = methods {
+        config.methods = m;
+    }
+    config.validate()?;
+    Ok(())
+}
+
 /// Runs every (method, trial) of an experiment with the GIL released. Returns a dict with
 /// `iterations`, `summary` and `trials` (each a dict of equal-length numpy arrays, ready for
 /// `pandas.DataFrame`) and `config` (the resolved configuration as TOML).
@@ -90,19 +115,7 @@ pub(crate) fn run_experiment<'py>(
     methods: Option<Vec<String>>,
 ) -> Result<Bound<'py, PyDict>> {
     let mut config = resolve_config(py, config)?;
-    if let Some(t) = trials.filter(|o| !o.is_none()) {
-        config.trials = extract_usize(t, "trials")?;
-    }
-    if let Some(i) = iterations.filter(|o| !o.is_none()) {
-        config.iterations = extract_usize(i, "iterations")?;
-    }
-    if let Some(s) = seed.filter(|o| !o.is_none()) {
-        config.seed = extract_count(s, "seed")?;
-    }
-    if let Some(m) = methods {
-        config.methods = m;
-    }
-    config.validate()?;
+    apply_overrides(&mut config, trials, iterations, seed, methods)?;
     let jobs = match jobs.filter(|o| !o.is_none()) {
         Some(j) => match extract_usize(j, "jobs")? {
             0 => return Err(Error::Value("jobs must be ≥ 1".into())),

@@ -11,8 +11,8 @@ use uibo_cli::cli::Format;
 use uibo_cli::run::{Job, RunFolder, TrialPart};
 use uibo_sim::MethodSpec;
 
-use crate::errors::{Error, Result, extract_count, extract_usize};
-use crate::experiment::{resolve_config, summary_columns};
+use crate::errors::{Error, Result};
+use crate::experiment::{apply_overrides, resolve_config, summary_columns};
 
 fn formats(names: &[String]) -> Result<Vec<Format>> {
     names
@@ -52,19 +52,7 @@ pub(crate) fn sweep_config(
         config = uibo_cli::config_io::set_json_value(&config, key, value)
             .map_err(|e| Error::Config(format!("{e:#}")))?;
     }
-    if let Some(t) = trials.filter(|o| !o.is_none()) {
-        config.trials = extract_usize(t, "trials")?;
-    }
-    if let Some(i) = iterations.filter(|o| !o.is_none()) {
-        config.iterations = extract_usize(i, "iterations")?;
-    }
-    if let Some(s) = seed.filter(|o| !o.is_none()) {
-        config.seed = extract_count(s, "seed")?;
-    }
-    if let Some(m) = methods {
-        config.methods = m;
-    }
-    config.validate()?;
+    apply_overrides(&mut config, trials, iterations, seed, methods)?;
     uibo_cli::config_io::to_toml(&config).map_err(|e| Error::Config(format!("{e:#}")))
 }
 
