@@ -118,6 +118,14 @@ pub struct Shard {
 }
 
 impl Shard {
+    /// Shard `index` of `count`; errors unless `1 ≤ index ≤ count`.
+    pub fn new(index: usize, count: usize) -> std::result::Result<Self, String> {
+        if index == 0 || count == 0 || index > count {
+            return Err(format!("shard {index}/{count} is not K/N with 1 ≤ K ≤ N"));
+        }
+        Ok(Shard { index, count })
+    }
+
     /// The trials of this shard out of `total`.
     pub fn trials(&self, total: usize) -> Range<usize> {
         let cut = |k: usize| ((k as u128 * total as u128) / self.count as u128) as usize;
@@ -133,10 +141,7 @@ impl FromStr for Shard {
         let (k, n) = s.split_once('/').ok_or_else(bad)?;
         let index: usize = k.trim().parse().map_err(|_| bad())?;
         let count: usize = n.trim().parse().map_err(|_| bad())?;
-        if index == 0 || count == 0 || index > count {
-            return Err(bad());
-        }
-        Ok(Shard { index, count })
+        Shard::new(index, count).map_err(|_| bad())
     }
 }
 
@@ -462,11 +467,8 @@ fn read_part(path: &Path) -> Result<TrialPart> {
 fn read_shard_file(text: &str, path: &Path) -> Result<Shard> {
     let file: ShardFile =
         toml::from_str(text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    let s = file.shard;
-    if s.index == 0 || s.count == 0 || s.index > s.count {
-        bail!("{}: shard {s} is not K/N with 1 ≤ K ≤ N", path.display());
-    }
-    Ok(s)
+    Shard::new(file.shard.index, file.shard.count)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
 }
 
 /// The summary of the jobs' parts, each read by `load` in job order; with `csv`, also
