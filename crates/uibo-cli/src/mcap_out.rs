@@ -97,6 +97,9 @@ pub(crate) struct MapGrid {
     pub(crate) points: DMatrix<f64>,
 }
 
+/// Most cells per side of a map grid in MCAP output.
+pub const MAX_MAP_CELLS: usize = 4096;
+
 impl MapGrid {
     pub(crate) fn new(domain: &Domain, n: usize) -> Result<Self> {
         ensure!(
@@ -105,8 +108,8 @@ impl MapGrid {
             domain.dim()
         );
         ensure!(
-            (1..=4096).contains(&n),
-            "the MCAP map needs 1 to 4096 cells per side, got {n}"
+            (1..=MAX_MAP_CELLS).contains(&n),
+            "the MCAP map needs 1 to {MAX_MAP_CELLS} cells per side, got {n}"
         );
         let (lower, upper) = (domain.lower(), domain.upper());
         let corner = [lower[0], lower[1]];

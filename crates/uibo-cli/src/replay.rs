@@ -484,8 +484,9 @@ pub fn replay(args: &ReplayArgs) -> Result<ReplayReport> {
         args.restarts
     );
     ensure!(
-        (2..=4096).contains(&args.grid),
-        "--grid needs 2 to 4096 cells per side, got {}",
+        (2..=crate::mcap_out::MAX_MAP_CELLS).contains(&args.grid),
+        "--grid needs 2 to {} cells per side, got {}",
+        crate::mcap_out::MAX_MAP_CELLS,
         args.grid
     );
     let validation_set = args
