@@ -7,13 +7,14 @@ configuration and seed; the sweep's folders must match it byte for byte.
 from __future__ import annotations
 
 import csv
+import ipaddress
+import os
 import shutil
 import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
-import ray
 
 import uibo
 from uibo import distributed
@@ -39,9 +40,88 @@ def tree(d: Path) -> dict[str, bytes]:
 
 @pytest.fixture(scope="module")
 def local_ray():
+    import ray
+
     ray.init(num_cpus=2, include_dashboard=False)
-    yield
+    yield ray
     ray.shutdown()
+
+
+def descendants(root: int) -> set[int]:
+    """`root` and every process below it, from the parent ids in /proc/<pid>/stat."""
+    parent = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:  # the process ended meanwhile
+                continue
+            parent[int(entry.name)] = int(stat.rsplit(")", 1)[1].split()[1])
+    found, frontier = {root}, [root]
+    while frontier:
+        p = frontier.pop()
+        children = [c for c, pp in parent.items() if pp == p and c not in found]
+        found.update(children)
+        frontier.extend(children)
+    return found
+
+
+def socket_inodes(pids: set[int]) -> set[str]:
+    inodes = set()
+    for pid in pids:
+        try:
+            fds = list(Path(f"/proc/{pid}/fd").iterdir())
+        except OSError:
+            continue
+        for fd in fds:
+            try:
+                target = os.readlink(fd)
+            except OSError:
+                continue
+            if target.startswith("socket:["):
+                inodes.add(target[8:-1])
+    return inodes
+
+
+def listening_addresses(inodes: set[str]) -> list[str]:
+    """Local addresses of the listening TCP sockets among `inodes` (/proc/net/tcp, tcp6)."""
+    out = []
+    for table, width in (("/proc/net/tcp", 4), ("/proc/net/tcp6", 16)):
+        for line in Path(table).read_text().splitlines()[1:]:
+            fields = line.split()
+            local, state, inode = fields[1], fields[3], fields[9]
+            if state != "0A" or inode not in inodes:  # 0A: LISTEN
+                continue
+            host, port = local.split(":")
+            raw = bytes.fromhex(host)
+            # the kernel prints each 32-bit word in host (little-endian) order
+            raw = b"".join(raw[i:i + 4][::-1] for i in range(0, width, 4))
+            ip = ipaddress.ip_address(raw)
+            if isinstance(ip, ipaddress.IPv6Address) and ip.ipv4_mapped:
+                ip = ip.ipv4_mapped
+            out.append(f"{ip}:{int(port, 16)}")
+    return out
+
+
+def test_the_local_ray_instance_stays_on_loopback(local_ray):
+    """conftest.py's environment keeps the node, its workers and every server Ray starts on
+    127.0.0.1, and turns usage reporting off (without it Ray 2.61 takes the eth0 address,
+    listens on all interfaces and posts usage statistics)."""
+    ray = local_ray
+    from ray._common.usage import usage_lib
+
+    assert not usage_lib.usage_stats_enabled()
+    (node,) = ray.nodes()
+    assert node["NodeManagerAddress"] == "127.0.0.1"
+    assert ray.util.get_node_ip_address() == "127.0.0.1"
+    assert ray.get_runtime_context().gcs_address.rsplit(":", 1)[0] == "127.0.0.1"
+    worker_ip = ray.get(ray.remote(lambda: ray.util.get_node_ip_address()).remote())
+    assert worker_ip == "127.0.0.1"
+    addresses = listening_addresses(socket_inodes(descendants(os.getpid())))
+    # the GCS, the raylet, the driver's and each worker's core worker server at least
+    assert len(addresses) >= 4, addresses
+    not_loopback = [a for a in addresses if not ipaddress.ip_address(a.rsplit(":", 1)[0]).is_loopback]
+    assert not not_loopback, f"Ray listens beyond loopback: {not_loopback} (all: {addresses})"
 
 
 def test_a_ray_sweep_writes_the_cli_files_byte_for_byte(tmp_path, local_ray):
