@@ -338,6 +338,32 @@ impl ExpectedKernel for SquaredExponential {
         out: &mut [f64],
         stride: usize,
     ) {
+        self.cross_columns(inputs, rows, queries, cols, out, stride, Isa::Best);
+    }
+}
+
+/// Which instruction set the vectorised column loops run on: the best one found at run time
+/// (what every caller gets), or the baseline, which lets a test hold the two to the same bits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Isa {
+    Best,
+    #[cfg(test)]
+    Baseline,
+}
+
+impl SquaredExponential {
+    /// [`ExpectedKernel::expected_cross`] with the instruction set chosen by `isa`.
+    #[allow(clippy::too_many_arguments)]
+    fn cross_columns(
+        &self,
+        inputs: &Inputs,
+        rows: Range<usize>,
+        queries: &Inputs,
+        cols: Range<usize>,
+        out: &mut [f64],
+        stride: usize,
+        isa: Isa,
+    ) {
         let full = |c: &Covariance| matches!(c, Covariance::Full(_));
         let inv_l: Vec<f64> = self.lengthscales.iter().map(|l| 1.0 / l).collect();
         // 1/l² must be finite for the products below (l ≳ 1e-154; smaller lengthscales are
@@ -385,7 +411,7 @@ impl ExpectedKernel for SquaredExponential {
         // the column loops are compiled for the best instruction set found at run time (AVX2 or
         // the baseline): the same IEEE operations either way, no fused multiply-adds, so the
         // results do not depend on the machine
-        pulp::Arch::new().dispatch(CrossColumns {
+        let op = CrossColumns {
             sf2,
             inv_l: &inv_l,
             l2: &l2,
@@ -397,7 +423,12 @@ impl ExpectedKernel for SquaredExponential {
             cols,
             out,
             stride,
-        });
+        };
+        match isa {
+            Isa::Best => pulp::Arch::new().dispatch(op),
+            #[cfg(test)]
+            Isa::Baseline => pulp::Simd::vectorize(pulp::Scalar::new(), op),
+        }
     }
 }
 
@@ -686,6 +717,67 @@ mod tests {
             let mut one = vec![0.0; rows.len()];
             kernel.expected_cross(&inputs, rows.clone(), &queries, 5..6, &mut one, rows.len());
             assert_eq!(one[..], out[3 * stride..3 * stride + rows.len()]);
+        }
+    }
+
+    /// "Every machine computes the same bits": the column loops compiled for AVX2 (what pulp
+    /// dispatches to here) and for the baseline instruction set give identical values, for
+    /// points and diagonal covariances on either side, over block sizes that leave SIMD tails.
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn the_avx2_and_the_baseline_column_loops_give_the_same_bits() {
+        use rand::RngExt;
+        assert!(
+            matches!(pulp::Arch::new(), pulp::Arch::V3(_)),
+            "this machine has no AVX2/FMA (x86-64-v3): the comparison would be baseline against baseline"
+        );
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for dim in [1usize, 2, 3, 5] {
+            let ls: Vec<f64> = (0..dim).map(|_| 0.05 + rng.random::<f64>()).collect();
+            let kernel = SquaredExponential::new(&ls, 0.5 + rng.random::<f64>()).unwrap();
+            let mut draw = |variances: bool| {
+                let u: Vec<f64> = (0..dim).map(|_| rng.random::<f64>() * 4.0 - 2.0).collect();
+                if variances {
+                    let v: Vec<f64> = (0..dim).map(|_| rng.random::<f64>() * 0.3).collect();
+                    GaussianInput::diagonal(&u, &v).unwrap()
+                } else {
+                    GaussianInput::point(&u).unwrap()
+                }
+            };
+            for (input_vars, query_vars) in
+                [(false, false), (true, false), (false, true), (true, true)]
+            {
+                for n in [1usize, 3, 4, 7, 33] {
+                    let inputs: Vec<GaussianInput> =
+                        (0..n).map(|i| draw(input_vars && i % 3 != 1)).collect();
+                    let queries: Vec<GaussianInput> =
+                        (0..9).map(|j| draw(query_vars && j % 2 == 0)).collect();
+                    let (inputs, queries) = (
+                        Inputs::from_gaussians(&inputs).unwrap(),
+                        Inputs::from_gaussians(&queries).unwrap(),
+                    );
+                    let mut best = vec![f64::NAN; n * 9];
+                    let mut base = vec![f64::NAN; n * 9];
+                    kernel.cross_columns(&inputs, 0..n, &queries, 0..9, &mut best, n, Isa::Best);
+                    kernel.cross_columns(
+                        &inputs,
+                        0..n,
+                        &queries,
+                        0..9,
+                        &mut base,
+                        n,
+                        Isa::Baseline,
+                    );
+                    for (k, (a, b)) in best.iter().zip(&base).enumerate() {
+                        assert!(a.is_finite() && *a > 0.0, "dim {dim} n {n} [{k}] = {a}");
+                        assert_eq!(
+                            a.to_bits(),
+                            b.to_bits(),
+                            "dim {dim} n {n} vars ({input_vars}, {query_vars}) [{k}]: {a} vs {b}"
+                        );
+                    }
+                }
+            }
         }
     }
 
