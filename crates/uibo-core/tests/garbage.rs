@@ -69,18 +69,30 @@ proptest! {
     })]
 
     #[test]
-    fn constructors_accept_valid_data_and_name_the_rest(
+    fn constructors_accept_valid_data_and_refuse_the_rest(
         means in matrix(0..6, 0..4),
         variances in matrix(0..6, 0..4),
         cov in matrix(0..4, 0..4),
     ) {
-        // Whatever comes back, building never panics; an accepted input is finite.
-        if let Ok(inputs) = Inputs::from_points(&means) {
+        // Building never panics, and the verdict is the documented one: points are accepted
+        // exactly when D ≥ 1 and every coordinate is finite; variances exactly when, besides,
+        // their shape is the means' and each is finite and ≥ 0.
+        let clean_means = means.ncols() >= 1 && all_finite(means.iter());
+        let points = Inputs::from_points(&means);
+        prop_assert_eq!(points.is_ok(), clean_means, "from_points: {:?}", points.err());
+        if let Ok(inputs) = points {
+            prop_assert_eq!(inputs.len(), means.nrows());
             prop_assert!(all_finite(inputs.means().iter()));
         }
-        if let Ok(inputs) = Inputs::from_variances(&means, &variances) {
-            prop_assert!(all_finite(inputs.means().iter()));
-        }
+        let clean_variances = variances.shape() == means.shape()
+            && variances.iter().all(|v| v.is_finite() && *v >= 0.0);
+        let with_variances = Inputs::from_variances(&means, &variances);
+        prop_assert_eq!(
+            with_variances.is_ok(),
+            clean_means && clean_variances,
+            "from_variances: {:?}",
+            with_variances.err()
+        );
         let covs = vec![cov.clone(); means.nrows()];
         let _ = Inputs::from_covariances(&means, &covs);
         if means.nrows() > 0 {
@@ -91,6 +103,17 @@ proptest! {
                 let eig = g.cov_matrix().symmetric_eigenvalues();
                 let scale = eig.iter().fold(1.0f64, |m, e| m.max(e.abs()));
                 prop_assert!(eig.iter().all(|e| *e >= -1e-8 * scale));
+            }
+            // A clean mean with a clean covariance B Bᵀ (PSD by construction, moderate entries)
+            // is accepted, alone and as a batch.
+            let d = means.ncols();
+            if clean_means && cov.nrows() >= d && cov.ncols() >= d {
+                let b = cov.view((0, 0), (d, d)).map(|v| if v.is_finite() { v.clamp(-2.0, 2.0) } else { 0.5 });
+                let psd = &b * b.transpose();
+                let one = GaussianInput::new(&mean, &psd);
+                prop_assert!(one.is_ok(), "B Bᵀ refused: {:?} for {}", one.err(), psd);
+                let batch = Inputs::from_covariances(&means, &vec![psd.clone(); means.nrows()]);
+                prop_assert!(batch.is_ok(), "B Bᵀ batch refused: {:?}", batch.err());
             }
         }
     }

@@ -21,7 +21,7 @@ fn json_vec(v: &serde_json::Value) -> Vec<f64> {
 
 #[test]
 fn point_input_gp_equals_scikit_learn_in_mean_std_and_likelihood() {
-    // Fixtures written by tests/fixtures/make_sklearn_fixtures.py (scikit-learn
+    // Fixtures written by crates/uibo-core/tests/fixtures/make_sklearn_fixtures.py (scikit-learn
     // GaussianProcessRegressor with C(sf²)·RBF(l), alpha = sn², optimizer=None).
     let text = include_str!("fixtures/sklearn_gp.json");
     let doc: serde_json::Value = serde_json::from_str(text).unwrap();
@@ -65,6 +65,14 @@ fn point_input_gp_equals_scikit_learn_in_mean_std_and_likelihood() {
         assert!(
             (ll.value - lml).abs() < 1e-8 * lml.abs().max(1.0),
             "{name} lml {} vs {lml}",
+            ll.value
+        );
+        // the same model with the noise inside sklearn's kernel (WhiteKernel), whose gradient
+        // the next check uses: its likelihood must be the same number
+        let lml_full = c["lml_full"].as_f64().unwrap();
+        assert!(
+            (ll.value - lml_full).abs() < 1e-8 * lml_full.abs().max(1.0),
+            "{name} lml {} vs sklearn with WhiteKernel {lml_full}",
             ll.value
         );
         let grad = json_vec(&c["lml_gradient"]);

@@ -193,43 +193,48 @@ fn huge_input_covariances_give_the_prior_not_nan() {
             "σ² = {variance}"
         );
     }
-    // Past the range of f64 (σ² = 1e300: the 2-D determinant overflows) a Gaussian input
-    // is still accepted or refused with a typed error — and never yields NaN.
-    let input = GaussianInput::isotropic(&[0.5, 0.5], 1e300);
-    if let Ok(input) = input {
-        let inputs = Inputs::from_gaussians(&[input]).unwrap();
-        match gp(0.1, sf, sn, m0).fit(&inputs, &[3.5]) {
-            Ok(f) => {
-                let p = f
-                    .predict(&Inputs::from_points(&grid_points(4)).unwrap(), false)
-                    .unwrap();
-                assert!(
-                    p.mean
-                        .iter()
-                        .chain(p.latent_variance.iter())
-                        .all(|v| v.is_finite())
-                );
-            }
-            Err(e) => assert!(!e.to_string().is_empty()),
-        }
+    // Past the range of f64 (σ² = 1e300: the 2-D determinant overflows) a Gaussian input is
+    // accepted (finite, ≥ 0) and the fit gives the prior, never NaN: the one observation says
+    // nothing about any point, and its likelihood is that of N(m0, sf² + sn²) (same-input
+    // diagonal k(P, P) = sf²).
+    let input = GaussianInput::isotropic(&[0.5, 0.5], 1e300).unwrap();
+    let inputs = Inputs::from_gaussians(&[input]).unwrap();
+    let fitted = gp(0.1, sf, sn, m0).fit(&inputs, &[3.5]).unwrap();
+    let p = fitted
+        .predict(&Inputs::from_points(&grid_points(4)).unwrap(), false)
+        .unwrap();
+    for j in 0..4 {
+        assert!(close(p.mean[j], m0, 1e-12), "mean {}", p.mean[j]);
+        assert!(
+            close(p.latent_variance[j], sf * sf, 1e-12),
+            "variance {}",
+            p.latent_variance[j]
+        );
     }
+    let v = sf * sf + sn * sn;
+    let want = -0.5 * (3.5 - m0) * (3.5 - m0) / v - 0.5 * (2.0 * std::f64::consts::PI * v).ln();
+    let lml = fitted.log_marginal_likelihood();
+    assert!(close(lml, want, 1e-12), "lml {lml} vs {want}");
 }
 
 #[test]
-fn a_degenerate_search_box_is_refused_or_returns_its_only_point() {
+fn a_degenerate_search_box_is_accepted_and_returns_its_only_point() {
+    // A zero-width side is a legal box (a robot confined to a line, or to one point): every
+    // suggestion lies in it, so on the fixed side it is that side's value exactly.
     for bounds in [vec![(0.5, 0.5), (0.0, 1.0)], vec![(0.5, 0.5), (0.2, 0.2)]] {
-        match Planner::new(PlannerConfig::new(gp(0.1, 1.0, 0.1, 3.0), bounds.clone())) {
-            Err(e) => assert!(e.to_string().contains("bound"), "{e}"),
-            Ok(mut planner) => {
-                for _ in 0..5 {
-                    let s = planner.suggest(&[0.5, 0.5]).unwrap();
-                    assert!(s.value.is_finite());
-                    for (q, (lo, hi)) in bounds.iter().enumerate() {
-                        assert!(s.target[q] >= *lo && s.target[q] <= *hi, "{:?}", s.target);
-                    }
-                    planner.observe(&s.target, 3.0).unwrap();
-                }
+        let mut planner =
+            Planner::new(PlannerConfig::new(gp(0.1, 1.0, 0.1, 3.0), bounds.clone())).unwrap();
+        for _ in 0..5 {
+            let s = planner.suggest(&[0.5, 0.5]).unwrap();
+            assert!(s.value.is_finite());
+            assert_eq!(s.target[0], 0.5, "{:?}", s.target);
+            for (q, (lo, hi)) in bounds.iter().enumerate() {
+                assert!(s.target[q] >= *lo && s.target[q] <= *hi, "{:?}", s.target);
             }
+            if bounds[1].0 == bounds[1].1 {
+                assert_eq!(s.target, vec![0.5, 0.2]);
+            }
+            planner.observe(&s.target, 3.0).unwrap();
         }
     }
     // An inverted box and a NaN bound are errors.
