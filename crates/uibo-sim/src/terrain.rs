@@ -179,14 +179,46 @@ mod tests {
 
     #[test]
     fn rkhs_terrain_passes_through_its_samples_at_the_centres() {
+        let (l, sf, m0, m) = (0.1, 1.0, 3.0, 100);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-        let t = RkhsTerrain::sample(&Domain::unit_square(), 0.1, 1.0, 3.0, 100, &mut rng).unwrap();
-        // f(c_i) - m0 = (K α)_i = y_i, and y ~ N(0, K): values spread around the mean with std ≈ 1
-        let vals: Vec<f64> = t.centres().iter().map(|c| t.value(c) - 3.0).collect();
-        let var = vals.iter().map(|v| v * v).sum::<f64>() / vals.len() as f64;
+        let t = RkhsTerrain::sample(&Domain::unit_square(), l, sf, m0, m, &mut rng).unwrap();
+        // The sample, drawn again from the same stream by the documented recipe: M centres
+        // uniform in the unit square, then e ~ N(0, I) and y = L e with L L' = K_cc + jitter·I
+        // (K written out here as sf² exp(-|c_i - c_j|² / 2l²), not through the crate's kernel).
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let centres: Vec<[f64; 2]> = (0..m)
+            .map(|_| [rng.random::<f64>(), rng.random::<f64>()])
+            .collect();
+        for (c, got) in centres.iter().zip(t.centres()) {
+            assert_eq!(&c[..], &got[..], "the centres are the stream's first draws");
+        }
+        let jitter = RKHS_JITTER * sf * sf;
+        let k = DMatrix::from_fn(m, m, |i, j| {
+            let d2 =
+                (centres[i][0] - centres[j][0]).powi(2) + (centres[i][1] - centres[j][1]).powi(2);
+            sf * sf * (-0.5 * d2 / (l * l)).exp() + if i == j { jitter } else { 0.0 }
+        });
+        let e = DVector::from_fn(m, |_, _| StandardNormal.sample(&mut rng));
+        let y = k.cholesky().unwrap().l() * e;
+        // f(c_i) - m0 = (K_cc α)_i = y_i - jitter·α_i exactly, with α = (K_cc + jitter·I)⁻¹ y:
+        // the terrain passes through its samples up to the jitter's share.
+        let mut worst = 0.0f64;
+        for (i, c) in t.centres().iter().enumerate() {
+            let f = t.value(c) - m0;
+            let want = y[i] - jitter * t.weights[i];
+            assert!(
+                (f - want).abs() < 1e-6 * (1.0 + y[i].abs()),
+                "f(c_{i}) - m0 = {f}, sample {}",
+                y[i]
+            );
+            worst = worst.max((f - y[i]).abs());
+        }
+        assert!(worst < 1e-3, "off its samples by {worst}");
+        // and the samples are N(0, sf²)-sized, not all zero
+        let var = y.iter().map(|v| v * v).sum::<f64>() / m as f64;
         assert!(var > 0.3 && var < 3.0, "sample variance {var}");
         let far = t.value(&[1e6, 1e6]);
-        assert!((far - 3.0).abs() < 1e-12, "far from every centre f = m0");
+        assert!((far - m0).abs() < 1e-12, "far from every centre f = m0");
     }
 
     #[test]
