@@ -156,7 +156,7 @@ mod tests {
         let err = parse("trials = \"many\"\n", "x.toml")
             .unwrap_err()
             .to_string();
-        assert!(err.contains("trials") || err.contains("line 1"), "{err}");
+        assert!(err.contains("trials") && err.contains("line 1"), "{err}");
         assert!(err.contains("x.toml"));
     }
 

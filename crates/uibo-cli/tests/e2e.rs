@@ -59,12 +59,20 @@ fn files_under(dir: &Path) -> Vec<String> {
 }
 
 #[test]
-fn jobs_one_and_jobs_two_give_byte_identical_csv() {
+fn jobs_one_and_jobs_two_give_byte_identical_csv_and_mcap_files() {
     let tmp = tempfile::tempdir().unwrap();
     let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
-    small_run(&a, &["--jobs", "1", "--format", "csv"]);
-    small_run(&b, &["--jobs", "2", "--format", "csv"]);
-    for f in ["iterations.csv", "summary.csv", "config.toml"] {
+    small_run(&a, &["--jobs", "1", "--format", "csv,mcap"]);
+    small_run(&b, &["--jobs", "2", "--format", "csv,mcap"]);
+    let files = files_under(&a);
+    assert_eq!(files, files_under(&b), "the same files");
+    // 3 methods × 3 trials of MCAP next to the CSV files
+    assert_eq!(
+        files.iter().filter(|f| f.ends_with(".mcap")).count(),
+        9,
+        "{files:?}"
+    );
+    for f in &files {
         assert_eq!(
             fs::read(a.join(f)).unwrap(),
             fs::read(b.join(f)).unwrap(),
@@ -130,23 +138,51 @@ fn sigkill_then_resume_gives_the_files_of_an_uninterrupted_run() {
     let mut b = vec!["run", "--out", cut.to_str().unwrap()];
     b.extend_from_slice(&args);
     let mut child = uibo().args(&b).spawn().unwrap();
-    // wait until at least two runs are finished, then SIGKILL
+    // wait until at least two runs are finished, then SIGKILL the child while it still runs
     let deadline = Instant::now() + Duration::from_secs(120);
     loop {
         let parts = cut.join(".parts");
         let done = fs::read_dir(parts.join("bo-ducb"))
             .map(|d| d.count())
             .unwrap_or(0);
-        if done >= 2 || Instant::now() > deadline {
+        if done >= 2 {
             break;
         }
-        if child.try_wait().unwrap().is_some() {
-            break;
-        }
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run finished before it could be killed: nothing would be resumed"
+        );
+        assert!(Instant::now() < deadline, "no run finished within 120 s");
         std::thread::sleep(Duration::from_millis(5));
     }
-    let _ = child.kill();
-    let _ = child.wait();
+    child.kill().unwrap();
+    let status = child.wait().unwrap();
+    {
+        use std::os::unix::process::ExitStatusExt;
+        assert_eq!(
+            status.signal(),
+            Some(9),
+            "the child must die of SIGKILL, not finish on its own: {status:?}"
+        );
+    }
+    // What the kill left is incomplete: no summary, and fewer stored runs than the run needs
+    // (6 trials × (bo-ducb, uibo-ducb and the hidden bo-es reference)).
+    assert!(
+        !cut.join("summary.csv").exists(),
+        "summary.csv after a kill"
+    );
+    let stored: usize = ["bo-ducb", "uibo-ducb", "bo-es"]
+        .iter()
+        .map(|m| {
+            fs::read_dir(cut.join(".parts").join(m))
+                .map(|d| d.count())
+                .unwrap_or(0)
+        })
+        .sum();
+    assert!(
+        (2..18).contains(&stored),
+        "{stored} runs stored when killed"
+    );
     let mut c = b.clone();
     c.push("--resume");
     run_ok(&c);
