@@ -7,9 +7,11 @@ lint:
 	cargo fmt --all -- --check
 	cargo clippy --workspace --all-targets -- -D warnings
 
-# uibo-py enables uibo-core's `serde` feature, so the workspace build also runs the serde tests.
+# The serde round trip is run explicitly with the feature on, not left to feature unification
+# through uibo-py.
 rust-test:
 	cargo test --workspace
+	cargo test -p uibo-core --features serde --test gp serde
 
 docs:
 	RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps
@@ -22,4 +24,5 @@ docs:
 python-test:
 	MATURIN_PEP517_ARGS="--profile dev" python3 -m pip install --quiet --no-build-isolation \
 		--no-deps --force-reinstall --root-user-action=ignore .
-	python3 -m pytest -q python/tests
+	cargo build -q -p uibo-cli
+	python3 -m pytest -q -rs python/tests
