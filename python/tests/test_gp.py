@@ -8,9 +8,6 @@ import pytest
 
 import uibo
 
-sk_gp = pytest.importorskip("sklearn.gaussian_process")
-sk_kernels = pytest.importorskip("sklearn.gaussian_process.kernels")
-
 
 def data(n=40, d=2, seed=0):
     rng = np.random.default_rng(seed)
@@ -20,6 +17,9 @@ def data(n=40, d=2, seed=0):
 
 
 def sklearn_model(lengthscale, signal_std, noise_std, X, y):
+    from sklearn import gaussian_process as sk_gp
+    from sklearn.gaussian_process import kernels as sk_kernels
+
     kernel = sk_kernels.ConstantKernel(signal_std**2, "fixed") * sk_kernels.RBF(
         lengthscale, "fixed"
     )
@@ -45,6 +45,9 @@ def test_point_inputs_match_sklearn_mean_std_and_lml_to_1e8(lengthscale):
 
 
 def test_lml_gradient_matches_sklearn_in_log_space():
+    from sklearn import gaussian_process as sk_gp
+    from sklearn.gaussian_process import kernels as sk_kernels
+
     X, y = data()
     ours = uibo.GaussianProcess([0.2, 0.5], signal_std=1.3, noise_std=0.1).fit(X, y)
     value, grad = ours.log_marginal_likelihood(eval_gradient=True)

@@ -7,6 +7,9 @@ message is validated against Foxglove's published JSON schemas from the npm pack
 
 Environment: `UIBO_SAMPLE_MCAP=FILE` tests an existing file instead of writing one;
 `UIBO_FOXGLOVE_SCHEMAS=DIR` points at an existing npm prefix holding `@foxglove/schemas`.
+
+`mcap` and `jsonschema` (requirements-test.txt) are imported where they are used: without them
+those tests fail with ImportError. A missing cargo, npm or node fails the tests that need it.
 """
 
 from __future__ import annotations
@@ -18,14 +21,11 @@ import os
 import shutil
 import struct
 import subprocess
+import sys
 from collections import Counter
 from pathlib import Path
 
 import pytest
-
-mcap_reader = pytest.importorskip("mcap.reader")
-mcap_stream_reader = pytest.importorskip("mcap.stream_reader")
-jsonschema = pytest.importorskip("jsonschema")
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -53,7 +53,7 @@ def sample_mcap(tmp_path_factory) -> Path:
     if given:
         return Path(given)
     if shutil.which("cargo") is None:
-        pytest.skip("cargo is needed to write the sample MCAP file")
+        pytest.fail("cargo is needed to write the sample MCAP file (or set UIBO_SAMPLE_MCAP)")
     out = tmp_path_factory.mktemp("mcap") / "sample.mcap"
     subprocess.run(
         ["cargo", "run", "-q", "-p", "uibo-cli", "--example", "write_sample_mcap", "--", str(out)],
@@ -71,7 +71,10 @@ def foxglove_schemas() -> dict[str, dict]:
     package = prefix / "node_modules" / "@foxglove" / "schemas"
     if not package.is_dir():
         if shutil.which("npm") is None:
-            pytest.skip("npm is needed to install @foxglove/schemas")
+            pytest.fail(
+                f"npm is needed to install @foxglove/schemas under {prefix} "
+                "(or set UIBO_FOXGLOVE_SCHEMAS to a prefix holding it)"
+            )
         prefix.mkdir(parents=True, exist_ok=True)
         subprocess.run(
             ["npm", "install", "--silent", "--no-audit", "--no-fund", "--prefix", str(prefix),
@@ -88,7 +91,7 @@ def foxglove_schemas() -> dict[str, dict]:
     # ... the current ones export them from `@foxglove/schemas/jsonschema`.
     if not schemas:
         if shutil.which("node") is None:
-            pytest.skip("node is needed to read @foxglove/schemas/jsonschema")
+            pytest.fail(f"node is needed to read {package / 'jsonschema'}")
         dump = subprocess.run(
             ["node", "-e",
              "process.stdout.write(JSON.stringify(require(process.argv[1])))",
@@ -107,6 +110,8 @@ def foxglove_schemas() -> dict[str, dict]:
 @pytest.fixture(scope="session")
 def messages(sample_mcap) -> list[tuple]:
     """(schema, channel, message, decoded JSON) for every message, read with CRC validation."""
+    from mcap import reader as mcap_reader
+
     out = []
     with open(sample_mcap, "rb") as f:
         reader = mcap_reader.make_reader(f, validate_crcs=True)
@@ -116,6 +121,8 @@ def messages(sample_mcap) -> list[tuple]:
 
 
 def validator_for(schema: dict):
+    import jsonschema
+
     cls = jsonschema.validators.validator_for(schema, default=jsonschema.Draft202012Validator)
     cls.check_schema(schema)
     return cls(schema)
@@ -126,6 +133,9 @@ def decode(data: str) -> bytes:
 
 
 def test_the_file_reads_back_with_crc_validation_through_both_official_readers(sample_mcap):
+    from mcap import reader as mcap_reader
+    from mcap import stream_reader as mcap_stream_reader
+
     with open(sample_mcap, "rb") as f:
         reader = mcap_reader.make_reader(f, validate_crcs=True)
         summary = reader.get_summary()
@@ -174,6 +184,8 @@ def test_every_foxglove_message_validates_against_foxglove_published_schemas(
 
 
 def test_every_message_validates_against_the_schema_text_in_the_file(messages):
+    import jsonschema
+
     for schema, channel, _, value in messages:
         jsonschema.validate(value, json.loads(schema.data), cls=jsonschema.Draft202012Validator)
 
@@ -276,6 +288,13 @@ def test_the_planner_target_carries_a_text_label(messages):
 
 
 def test_run_metadata_and_config_attachment_describe_the_run(sample_mcap):
+    from mcap import reader as mcap_reader
+
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # requirements-test.txt installs tomli on 3.10
+        import tomli as tomllib
+
     with open(sample_mcap, "rb") as f:
         reader = mcap_reader.make_reader(f, validate_crcs=True)
         metadata = {m.name: m.metadata for m in reader.iter_metadata()}
@@ -289,7 +308,6 @@ def test_run_metadata_and_config_attachment_describe_the_run(sample_mcap):
     assert set(attachments) == {"config.toml"}
     config = attachments["config.toml"]
     assert config.media_type == "application/toml"
-    tomllib = pytest.importorskip("tomllib")
     parsed = tomllib.loads(config.data.decode())
     assert parsed["iterations"] == ITERATIONS - 1
     assert str(parsed["seed"]) == run["seed"]

@@ -1,29 +1,31 @@
-"""uibo.sklearn.UncertainGaussianProcessRegressor: a scikit-learn estimator."""
+"""uibo.sklearn.UncertainGaussianProcessRegressor: a scikit-learn estimator.
+
+scikit-learn is imported by each test (uibo.sklearn imports it too), so without it these tests
+fail with ImportError and the rest of the suite still runs.
+"""
 
 import pickle
 
 import numpy as np
 import pytest
 
-pytest.importorskip("sklearn")
-
-from sklearn.base import clone  # noqa: E402
-from sklearn.gaussian_process import GaussianProcessRegressor  # noqa: E402
-from sklearn.gaussian_process.kernels import RBF, ConstantKernel  # noqa: E402
-from sklearn.model_selection import cross_val_score  # noqa: E402
-from sklearn.pipeline import make_pipeline  # noqa: E402
-from sklearn.preprocessing import StandardScaler  # noqa: E402
-from sklearn.utils.estimator_checks import check_estimator  # noqa: E402
-
-import uibo  # noqa: E402
-from uibo.sklearn import UncertainGaussianProcessRegressor  # noqa: E402
+import uibo
 
 
 def test_passes_check_estimator():
+    from sklearn.utils.estimator_checks import check_estimator
+
+    from uibo.sklearn import UncertainGaussianProcessRegressor
+
     check_estimator(UncertainGaussianProcessRegressor())
 
 
 def test_matches_gaussian_process_regressor_on_points():
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import RBF, ConstantKernel
+
+    from uibo.sklearn import UncertainGaussianProcessRegressor
+
     rng = np.random.default_rng(0)
     X = rng.uniform(size=(30, 3))
     y = np.cos(4 * X[:, 0]) + X[:, 2]
@@ -42,6 +44,10 @@ def test_matches_gaussian_process_regressor_on_points():
 
 
 def test_x_cov_is_a_keyword_of_fit_and_predict_and_survives_pickle_and_clone():
+    from sklearn.base import clone
+
+    from uibo.sklearn import UncertainGaussianProcessRegressor
+
     rng = np.random.default_rng(1)
     X = rng.uniform(size=(40, 2))
     y = np.sin(6 * X[:, 0])
@@ -59,6 +65,12 @@ def test_x_cov_is_a_keyword_of_fit_and_predict_and_survives_pickle_and_clone():
 
 
 def test_works_in_a_pipeline_and_cross_validation():
+    from sklearn.model_selection import cross_val_score
+    from sklearn.pipeline import make_pipeline
+    from sklearn.preprocessing import StandardScaler
+
+    from uibo.sklearn import UncertainGaussianProcessRegressor
+
     rng = np.random.default_rng(2)
     X = rng.normal(size=(60, 2)) * [3.0, 0.1]
     y = X[:, 0] ** 2 + 10 * X[:, 1]
