@@ -4,20 +4,23 @@ The bag holds a deterministic vertical acceleration, so the vibration estimates 
 writes to observations.csv can be checked against RMS values computed here by hand, with the
 estimator's rules (METHOD.md §7): a sliding window of `WINDOW` samples of `a_z - g`, posted at
 `RATE` Hz once the window is full, only while the speed is within [0.4, 0.7] m/s.
+
+The same data is also written with the pose as `geometry_msgs/msg/PoseWithCovarianceStamped`
+and serialised big-endian (CDR_BE), which `uibo replay` must decode to the same outputs.
+
+`rosbags` and `mcap` (requirements-test.txt) are imported where they are used, and a missing
+cargo fails the tests: nothing here skips.
 """
 
 from __future__ import annotations
 
 import csv
 import math
+import shutil
 import subprocess
 from pathlib import Path
 
 import pytest
-
-rosbags = pytest.importorskip("rosbags")
-from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
-from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 G = 9.80665
@@ -29,6 +32,19 @@ DURATION = 10.0
 SPEED = 0.5
 T0 = 1_700_000_000  # header stamp of the first message (s)
 COV = (0.04, 0.01, 0.09)  # cov_xx, cov_xy, cov_yy
+POSE_TYPES = {
+    "odometry": "nav_msgs/msg/Odometry",
+    "pose-with-covariance": "geometry_msgs/msg/PoseWithCovarianceStamped",
+}
+
+
+def uibo_cli(*args: str, **kwargs) -> subprocess.CompletedProcess:
+    """Runs the uibo CLI of this checkout, built fresh by cargo."""
+    if shutil.which("cargo") is None:
+        pytest.fail("cargo is needed to run the uibo CLI (cargo run -p uibo-cli)")
+    return subprocess.run(
+        ["cargo", "run", "-q", "-p", "uibo-cli", "--", *args], cwd=ROOT, check=True, **kwargs
+    )
 
 
 def accel(k: int) -> float:
@@ -41,7 +57,19 @@ def stamp(typestore, ns: int):
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
-def write_bag(path: Path) -> None:
+def write_bag(
+    path: Path,
+    pose_type: str = "odometry",
+    little_endian: bool = True,
+    lead_pose: bool = False,
+) -> None:
+    """IMU at `IMU_HZ` on /imu and poses moving along x at `SPEED` at `ODOM_HZ` on /odom, as
+    `pose_type` (see POSE_TYPES), every message CDR in the given byte order. `lead_pose` adds
+    one pose a pose period before the first IMU sample, so the speed is known from the start
+    also for a pose type without a twist (whose speed comes from consecutive poses)."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
     ts = get_typestore(Stores.ROS2_HUMBLE)
     T = ts.types
     Header = T["std_msgs/msg/Header"]
@@ -52,39 +80,58 @@ def write_bag(path: Path) -> None:
     Point = T["geometry_msgs/msg/Point"]
     Pose = T["geometry_msgs/msg/Pose"]
     PoseWithCovariance = T["geometry_msgs/msg/PoseWithCovariance"]
+    PoseWithCovarianceStamped = T["geometry_msgs/msg/PoseWithCovarianceStamped"]
     Twist = T["geometry_msgs/msg/Twist"]
     TwistWithCovariance = T["geometry_msgs/msg/TwistWithCovariance"]
     import numpy as np
 
     cov = np.zeros(36)
     cov[0], cov[1], cov[6], cov[7] = COV[0], COV[1], COV[1], COV[2]
+    pose_msgtype = POSE_TYPES[pose_type]
+
+    def pose_message(ns: int, t: float):
+        header = Header(stamp=stamp(ts, ns), frame_id="map")
+        pose = PoseWithCovariance(
+            pose=Pose(
+                position=Point(x=SPEED * t, y=1.0, z=0.0),
+                orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
+            ),
+            covariance=cov,
+        )
+        if pose_type == "pose-with-covariance":
+            return PoseWithCovarianceStamped(header=header, pose=pose)
+        return Odometry(
+            header=header,
+            child_frame_id="base_link",
+            pose=pose,
+            twist=TwistWithCovariance(
+                twist=Twist(
+                    linear=Vector3(x=SPEED, y=0.0, z=0.0),
+                    angular=Vector3(x=0.0, y=0.0, z=0.0),
+                ),
+                covariance=np.zeros(36),
+            ),
+        )
+
+    def cdr(message, msgtype: str) -> bytes:
+        raw = ts.serialize_cdr(message, msgtype, little_endian=little_endian)
+        # encapsulation header: 0x0000 CDR_BE, 0x0001 CDR_LE
+        assert bytes(raw[:2]) == (b"\x00\x01" if little_endian else b"\x00\x00")
+        return raw
+
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         imu_conn = writer.add_connection("/imu", Imu.__msgtype__, typestore=ts)
-        odom_conn = writer.add_connection("/odom", Odometry.__msgtype__, typestore=ts)
+        odom_conn = writer.add_connection("/odom", pose_msgtype, typestore=ts)
         n = int(DURATION * IMU_HZ)
+        period = IMU_HZ // ODOM_HZ
+        if lead_pose:
+            ns = T0 * 1_000_000_000 - period * (1_000_000_000 // IMU_HZ)
+            writer.write(odom_conn, ns, cdr(pose_message(ns, -period / IMU_HZ), pose_msgtype))
         for k in range(n):
             ns = T0 * 1_000_000_000 + k * (1_000_000_000 // IMU_HZ)
             t = k / IMU_HZ
-            if k % (IMU_HZ // ODOM_HZ) == 0:
-                odom = Odometry(
-                    header=Header(stamp=stamp(ts, ns), frame_id="map"),
-                    child_frame_id="base_link",
-                    pose=PoseWithCovariance(
-                        pose=Pose(
-                            position=Point(x=SPEED * t, y=1.0, z=0.0),
-                            orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
-                        ),
-                        covariance=cov,
-                    ),
-                    twist=TwistWithCovariance(
-                        twist=Twist(
-                            linear=Vector3(x=SPEED, y=0.0, z=0.0),
-                            angular=Vector3(x=0.0, y=0.0, z=0.0),
-                        ),
-                        covariance=np.zeros(36),
-                    ),
-                )
-                writer.write(odom_conn, ns, ts.serialize_cdr(odom, Odometry.__msgtype__))
+            if k % period == 0:
+                writer.write(odom_conn, ns, cdr(pose_message(ns, t), pose_msgtype))
             imu = Imu(
                 header=Header(stamp=stamp(ts, ns), frame_id="imu_link"),
                 orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
@@ -94,11 +141,12 @@ def write_bag(path: Path) -> None:
                 linear_acceleration=Vector3(x=0.0, y=0.0, z=G + accel(k)),
                 linear_acceleration_covariance=np.zeros(9),
             )
-            writer.write(imu_conn, ns, ts.serialize_cdr(imu, Imu.__msgtype__))
+            writer.write(imu_conn, ns, cdr(imu, Imu.__msgtype__))
 
 
-def expected_estimates() -> list[tuple[float, float]]:
-    """(t since T0, RMS) of every posted estimate, by hand."""
+def expected_estimates(speed_known_from: float = 0.0) -> list[tuple[float, float]]:
+    """(t since T0, RMS) of every posted estimate, by hand; before `speed_known_from` (s) the
+    speed is unknown, so nothing is posted."""
     out = []
     last = None
     n = int(DURATION * IMU_HZ)
@@ -106,6 +154,8 @@ def expected_estimates() -> list[tuple[float, float]]:
     last_pose = (n - IMU_HZ // ODOM_HZ) / IMU_HZ
     for k in range(WINDOW - 1, n):
         t = k / IMU_HZ
+        if t < speed_known_from - 1e-9:
+            continue
         if last is not None and t - last < 1.0 / RATE - 1e-9:
             continue
         last = t
@@ -115,30 +165,30 @@ def expected_estimates() -> list[tuple[float, float]]:
     return out
 
 
-def test_replay_of_a_rosbags_bag_posts_the_hand_computed_rms_values(tmp_path: Path) -> None:
-    bag_dir = tmp_path / "bag"
-    write_bag(bag_dir)
+def replay(bag_dir: Path, out: Path, pose_type: str = "odometry") -> dict[str, bytes]:
+    """`uibo replay` of the bag in `bag_dir`; its output files by name."""
     (mcap_file,) = sorted(bag_dir.glob("*.mcap"))
-    out = tmp_path / "out"
-    subprocess.run(
-        [
-            "cargo", "run", "-q", "-p", "uibo-cli", "--",
-            "replay", str(mcap_file),
-            "--imu-topic", "/imu",
-            "--pose-topic", "/odom",
-            "--window", str(WINDOW),
-            "--rate-hz", str(RATE),
-            "--out", str(out),
-            "--quiet",
-        ],
-        cwd=ROOT,
-        check=True,
+    uibo_cli(
+        "replay", str(mcap_file),
+        "--imu-topic", "/imu",
+        "--pose-topic", "/odom",
+        "--pose-type", pose_type,
+        "--window", str(WINDOW),
+        "--rate-hz", str(RATE),
+        "--out", str(out),
+        "--quiet",
     )
+    return {p.name: p.read_bytes() for p in sorted(out.iterdir()) if p.is_file()}
+
+
+def check_observations_by_hand(out: Path, expected: list | None = None) -> None:
+    """observations.csv holds the hand-computed estimates, paired with the poses written."""
     with open(out / "observations.csv", newline="") as f:
         rows = list(csv.DictReader(f))
-    expected = expected_estimates()
-    # 10 s at 2 Hz from the first full window (0.09 s) to the last pose (9.9 s): 20 estimates
-    assert len(expected) == 20
+    if expected is None:
+        expected = expected_estimates()
+        # 10 s at 2 Hz from the first full window (0.09 s) to the last pose (9.9 s): 20 estimates
+        assert len(expected) == 20
     assert len(rows) == len(expected)
     for row, (t, rms) in zip(rows, expected):
         assert float(row["t"]) - T0 == pytest.approx(t, abs=1e-6)
@@ -152,19 +202,93 @@ def test_replay_of_a_rosbags_bag_posts_the_hand_computed_rms_values(tmp_path: Pa
     assert header == ["x", "y", "uncertain_mean", "uncertain_std", "standard_mean", "standard_std"]
 
 
+def test_replay_of_a_rosbags_bag_posts_the_hand_computed_rms_values(tmp_path: Path) -> None:
+    bag_dir = tmp_path / "bag"
+    write_bag(bag_dir)
+    replay(bag_dir, tmp_path / "out")
+    check_observations_by_hand(tmp_path / "out")
+
+
+def read_back(bag_dir: Path) -> dict[str, list]:
+    """Every message of the bag by topic, as (encapsulation header, decoded message), read
+    back by rosbags."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    out: dict[str, list] = {}
+    with Reader(bag_dir) as reader:
+        for conn, _, raw in reader.messages():
+            out.setdefault(conn.topic, []).append(
+                (bytes(raw[:4]), conn.msgtype, ts.deserialize_cdr(raw, conn.msgtype))
+            )
+    return out
+
+
+@pytest.fixture(scope="module")
+def reference_replay(tmp_path_factory) -> dict[str, bytes]:
+    """The outputs for the little-endian bag with nav_msgs/msg/Odometry poses (and a lead
+    pose, as the bags compared with it)."""
+    d = tmp_path_factory.mktemp("reference")
+    write_bag(d / "bag", lead_pose=True)
+    files = replay(d / "bag", d / "out")
+    check_observations_by_hand(d / "out")
+    return files
+
+
+@pytest.mark.parametrize(
+    "pose_type,little_endian",
+    [("odometry", False), ("pose-with-covariance", True), ("pose-with-covariance", False)],
+    ids=["odometry-cdr-be", "pose-with-covariance-cdr-le", "pose-with-covariance-cdr-be"],
+)
+def test_big_endian_cdr_and_pose_with_covariance_stamped_replay_like_little_endian_odometry(
+    tmp_path: Path, reference_replay, pose_type: str, little_endian: bool
+) -> None:
+    bag_dir = tmp_path / "bag"
+    write_bag(bag_dir, pose_type=pose_type, little_endian=little_endian, lead_pose=True)
+    # The bag is what it claims to be, read back by rosbags: the pose type, the byte order
+    # (encapsulation 0x0000 CDR_BE / 0x0001 CDR_LE) and the values written.
+    messages = read_back(bag_dir)
+    header = b"\x00\x01\x00\x00" if little_endian else b"\x00\x00\x00\x00"
+    assert {h for topic in messages.values() for h, _, _ in topic} == {header}
+    assert {t for _, t, _ in messages["/odom"]} == {POSE_TYPES[pose_type]}
+    assert len(messages["/odom"]) == 1 + int(DURATION * ODOM_HZ)
+    assert len(messages["/imu"]) == int(DURATION * IMU_HZ)
+    for k, (_, _, m) in enumerate(messages["/odom"]):
+        t = (k - 1) / ODOM_HZ
+        assert (m.pose.pose.position.x, m.pose.pose.position.y) == pytest.approx((SPEED * t, 1.0))
+        c = m.pose.covariance
+        assert (c[0], c[1], c[6], c[7]) == COV[:2] + COV[1:]
+    assert [m.linear_acceleration.z for _, _, m in messages["/imu"]] == [
+        G + accel(k) for k in range(int(DURATION * IMU_HZ))
+    ]
+
+    out = tmp_path / "out"
+    files = replay(bag_dir, out, pose_type)
+    check_observations_by_hand(out)
+    assert sorted(files) == sorted(reference_replay)
+    for name, data in reference_replay.items():
+        assert files[name] == data, f"{name} differs from the little-endian Odometry bag's"
+
+
+def test_pose_with_covariance_stamped_speed_comes_from_consecutive_poses(tmp_path: Path) -> None:
+    """Without a twist the speed is unknown until the second pose (t = 0.1 s; at equal
+    stamps the pose is written before the IMU sample), so the first estimate is posted then,
+    not at the first full window (0.09 s), and every 1/RATE s after it."""
+    bag_dir = tmp_path / "bag"
+    write_bag(bag_dir, pose_type="pose-with-covariance")
+    replay(bag_dir, tmp_path / "out", "pose-with-covariance")
+    expected = expected_estimates(speed_known_from=1 / ODOM_HZ)
+    assert [round(t, 9) for t, _ in expected] == [round(0.1 + 0.5 * j, 9) for j in range(20)]
+    check_observations_by_hand(tmp_path / "out", expected)
+
+
 def test_a_simulated_bag_is_read_by_rosbags_from_its_own_schemas_and_replays(tmp_path: Path) -> None:
     from rosbags.highlevel import AnyReader
 
     bag = tmp_path / "sim.mcap"
-    subprocess.run(
-        [
-            "cargo", "run", "-q", "-p", "uibo-cli", "--",
-            "simulate-bag", "--out", str(bag), "--lanes", "1", "--single-pass",
-        ],
-        cwd=ROOT,
-        check=True,
-        capture_output=True,
-    )
+    uibo_cli("simulate-bag", "--out", str(bag), "--lanes", "1", "--single-pass",
+             capture_output=True)
     counts: dict[str, int] = {}
     # no default typestore: rosbags must parse the ros2msg schemas the bag carries
     with AnyReader([bag]) as reader:
@@ -188,15 +312,8 @@ def test_a_simulated_bag_is_read_by_rosbags_from_its_own_schemas_and_replays(tmp
     assert counts["/odometry/filtered"] == counts["/ground_truth/odom"] == 1091
 
     out = tmp_path / "out"
-    subprocess.run(
-        [
-            "cargo", "run", "-q", "-p", "uibo-cli", "--",
-            "replay", str(bag), "--imu-topic", "/imu/data", "--pose-topic", "/odometry/filtered",
-            "--out", str(out), "--quiet",
-        ],
-        cwd=ROOT,
-        check=True,
-    )
+    uibo_cli("replay", str(bag), "--imu-topic", "/imu/data", "--pose-topic", "/odometry/filtered",
+             "--out", str(out), "--quiet")
     from mcap.reader import make_reader
 
     with open(out / "map.mcap", "rb") as f:
