@@ -3,6 +3,7 @@
 import csv
 import os
 import pathlib
+import shutil
 import subprocess
 
 import numpy as np
@@ -25,13 +26,30 @@ def test_planner_suggests_targets_in_the_box_and_learns_the_map(method, acquisit
         [[0, 1], [0, 1]], method=method, acquisition=acquisition, mean=3.0, seed=1
     )
     assert (planner.method, planner.acquisition, planner.dim) == (method, acquisition, 2)
+    # The map error: RMSE of the posterior mean against the true function on a 21 × 21 grid.
+    lattice = np.linspace(0, 1, 21)
+    cells = np.array([[a, b] for a in lattice for b in lattice])
+    truth = np.array([vibration(c) for c in cells])
+
+    def map_error():
+        mean, std = planner.posterior(cells)
+        assert np.all(np.isfinite(mean)) and np.all(np.isfinite(std)) and np.all(std >= 0)
+        return np.sqrt(np.mean((mean - truth) ** 2))
+
+    prior_error = np.sqrt(np.mean((3.0 - truth) ** 2))  # the prior mean alone: about 0.5
+    errors = {}
     estimate = np.array([0.5, 0.5])
-    for _ in range(8):
+    for n in range(1, 41):
         target = planner.suggest(estimate, estimate_cov=np.eye(2) * 0.07**2)
         assert target.shape == (2,) and np.all((0 <= target) & (target <= 1))
         planner.observe(target, vibration(target), x_cov=[0.07**2, 0.07**2])
         estimate = target
-    assert planner.n_observations == 8
+        if n in (5, 40):
+            errors[n] = map_error()
+    assert planner.n_observations == 40
+    # Measured (seed 1): 0.47-0.52 after 5 observations, 0.11-0.18 after 40.
+    assert errors[40] < 0.5 * errors[5], errors
+    assert errors[40] < 0.5 * prior_error, (errors, prior_error)
     grid = np.array([[0.2, 0.2], [0.8, 0.8]])
     mean, std = planner.posterior(grid, X_cov=np.full((2, 2), 0.01))
     assert mean.shape == std.shape == (2,) and np.all(std >= 0)
@@ -100,21 +118,25 @@ def test_run_experiment_is_the_same_for_any_jobs_and_any_config_form(tmp_path):
             np.testing.assert_array_equal(result["summary"][key], column)
 
 
-def cli_binary():
-    candidates = [os.environ.get("UIBO_BIN", "")]
-    candidates += [str(REPO / "target" / p / "uibo") for p in ("debug", "release")]
-    return next((c for c in candidates if c and os.access(c, os.X_OK)), None)
+def cli_command():
+    """The uibo CLI: `UIBO_BIN` if set (it must be an executable), else this checkout's built
+    fresh by `cargo run` (so never a stale binary)."""
+    given = os.environ.get("UIBO_BIN")
+    if given:
+        if not os.access(given, os.X_OK):
+            pytest.fail(f"UIBO_BIN={given} is not an executable file")
+        return [given]
+    if shutil.which("cargo") is None:
+        pytest.fail("cargo is needed to run the uibo CLI (cargo run -p uibo-cli), or set UIBO_BIN")
+    return ["cargo", "run", "-q", "-p", "uibo-cli", "--"]
 
 
 def test_run_experiment_equals_the_cli_summary_for_the_same_config_and_seed(tmp_path):
-    binary = cli_binary()
-    if binary is None:
-        pytest.skip("no uibo binary built (cargo build -p uibo-cli, or set UIBO_BIN)")
     out = tmp_path / "out"
     subprocess.run(
-        [binary, "run", "--trials", "2", "--iterations", "3", "--seed", "7",
+        [*cli_command(), "run", "--trials", "2", "--iterations", "3", "--seed", "7",
          "--methods", "bo-ducb,uibo-es", "--format", "csv", "--out", str(out), "--quiet"],
-        check=True, capture_output=True,
+        cwd=REPO, check=True,
     )
     ours = uibo.run_experiment(**SMALL, seed=7)
     with open(out / "summary.csv", newline="") as f:
