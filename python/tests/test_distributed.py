@@ -120,7 +120,8 @@ def test_the_local_ray_instance_stays_on_loopback(local_ray):
     addresses = listening_addresses(socket_inodes(descendants(os.getpid())))
     # the GCS, the raylet, the driver's and each worker's core worker server at least
     assert len(addresses) >= 4, addresses
-    not_loopback = [a for a in addresses if not ipaddress.ip_address(a.rsplit(":", 1)[0]).is_loopback]
+    host = [ipaddress.ip_address(a.rsplit(":", 1)[0]) for a in addresses]
+    not_loopback = [a for a, ip in zip(addresses, host) if not ip.is_loopback]
     assert not not_loopback, f"Ray listens beyond loopback: {not_loopback} (all: {addresses})"
 
 

@@ -15,6 +15,30 @@ def fitted():
     return uibo.GaussianProcess(0.3).fit(X, [1.0, 2.0, 3.0])
 
 
+def assert_finite(result, what=""):
+    """Every number a successful call returned is finite (standard deviations also ≥ 0): a
+    call that does not raise must not hand back NaN or inf either."""
+    if result is None or isinstance(result, (bool, str)):
+        return
+    if isinstance(result, uibo.GaussianProcess):
+        if result.is_fitted:
+            assert np.isfinite(result.log_marginal_likelihood()), what
+            X, X_cov, y = result.training_data()
+            mean, std = result.predict(X, X_cov=X_cov, return_std=True)
+            assert_finite((mean, std, X, X_cov, y), what)
+            assert np.all(std >= 0), what
+        return
+    if isinstance(result, uibo.Planner):
+        assert result.dim >= 1, what
+        return
+    if isinstance(result, tuple):
+        for item in result:
+            assert_finite(item, what)
+        return
+    values = np.asarray(result, dtype=float)
+    assert np.all(np.isfinite(values)), f"{what}: non-finite result {values!r}"
+
+
 def test_the_hierarchy_subclasses_value_error():
     assert issubclass(uibo.InvalidInputError, uibo.UiboError)
     assert issubclass(uibo.InvalidInputError, ValueError)
@@ -116,6 +140,12 @@ def test_bad_prediction_and_update_arguments_raise_value_errors():
         gp.optimize(max_evaluations=0)
     with pytest.raises(uibo.InvalidInputError):
         gp.__setstate__("garbage")
+    # The failed calls left the model as it was.
+    mean, std = gp.predict(np.array([[0.1, 0.2], [0.5, 0.5]]), return_std=True)
+    assert_finite((mean, std))
+    ref_mean, ref_std = fitted().predict(np.array([[0.1, 0.2], [0.5, 0.5]]), return_std=True)
+    np.testing.assert_array_equal(mean, ref_mean)
+    np.testing.assert_array_equal(std, ref_std)
 
 
 def test_unfitted_models_raise_not_fitted():
@@ -195,17 +225,26 @@ def test_bad_planner_calls_raise_value_errors():
         p.observe([0.5, 0.5], 1.0, x_cov=[[1, 3], [3, 1]])
     assert p.n_observations == 0
     p.observe([0.5, 0.5], 1.0)
+    assert p.n_observations == 1
+    mean, std = p.posterior([[0.5, 0.5], [0.1, 0.9]])
+    assert_finite((mean, std))
+    assert np.all(std >= 0)
     with pytest.raises(uibo.ShapeError):
         p.posterior(np.zeros((2, 3)))
     with pytest.raises(uibo.ShapeError):
         p.suggest([0.5, 0.5], estimate_cov=np.eye(3))
     with pytest.raises(uibo.ShapeError):
         p.acquisition_values([0.5, 0.5], np.zeros((4, 3)))
+    # ... and the planner still works.
+    target = p.suggest([0.5, 0.5], estimate_cov=np.eye(2) * 1e-3)
+    assert_finite(target)
+    assert np.all((0 <= target) & (target <= 1))
+    assert_finite(p.acquisition_values([0.5, 0.5], np.array([[0.2, 0.2], [0.7, 0.4]])))
 
 
 def test_random_garbage_never_panics():
     """Arrays of random shapes holding NaN, inf, negatives and huge values, into every entry
-    point: each call either succeeds or raises an ordinary Exception."""
+    point: each call either succeeds with finite results or raises an ordinary Exception."""
     rng = np.random.default_rng(0)
     specials = np.array([NAN, INF, -INF, -1.0, 0.0, 1e308, -1e308, 1e-320, 0.5])
 
@@ -219,28 +258,52 @@ def test_random_garbage_never_panics():
     gp = fitted()
     planner = uibo.Planner([[0, 1], [0, 1]], method="ubo")
     planner.observe([0.2, 0.2], 1.0)
-    calls = [
-        lambda: uibo.GaussianProcess(garbage()).fit(garbage(), garbage(), X_cov=garbage()),
-        lambda: gp.predict(garbage(), X_cov=garbage(), return_std=True),
-        lambda: gp.predict(garbage(), return_cov=True),
-        lambda: fitted().add(garbage(), garbage(), x_cov=garbage()),
-        lambda: uibo.expected_se_kernel(garbage(), garbage(), garbage(), garbage(), garbage()),
-        lambda: uibo.sigma_points(garbage(), garbage(), k=float(rng.choice(specials))),
-        lambda: uibo.Planner(garbage(), kappa=float(rng.choice(specials))),
-        lambda: planner.suggest(garbage(), estimate_cov=garbage()),
-        lambda: planner.posterior(garbage(), X_cov=garbage()),
-        lambda: planner.acquisition_values(garbage(), garbage()),
-        lambda: uibo.Planner([[0, 1], [0, 1]]).observe(garbage(), garbage(), x_cov=garbage()),
-    ]
+    def add_one():
+        model = fitted()
+        model.add(garbage(), garbage(), x_cov=garbage())
+        return model  # checked below: 4 samples, finite predictions
+
+    def observe_one():
+        p = uibo.Planner([[0, 1], [0, 1]])
+        p.observe(garbage(), garbage(), x_cov=garbage())
+        return p  # checked below: 1 observation, finite posterior
+
+    calls = {
+        "fit": lambda: uibo.GaussianProcess(garbage()).fit(garbage(), garbage(), X_cov=garbage()),
+        "predict std": lambda: gp.predict(garbage(), X_cov=garbage(), return_std=True),
+        "predict cov": lambda: gp.predict(garbage(), return_cov=True),
+        "add": add_one,
+        "expected_se_kernel": lambda: uibo.expected_se_kernel(
+            garbage(), garbage(), garbage(), garbage(), garbage()
+        ),
+        "sigma_points": lambda: uibo.sigma_points(
+            garbage(), garbage(), k=float(rng.choice(specials))
+        ),
+        "Planner": lambda: uibo.Planner(garbage(), kappa=float(rng.choice(specials))),
+        "suggest": lambda: planner.suggest(garbage(), estimate_cov=garbage()),
+        "posterior": lambda: planner.posterior(garbage(), X_cov=garbage()),
+        "acquisition_values": lambda: planner.acquisition_values(garbage(), garbage()),
+        "observe": observe_one,
+    }
     outcomes = {"ok": 0, "error": 0}
     for _ in range(60):
-        for call in calls:
+        for name, call in calls.items():
             try:
-                call()
-                outcomes["ok"] += 1
+                result = call()
             except Exception:  # noqa: BLE001 - anything but a BaseException-only panic
                 outcomes["error"] += 1
-    assert outcomes["error"] > 0
+                continue
+            # Outside the try: a failed check must fail the test, not count as an error.
+            assert_finite(result, name)
+            if name == "add":
+                assert result.n_samples == 4
+            if name == "observe":
+                assert result.n_observations == 1
+                mean, std = result.posterior([[0.5, 0.5]], X_cov=[[0.01, 0.01]])
+                assert_finite((mean, std), name)
+                assert np.all(std >= 0)
+            outcomes["ok"] += 1
+    assert outcomes["error"] > 0 and outcomes["ok"] > 0, outcomes
 
 
 def test_bad_experiment_arguments_raise_config_or_value_errors(tmp_path):
