@@ -2,6 +2,8 @@
 (with Rust's message), never a PanicException (which derives from BaseException, so it would
 escape pytest.raises(ValueError) and fail the test)."""
 
+import pickle
+
 import numpy as np
 import pytest
 
@@ -304,6 +306,59 @@ def test_random_garbage_never_panics():
                 assert np.all(std >= 0)
             outcomes["ok"] += 1
     assert outcomes["error"] > 0 and outcomes["ok"] > 0, outcomes
+
+
+X3 = np.array([[0.1, 0.2], [0.4, 0.5], [0.8, 0.3]])
+BIG = 1e308  # finite, but twice it overflows
+BIG_COV = np.array([[[BIG, 0.0], [0.0, 0.01]]] * 3)
+
+
+def added(x_cov):
+    gp = fitted()
+    gp.add([0.5, 0.5], 1.0, x_cov=x_cov)
+    return gp
+
+
+# Finite but extreme inputs: each call either raises an ordinary error or returns finite
+# numbers (a fitted model: finite log marginal likelihood, training data and predictions at
+# it; see assert_finite), never NaN or inf.
+EXTREME_CASES = {
+    "huge input mean": lambda: uibo.GaussianProcess(0.3).fit(
+        [[BIG, 0.2], [0.4, 0.5], [0.8, 0.3]], [1.0, 0.0, 1.0]
+    ),
+    "huge input variances in fit": lambda: uibo.GaussianProcess(0.3).fit(
+        X3, [1.0, 2.0, 3.0], X_cov=[[BIG, 0.01]] * 3
+    ),
+    "huge input covariance in fit": lambda: uibo.GaussianProcess(0.3).fit(
+        X3, [1.0, 2.0, 3.0], X_cov=BIG_COV
+    ),
+    "huge input variance in add": lambda: added([BIG, 0.01]),
+    "huge targets": lambda: uibo.GaussianProcess(0.3).fit(X3, [BIG, -BIG, 1.0]),
+    "huge target in add": lambda: added(None).add([0.5, 0.6], 1e200),
+    "huge signal_std, far apart": lambda: uibo.expected_se_kernel(
+        [0, 0], None, [100, 0], None, 0.3, 1e200
+    ),
+    "huge signal_std, close": lambda: uibo.expected_se_kernel(
+        [0, 0], None, [0.1, 0], None, 0.3, 1e200
+    ),
+    "huge variance in observe": lambda: (
+        lambda p: (p.observe([0.5, 0.5], 1.0, x_cov=[BIG, 0.01]), p.posterior([[0.5, 0.5]]))
+    )(uibo.Planner([[0, 1], [0, 1]])),
+}
+
+
+@pytest.mark.parametrize("case", EXTREME_CASES, ids=list(EXTREME_CASES))
+def test_extreme_finite_inputs_give_finite_results_or_raise(case):
+    try:
+        result = EXTREME_CASES[case]()
+    except Exception:  # noqa: BLE001 - an ordinary error is a fine answer
+        return
+    assert_finite(result, case)
+    if isinstance(result, uibo.GaussianProcess):
+        # what it stored is what it was given
+        back = pickle.loads(pickle.dumps(result))
+        for a, b in zip(back.training_data(), result.training_data()):
+            np.testing.assert_array_equal(a, b)
 
 
 def test_bad_experiment_arguments_raise_config_or_value_errors(tmp_path):
