@@ -287,6 +287,11 @@ impl<K: ExpectedKernelGradient> Gp<K> {
     }
 }
 
+/// What a [`Error::Numerical`] names when the targets are so large that the data-fit term
+/// `(z − m0)ᵀ K_y⁻¹ (z − m0)` of the likelihood overflows.
+const DATA_FIT_OVERFLOW: &str =
+    "the data fit (z - m0)' K_y^-1 (z - m0): it overflows (targets too large for f64)";
+
 /// A fitted GP posterior. Holds the training data, the Cholesky factor `L` of `K_y` (jitter
 /// included), `α = K_y⁻¹ (z - m0)` and the effective prior mean `m0`.
 #[derive(Debug, Clone, PartialEq)]
@@ -426,6 +431,11 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
                 });
             }
             self.mean = m0;
+        }
+        if !self.beta().norm_squared().is_finite() {
+            return Err(Error::Numerical {
+                what: DATA_FIT_OVERFLOW.into(),
+            });
         }
         self.alpha = OnceLock::new();
         Ok(())
@@ -599,11 +609,27 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
             *self = self.gp.fit(&inputs, &targets)?;
             return Ok(());
         }
-        self.inputs.push(input)?;
-        self.targets.push(target);
         let lnn = pivot.sqrt();
         let bz_n = (target - dot(&kn, self.bz.as_slice())) / lnn;
         let b1_n = (1.0 - dot(&kn, self.b1.as_slice())) / lnn;
+        // checked before anything changes, so a refused add leaves the model as it was
+        let mean = match self.gp.mean_policy {
+            MeanPolicy::Optimal => {
+                (self.b1.dot(&self.bz) + b1_n * bz_n) / (self.b1.norm_squared() + b1_n * b1_n)
+            }
+            _ => self.mean,
+        };
+        let data_fit = (self.bz.iter().zip(self.b1.iter()))
+            .chain(std::iter::once((&bz_n, &b1_n)))
+            .map(|(z, o)| (z - mean * o) * (z - mean * o))
+            .sum::<f64>();
+        if !data_fit.is_finite() {
+            return Err(Error::Numerical {
+                what: DATA_FIT_OVERFLOW.into(),
+            });
+        }
+        self.inputs.push(input)?;
+        self.targets.push(target);
         self.factor.push_row(&kn, lnn);
         self.bz = self.bz.push(bz_n);
         self.b1 = self.b1.push(b1_n);

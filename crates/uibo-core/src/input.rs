@@ -68,7 +68,9 @@ impl Covariance {
                 difference: worst.2,
             });
         }
-        let sym = (cov + cov.transpose()) * 0.5;
+        // ½S + ½Sᵀ rather than ½(S + Sᵀ): the sum of two entries near f64::MAX overflows, and
+        // halving first is exact (the same bits wherever the sum does not overflow)
+        let sym = cov * 0.5 + cov.transpose() * 0.5;
         let min_eigenvalue = sym.symmetric_eigenvalues().min();
         if min_eigenvalue < -tol {
             return Err(Error::NotPositiveSemiDefinite {

@@ -10,7 +10,9 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use nalgebra::DMatrix;
-use uibo_core::{GaussianInput, Gp, GpParams, Inputs, Planner, PlannerConfig, SquaredExponential};
+use uibo_core::{
+    GaussianInput, Gp, GpParams, Inputs, Kernel, Planner, PlannerConfig, SquaredExponential,
+};
 
 fn gp(lengthscale: f64, signal_std: f64, noise_std: f64, mean: f64) -> Gp<SquaredExponential> {
     GpParams::new(
@@ -245,4 +247,67 @@ fn a_degenerate_search_box_is_accepted_and_returns_its_only_point() {
         let err = Planner::new(PlannerConfig::new(gp(0.1, 1.0, 0.1, 3.0), bounds)).err();
         assert!(err.is_some(), "inverted or NaN bounds must be refused");
     }
+}
+
+#[test]
+fn covariances_near_the_largest_f64_are_stored_as_given_not_overflowed() {
+    // ½(S + Sᵀ) would overflow to inf for an entry of 1e308; the stored covariance is S itself.
+    let cov = DMatrix::from_row_slice(2, 2, &[1e308, 0.0, 0.0, 0.01]);
+    let g = GaussianInput::new(&nalgebra::DVector::from_column_slice(&[0.5, 0.5]), &cov).unwrap();
+    assert_eq!(g.cov_matrix(), cov);
+    let batch =
+        Inputs::from_covariances(&DMatrix::from_row_slice(1, 2, &[0.5, 0.5]), &[cov.clone()])
+            .unwrap();
+    assert_eq!(batch.get(0).cov.entry(0, 0, 2), 1e308);
+    // an ordinary asymmetric-within-tolerance matrix still comes out symmetric
+    let nearly = DMatrix::from_row_slice(2, 2, &[0.02, 0.01, 0.01 + 1e-13, 0.03]);
+    let g =
+        GaussianInput::new(&nalgebra::DVector::from_column_slice(&[0.0, 0.0]), &nearly).unwrap();
+    let s = g.cov_matrix();
+    assert_eq!(s[(0, 1)], s[(1, 0)]);
+    assert_eq!(s[(0, 1)], 0.5 * 0.01 + 0.5 * (0.01 + 1e-13));
+}
+
+#[test]
+fn a_signal_std_whose_square_overflows_is_refused_by_name() {
+    let err = SquaredExponential::isotropic(2, 0.3, 1e200)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("signal_std") && err.contains("outside"), "{err}");
+    // the largest accepted one gives finite kernel values
+    let k = SquaredExponential::isotropic(2, 0.3, 1e150).unwrap();
+    assert!(k.eval(&[0.0, 0.0], &[0.1, 0.0]).is_finite());
+}
+
+#[test]
+fn targets_whose_data_fit_overflows_are_a_numerical_error_and_add_changes_nothing() {
+    let x = DMatrix::from_row_slice(3, 2, &[0.1, 0.2, 0.4, 0.5, 0.8, 0.3]);
+    let inputs = Inputs::from_points(&x).unwrap();
+    let err = gp(0.3, 1.0, 0.1, 0.0)
+        .fit(&inputs, &[1e308, -1e308, 1.0])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("data fit") && err.contains("overflows"),
+        "{err}"
+    );
+    let mut fitted = gp(0.3, 1.0, 0.1, 0.0)
+        .fit(&inputs, &[1.0, 0.0, 1.0])
+        .unwrap();
+    let queries = Inputs::from_points(&grid_points(3)).unwrap();
+    let before = fitted.predict(&queries, false).unwrap();
+    let lml = fitted.log_marginal_likelihood();
+    let err = fitted
+        .add(&GaussianInput::point(&[0.5, 0.6]).unwrap(), 1e200)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("data fit"), "{err}");
+    assert_eq!(fitted.len(), 3);
+    assert_eq!(fitted.predict(&queries, false).unwrap().mean, before.mean);
+    assert_eq!(fitted.log_marginal_likelihood(), lml);
+    // a large but representable target is fine
+    fitted
+        .add(&GaussianInput::point(&[0.5, 0.6]).unwrap(), 1e100)
+        .unwrap();
+    assert!(fitted.log_marginal_likelihood().is_finite());
 }

@@ -40,6 +40,16 @@ impl SquaredExponential {
             check_positive("lengthscale", Some(q), l)?;
         }
         check_positive("signal_std", None, signal_std)?;
+        // the kernel is sf² times a factor ≤ 1: sf² must be a finite number
+        if !(signal_std * signal_std).is_finite() {
+            return Err(Error::OutOfRange {
+                what: "signal_std".into(),
+                index: None,
+                value: signal_std,
+                lower: 0.0,
+                upper: f64::MAX.sqrt(),
+            });
+        }
         Ok(SquaredExponential {
             lengthscales: lengthscales.to_vec(),
             signal_std,
