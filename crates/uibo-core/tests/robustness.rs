@@ -255,9 +255,11 @@ fn covariances_near_the_largest_f64_are_stored_as_given_not_overflowed() {
     let cov = DMatrix::from_row_slice(2, 2, &[1e308, 0.0, 0.0, 0.01]);
     let g = GaussianInput::new(&nalgebra::DVector::from_column_slice(&[0.5, 0.5]), &cov).unwrap();
     assert_eq!(g.cov_matrix(), cov);
-    let batch =
-        Inputs::from_covariances(&DMatrix::from_row_slice(1, 2, &[0.5, 0.5]), &[cov.clone()])
-            .unwrap();
+    let batch = Inputs::from_covariances(
+        &DMatrix::from_row_slice(1, 2, &[0.5, 0.5]),
+        std::slice::from_ref(&cov),
+    )
+    .unwrap();
     assert_eq!(batch.get(0).cov.entry(0, 0, 2), 1e308);
     // an ordinary asymmetric-within-tolerance matrix still comes out symmetric
     let nearly = DMatrix::from_row_slice(2, 2, &[0.02, 0.01, 0.01 + 1e-13, 0.03]);
@@ -273,7 +275,10 @@ fn a_signal_std_whose_square_overflows_is_refused_by_name() {
     let err = SquaredExponential::isotropic(2, 0.3, 1e200)
         .unwrap_err()
         .to_string();
-    assert!(err.contains("signal_std") && err.contains("outside"), "{err}");
+    assert!(
+        err.contains("signal_std") && err.contains("outside"),
+        "{err}"
+    );
     // the largest accepted one gives finite kernel values
     let k = SquaredExponential::isotropic(2, 0.3, 1e150).unwrap();
     assert!(k.eval(&[0.0, 0.0], &[0.1, 0.0]).is_finite());
