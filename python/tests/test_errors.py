@@ -351,7 +351,7 @@ EXTREME_CASES = {
 def test_extreme_finite_inputs_give_finite_results_or_raise(case):
     try:
         result = EXTREME_CASES[case]()
-    except Exception:  # noqa: BLE001 - an ordinary error is a fine answer
+    except uibo.UiboError:  # a typed error naming the problem is a fine answer
         return
     assert_finite(result, case)
     if isinstance(result, uibo.GaussianProcess):
