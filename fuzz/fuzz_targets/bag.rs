@@ -8,7 +8,7 @@ use std::io::Cursor;
 use std::path::Path;
 
 use libfuzzer_sys::fuzz_target;
-use uibo_cli::ros2::bag::{MessageKind, OnBadMessage, read_bag_from};
+use uibo_io::ros2::bag::{MessageKind, OnBadMessage, read_bag_from};
 
 fuzz_target!(|data: &[u8]| {
     for pose in [MessageKind::Odometry, MessageKind::PoseWithCovarianceStamped] {

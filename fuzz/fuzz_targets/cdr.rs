@@ -4,7 +4,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use uibo_cli::ros2::cdr;
+use uibo_io::ros2::cdr;
 
 fuzz_target!(|data: &[u8]| {
     let endianness = match data.get(1) {

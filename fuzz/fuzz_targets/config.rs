@@ -3,7 +3,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use uibo_cli::config_io;
+use uibo_io::config as config_io;
 
 fuzz_target!(|data: &[u8]| {
     let text = String::from_utf8_lossy(data);

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use libfuzzer_sys::fuzz_target;
-use uibo_cli::inspect::inspect_bytes;
+use uibo_io::inspect::inspect_bytes;
 
 fuzz_target!(|data: &[u8]| {
     let mut out = Vec::new();

@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use libfuzzer_sys::fuzz_target;
-use uibo_cli::replay::read_validation_from;
+use uibo_io::replay::read_validation_from;
 
 fuzz_target!(|data: &[u8]| {
     match read_validation_from(data, Path::new("fuzz.csv")) {

@@ -1,6 +1,6 @@
 """MCAP files as tools nobody here wrote read them (OUTPUTS.md, "MCAP with Foxglove schemas").
 
-A short trial is written by the Rust side (`cargo run -p uibo-cli --example write_sample_mcap`),
+A short trial is written by the Rust side (`cargo run -p uibo-io --example write_sample_mcap`),
 read back by the official `mcap` Python reader with CRC validation, and every `foxglove.*`
 message is validated against Foxglove's published JSON schemas from the npm package
 `@foxglove/schemas` (installed once under `target/foxglove-schemas/`).
@@ -56,7 +56,7 @@ def sample_mcap(tmp_path_factory) -> Path:
         pytest.fail("cargo is needed to write the sample MCAP file (or set UIBO_SAMPLE_MCAP)")
     out = tmp_path_factory.mktemp("mcap") / "sample.mcap"
     subprocess.run(
-        ["cargo", "run", "-q", "-p", "uibo-cli", "--example", "write_sample_mcap", "--", str(out)],
+        ["cargo", "run", "-q", "-p", "uibo-io", "--example", "write_sample_mcap", "--", str(out)],
         cwd=REPO,
         check=True,
         timeout=1800,

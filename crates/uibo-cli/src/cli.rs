@@ -22,6 +22,15 @@ pub enum Format {
     Mcap,
 }
 
+impl From<Format> for uibo_io::results::Format {
+    fn from(f: Format) -> Self {
+        match f {
+            Format::Csv => uibo_io::results::Format::Csv,
+            Format::Mcap => uibo_io::results::Format::Mcap,
+        }
+    }
+}
+
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
@@ -94,6 +103,15 @@ pub enum PoseType {
     PoseWithCovariance,
 }
 
+impl From<PoseType> for uibo_io::replay::PoseType {
+    fn from(p: PoseType) -> Self {
+        match p {
+            PoseType::Odometry => uibo_io::replay::PoseType::Odometry,
+            PoseType::PoseWithCovariance => uibo_io::replay::PoseType::PoseWithCovariance,
+        }
+    }
+}
+
 /// Arguments of `uibo replay`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ReplayArgs {
@@ -146,6 +164,43 @@ pub struct ReplayArgs {
     pub restarts: usize,
 }
 
+impl SimulateBagArgs {
+    /// The library's options.
+    pub fn options(&self) -> uibo_io::simulate_bag::SimulateBagOptions {
+        uibo_io::simulate_bag::SimulateBagOptions {
+            config: self.config.clone(),
+            out: self.out.clone(),
+            lanes: self.lanes,
+            single_pass: self.single_pass,
+            trial: self.trial,
+            validation: self.validation.clone(),
+        }
+    }
+}
+
+impl ReplayArgs {
+    /// The library's options.
+    pub fn options(&self) -> uibo_io::replay::ReplayOptions {
+        uibo_io::replay::ReplayOptions {
+            bag: self.bag.clone(),
+            imu_topic: self.imu_topic.clone(),
+            pose_topic: self.pose_topic.clone(),
+            pose_type: self.pose_type.into(),
+            validation: self.validation.clone(),
+            out: self.out.clone(),
+            skip_bad: self.skip_bad,
+            window: self.window,
+            rate_hz: self.rate_hz,
+            min_speed: self.min_speed,
+            max_speed: self.max_speed,
+            gravity: self.gravity,
+            grid: self.grid,
+            learn_max: self.learn_max,
+            restarts: self.restarts,
+        }
+    }
+}
+
 /// Arguments of `uibo run`. Precedence: defaults < --config file < flags.
 #[derive(Debug, Clone, clap::Args)]
 pub struct RunArgs {
@@ -182,12 +237,37 @@ pub struct RunArgs {
     /// Run only the K-th of N disjoint slices of the trials (1 ≤ K ≤ N), e.g. `--shard
     /// $SLURM_ARRAY_TASK_ID/10`; combine the shard folders with `uibo merge`.
     #[arg(long)]
-    pub shard: Option<crate::run::Shard>,
+    pub shard: Option<uibo_io::run::Shard>,
     /// Set a configuration value by its dotted key, after the file and before the other
     /// flags (repeatable), e.g. `--set noise.localisation_std=0.12`. The value is TOML
     /// (`0.12`, `"gps-denied"`, `[0.0, 1.0]`); anything that is not TOML is a string.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+}
+
+impl RunArgs {
+    /// Where the configuration comes from and what the flags change on top of it.
+    pub fn overrides(&self) -> uibo_io::config::Overrides {
+        uibo_io::config::Overrides {
+            config: self.config.clone(),
+            set: self.set.clone(),
+            trials: self.trials,
+            iterations: self.iterations,
+            seed: self.seed,
+            methods: self.methods.clone(),
+        }
+    }
+
+    /// How the resolved configuration is run.
+    pub fn options(&self) -> uibo_io::run::RunOptions {
+        uibo_io::run::RunOptions {
+            out: self.out.clone(),
+            formats: self.format.iter().map(|&f| f.into()).collect(),
+            resume: self.resume,
+            shard: self.shard,
+            jobs: self.jobs,
+        }
+    }
 }
 
 /// Arguments of `uibo merge`.

@@ -1,10 +1,17 @@
-//! The `uibo` binary: parses arguments and maps every error to an exit code in one place
-//! (0 success, 1 error with its context on stderr, 2 usage error).
+//! The `uibo` binary: parses arguments, calls the `uibo-io` library and maps every error to an
+//! exit code in one place (0 success, 1 error with its context on stderr, 2 usage error).
+//! Progress bars, tables, figures and messages are this binary's; the library prints nothing.
 
+mod cli;
+mod plot;
+mod table;
+
+use std::io::{IsTerminal, Write};
 use std::process::ExitCode;
 
 use clap::Parser;
-use uibo_cli::cli::{Cli, Command};
+
+use cli::{Cli, Command};
 
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
@@ -24,35 +31,103 @@ fn main() -> ExitCode {
     }
 }
 
+/// A progress bar on stderr, when it is a terminal and not `quiet`.
+fn progress_bar(quiet: bool) -> Option<indicatif::ProgressBar> {
+    (!quiet && std::io::stderr().is_terminal()).then(|| {
+        let bar = indicatif::ProgressBar::new(0);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} runs  {elapsed_precise} elapsed, ETA {eta}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        bar
+    })
+}
+
+fn run(args: &cli::RunArgs) -> anyhow::Result<()> {
+    let config = uibo_io::config::resolve(&args.overrides())?;
+    let (trials, iterations, methods) = (config.trials, config.iterations, config.methods.len());
+    let bar = progress_bar(args.quiet);
+    let report = uibo_io::run::run(config, &args.options(), &|done, total| {
+        if let Some(bar) = &bar {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+        }
+    })?;
+    if let Some(bar) = &bar {
+        bar.finish_and_clear();
+    }
+    if args.quiet {
+        return Ok(());
+    }
+    let (runs, threads, seconds) = (report.runs, report.threads, report.seconds);
+    match args.shard {
+        None => {
+            std::io::stdout()
+                .lock()
+                .write_all(table::markdown(&report.summary).as_bytes())?;
+            eprintln!(
+                "{runs} runs ({trials} trials × {methods} methods × {iterations} iterations) in {seconds:.1} s wall with {threads} jobs; results in {}",
+                args.out.display()
+            );
+        }
+        Some(s) => eprintln!(
+            "shard {s}: {runs} runs (trials {:?} of {trials}) in {seconds:.1} s wall with {threads} jobs; combine the shard folders with `uibo merge`",
+            s.trials(trials),
+        ),
+    }
+    Ok(())
+}
+
 fn dispatch(command: Command) -> anyhow::Result<()> {
-    use std::io::Write;
     match command {
-        Command::Run(args) => uibo_cli::run::run(&args).map(|_| ()),
-        Command::Merge(args) => uibo_cli::run::merge(&args).map(|_| ()),
+        Command::Run(args) => run(&args),
+        Command::Merge(args) => {
+            let report = uibo_io::run::merge(&args.dirs, &args.out)?;
+            if !args.quiet {
+                std::io::stdout()
+                    .lock()
+                    .write_all(table::markdown(&report.summary).as_bytes())?;
+                eprintln!(
+                    "merged {} shards ({} runs, {} MCAP files) into {}",
+                    report.shards,
+                    report.runs,
+                    report.mcap_files,
+                    args.out.display()
+                );
+            }
+            Ok(())
+        }
         Command::Table { dir } => {
-            let rows = uibo_cli::table::read_summary(&dir)?;
-            std::io::stdout().write_all(uibo_cli::table::markdown(&rows).as_bytes())?;
+            let rows = uibo_io::results::read_summary(&dir)?;
+            std::io::stdout().write_all(table::markdown(&rows).as_bytes())?;
             Ok(())
         }
         Command::Plot { dir, png, trial } => {
             let mut out = std::io::stdout().lock();
-            for path in uibo_cli::plot::plot_trial(&dir, png, trial)? {
+            for path in plot::plot_trial(&dir, png, trial)? {
                 writeln!(out, "{}", path.display())?;
             }
             Ok(())
         }
         Command::Inspect { file } => {
-            uibo_cli::inspect::inspect(&file, &mut std::io::stdout().lock())
+            uibo_io::inspect::inspect(&file, &mut std::io::stdout().lock())
         }
         Command::Replay(args) => {
-            let report = uibo_cli::replay::replay(&args)?;
-            if let (Some(rows), false) = (&report.validation, args.quiet) {
-                std::io::stdout().write_all(uibo_cli::replay::validation_table(rows).as_bytes())?;
+            let quiet = args.quiet;
+            let report = uibo_io::replay::replay(&args.options(), &mut |line| {
+                if !quiet {
+                    eprintln!("{line}");
+                }
+            })?;
+            if let (Some(rows), false) = (&report.validation, quiet) {
+                std::io::stdout().write_all(uibo_io::replay::validation_table(rows).as_bytes())?;
             }
             Ok(())
         }
         Command::SimulateBag(args) => {
-            let bag = uibo_cli::simulate_bag::simulate_bag(&args)?;
+            let bag = uibo_io::simulate_bag::simulate_bag(&args.options())?;
             eprintln!(
                 "wrote {}: {} IMU and {} odometry messages, {:.0} s, {:.0} m",
                 args.out.display(),
@@ -64,7 +139,7 @@ fn dispatch(command: Command) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Config => {
-            std::io::stdout().write_all(uibo_cli::config_io::DEFAULT_CONFIG.as_bytes())?;
+            std::io::stdout().write_all(uibo_io::config::DEFAULT_CONFIG.as_bytes())?;
             Ok(())
         }
     }

@@ -15,7 +15,6 @@
 //! With `--png` each figure is also written as PNG. Every file appears atomically. Text is laid
 //! out with the embedded DejaVu Sans, so no system font is needed.
 
-use std::collections::BTreeMap;
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -25,9 +24,9 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use uibo_sim::{ExperimentConfig, Terrain};
 
-use crate::config_io;
-use crate::output::{write_atomic, write_text};
-use crate::run::iterations_header;
+use uibo_io::atomic::{write_atomic, write_text};
+use uibo_io::config as config_io;
+use uibo_io::results::{Iterations, read_iterations};
 
 /// Size in pixels of `paths.svg` (the map and its colour bar).
 pub const PATHS_SIZE: (u32, u32) = (900, 760);
@@ -51,117 +50,6 @@ const PALETTE: [RGBColor; 8] = [
 
 /// The font all text uses (registered once from the embedded DejaVu Sans).
 const FONT: &str = "sans-serif";
-
-/// One row of `iterations.csv`, as far as the figures need it.
-#[derive(Debug, Clone, PartialEq)]
-pub struct IterationRow {
-    /// The true position on arrival.
-    pub true_in_world: Vec<f64>,
-    /// The true vibration at this iteration.
-    pub vibration: f64,
-}
-
-/// `iterations.csv` grouped by run: methods in order of first appearance, and the rows of each
-/// (method index, trial) in iteration order.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Iterations {
-    /// Method names.
-    pub methods: Vec<String>,
-    /// `(method index, trial)` → rows, iteration `t` at index `t`.
-    pub runs: BTreeMap<(usize, usize), Vec<IterationRow>>,
-}
-
-/// Reads `DIR/iterations.csv` for a `dim`-dimensional domain: the header must be exactly the
-/// one `uibo run` writes, every (method, trial) must list iterations 0, 1, 2, … in order, and
-/// every number must parse. Errors name the file and line.
-pub fn read_iterations(path: &Path, dim: usize) -> Result<Iterations> {
-    let mut reader = csv::ReaderBuilder::new()
-        .has_headers(true)
-        .from_path(path)
-        .with_context(|| {
-            format!(
-                "opening {} (was the run made with --format csv?)",
-                path.display()
-            )
-        })?;
-    let expected = iterations_header(dim);
-    let header: Vec<String> = reader
-        .headers()
-        .with_context(|| format!("{} line 1: reading the header", path.display()))?
-        .iter()
-        .map(String::from)
-        .collect();
-    if header != expected {
-        bail!(
-            "{} line 1: unexpected header {:?}; expected {:?}",
-            path.display(),
-            header.join(","),
-            expected.join(",")
-        );
-    }
-    let col = |name: &str| expected.iter().position(|h| h == name).unwrap_or(0);
-    let true_start = 3 + dim;
-    let vibration_col = col("vibration");
-    let mut out = Iterations::default();
-    for (i, rec) in reader.records().enumerate() {
-        let line = i + 2;
-        let rec = rec.with_context(|| format!("{} line {line}", path.display()))?;
-        let field = |k: usize| rec.get(k).unwrap_or("");
-        let number = |k: usize| -> Result<f64> {
-            field(k).trim().parse::<f64>().map_err(|_| {
-                anyhow!(
-                    "{} line {line}, column {}: {:?} is not a number",
-                    path.display(),
-                    expected[k],
-                    field(k)
-                )
-            })
-        };
-        let count = |k: usize| -> Result<usize> {
-            field(k).trim().parse::<usize>().map_err(|_| {
-                anyhow!(
-                    "{} line {line}, column {}: {:?} is not a non-negative integer",
-                    path.display(),
-                    expected[k],
-                    field(k)
-                )
-            })
-        };
-        let method = field(0).to_string();
-        if method.is_empty() {
-            bail!("{} line {line}, column method: empty", path.display());
-        }
-        let trial = count(1)?;
-        let iteration = count(2)?;
-        let true_in_world = (true_start..true_start + dim)
-            .map(number)
-            .collect::<Result<Vec<f64>>>()?;
-        let vibration = number(vibration_col)?;
-        let m = match out.methods.iter().position(|n| *n == method) {
-            Some(m) => m,
-            None => {
-                out.methods.push(method.clone());
-                out.methods.len() - 1
-            }
-        };
-        let rows = out.runs.entry((m, trial)).or_default();
-        if iteration != rows.len() {
-            bail!(
-                "{} line {line}: {method} trial {trial} iteration {iteration}, expected iteration {}",
-                path.display(),
-                rows.len()
-            );
-        }
-        rows.push(IterationRow {
-            true_in_world,
-            vibration,
-        });
-    }
-    if out.runs.is_empty() {
-        bail!("{}: no rows after the header", path.display());
-    }
-    Ok(out)
-}
 
 /// The running mean `r_t = (v_0 + … + v_t) / (t + 1)` of a trial's per-iteration vibrations:
 /// the mean vibration experienced up to iteration `t`.
@@ -217,6 +105,7 @@ pub fn vibration_curves(data: &Iterations) -> Vec<VibrationCurve> {
 }
 
 /// Writes the figures of the results folder `dir` for trial 0; see [`plot_trial`].
+#[cfg(test)]
 pub fn plot(dir: &Path, png: bool) -> Result<Vec<PathBuf>> {
     plot_trial(dir, png, 0)
 }
@@ -652,24 +541,25 @@ fn write_png(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cli::{Format, RunArgs};
+    use uibo_io::results::{Format, IterationRow};
 
     fn tiny_run(out: &Path, methods: &[&str]) {
-        crate::run::run(&RunArgs {
-            config: None,
-            out: out.to_path_buf(),
+        let config = config_io::resolve(&config_io::Overrides {
             trials: Some(2),
             iterations: Some(4),
             seed: Some(3),
-            jobs: Some(1),
             methods: Some(methods.iter().map(|m| m.to_string()).collect()),
-            format: vec![Format::Csv],
-            resume: false,
-            quiet: true,
-            shard: None,
-            set: Vec::new(),
+            ..Default::default()
         })
         .unwrap();
+        let options = uibo_io::run::RunOptions {
+            out: out.to_path_buf(),
+            formats: vec![Format::Csv],
+            resume: false,
+            shard: None,
+            jobs: Some(1),
+        };
+        uibo_io::run::run(config, &options, &|_, _| {}).unwrap();
     }
 
     /// A folder with the default config and a hand-written `iterations.csv`.

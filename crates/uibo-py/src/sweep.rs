@@ -1,14 +1,13 @@
 //! The native half of `uibo.distributed.run_sweep`: resolve a configuration with dotted-key
 //! overrides, run one (method, trial) job with the GIL released (inside a Ray task), and fill a
-//! results folder exactly as `uibo run` does (`uibo_cli::run::RunFolder`).
+//! results folder exactly as `uibo run` does (`uibo_io::run::RunFolder`).
 
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicU64, Ordering};
 
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
-use uibo_cli::cli::Format;
-use uibo_cli::run::{Job, RunFolder, TrialPart};
+use uibo_io::results::Format;
+use uibo_io::run::{Job, RunFolder, TrialPart};
 use uibo_sim::MethodSpec;
 
 use crate::errors::{Error, Result};
@@ -17,18 +16,12 @@ use crate::experiment::{apply_overrides, resolve_config, summary_columns};
 fn formats(names: &[String]) -> Result<Vec<Format>> {
     names
         .iter()
-        .map(|n| match n.as_str() {
-            "csv" => Ok(Format::Csv),
-            "mcap" => Ok(Format::Mcap),
-            other => Err(Error::Value(format!(
-                "unknown format {other:?}: expected \"csv\" or \"mcap\""
-            ))),
-        })
+        .map(|n| n.parse::<Format>().map_err(|e| Error::Value(e.to_string())))
         .collect()
 }
 
 fn parse_toml(text: &str) -> Result<uibo_sim::ExperimentConfig> {
-    uibo_cli::config_io::parse(text, "config").map_err(|e| Error::Config(format!("{e:#}")))
+    uibo_io::config::parse(text, "config").map_err(|e| Error::Config(format!("{e:#}")))
 }
 
 /// The resolved configuration as the TOML `uibo run` writes to `config.toml`. Precedence:
@@ -49,11 +42,11 @@ pub(crate) fn sweep_config(
     for (key, json) in &overrides {
         let value: serde_json::Value = serde_json::from_str(json)
             .map_err(|e| Error::Config(format!("grid value of {key}: {e}")))?;
-        config = uibo_cli::config_io::set_json_value(&config, key, value)
+        config = uibo_io::config::set_json_value(&config, key, value)
             .map_err(|e| Error::Config(format!("{e:#}")))?;
     }
     apply_overrides(&mut config, trials, iterations, seed, methods)?;
-    uibo_cli::config_io::to_toml(&config).map_err(|e| Error::Config(format!("{e:#}")))
+    uibo_io::config::to_toml(&config).map_err(|e| Error::Config(format!("{e:#}")))
 }
 
 fn job(method: &str, trial: usize, hidden: bool) -> Result<Job> {
@@ -63,8 +56,6 @@ fn job(method: &str, trial: usize, hidden: bool) -> Result<Job> {
         hidden,
     })
 }
-
-static SCRATCH: AtomicU64 = AtomicU64::new(0);
 
 /// Runs one job of the configuration `config_toml` with the GIL released and returns its part
 /// (JSON) and, with `mcap` (and a visible job), the bytes of its MCAP file — the same bytes
@@ -82,30 +73,20 @@ pub(crate) fn run_job<'py>(
     let config = parse_toml(config_toml)?;
     config.validate()?;
     let job = job(method, trial, hidden)?;
-    let scratch = (mcap && !hidden).then(|| {
-        std::env::temp_dir().join(format!(
-            "uibo-{}-{}-{method}-{trial}.mcap",
-            std::process::id(),
-            SCRATCH.fetch_add(1, Ordering::Relaxed)
-        ))
+    // The MCAP file is written into memory: no scratch file on the worker.
+    let sink = (mcap && !hidden).then(|| {
+        let label = format!("the MCAP stream of {method} trial {trial}");
+        (std::io::Cursor::new(Vec::new()), label)
     });
     let outcome: anyhow::Result<(String, Option<Vec<u8>>)> = py.detach(|| {
-        let part = uibo_cli::run::execute(&config, config_toml, &job, scratch.as_deref())?;
-        let bytes = match &scratch {
-            Some(path) => {
-                let bytes = std::fs::read(path);
-                let _ = std::fs::remove_file(path);
-                Some(bytes?)
-            }
-            None => None,
-        };
-        Ok((serde_json::to_string(&part)?, bytes))
+        let (part, sink) = uibo_io::run::execute_into(&config, config_toml, &job, sink)?;
+        Ok((serde_json::to_string(&part)?, sink.map(|c| c.into_inner())))
     });
     let (part, bytes) = outcome.map_err(Error::Run)?;
     Ok((part, bytes.map(|b| PyBytes::new(py, &b))))
 }
 
-/// A results folder filled by a Python driver: `uibo_cli::run::RunFolder`.
+/// A results folder filled by a Python driver: `uibo_io::run::RunFolder`.
 #[pyclass(name = "_RunFolder", module = "uibo._uibo", frozen)]
 pub(crate) struct PyRunFolder {
     inner: RunFolder,

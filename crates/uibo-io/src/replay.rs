@@ -25,7 +25,7 @@
 
 use std::collections::BTreeMap;
 use std::fs;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail, ensure};
@@ -40,9 +40,9 @@ use uibo_sim::Domain;
 use uibo_sim::metrics::{rmse, wrmse};
 use uibo_sim::vibration::{VibrationEstimator, VibrationSettings};
 
-use crate::cli::{PoseType, ReplayArgs};
+use crate::atomic::{AtomicFile, write_text};
 use crate::mcap_out::{self, CLOUD, FLOAT32, FRAME, GRID, MapGrid, POSES};
-use crate::output::{num, temporary_path, write_text};
+use crate::results::num;
 use crate::ros2::bag::{BagMessage, MessageKind, OnBadMessage, read_bag};
 use crate::ros2::cdr::{PoseWithCovariance, Time};
 
@@ -146,9 +146,110 @@ pub struct FieldData {
     pub unpaired: u64,
 }
 
+/// The pose message type of the pose topic.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PoseType {
+    /// `nav_msgs/msg/Odometry` (speed from its twist).
+    Odometry,
+    /// `geometry_msgs/msg/PoseWithCovarianceStamped` (speed from consecutive poses).
+    PoseWithCovariance,
+}
+
+impl PoseType {
+    /// Every pose type, in the order of their names.
+    pub const ALL: [PoseType; 2] = [PoseType::Odometry, PoseType::PoseWithCovariance];
+
+    /// The name on the command line: `odometry`, `pose-with-covariance`.
+    pub fn name(self) -> &'static str {
+        match self {
+            PoseType::Odometry => "odometry",
+            PoseType::PoseWithCovariance => "pose-with-covariance",
+        }
+    }
+}
+
+impl std::fmt::Display for PoseType {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for PoseType {
+    type Err = String;
+
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        PoseType::ALL
+            .into_iter()
+            .find(|p| p.name() == s)
+            .ok_or_else(|| {
+                format!(
+                    "unknown pose type {s:?}: expected \"odometry\" or \"pose-with-covariance\""
+                )
+            })
+    }
+}
+
+/// What `uibo replay` reads, how it estimates vibration, and where the maps go. [`Default`]
+/// holds the paper's settings (§5.2) with empty topics.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplayOptions {
+    /// The ROS 2 bag (MCAP storage, CDR messages).
+    pub bag: PathBuf,
+    /// Topic of the `sensor_msgs/msg/Imu` messages.
+    pub imu_topic: String,
+    /// Topic of the pose estimates.
+    pub pose_topic: String,
+    /// Message type of the pose topic.
+    pub pose_type: PoseType,
+    /// Validation CSV (`x, y, vibration` measured with precise localisation).
+    pub validation: Option<PathBuf>,
+    /// Output folder.
+    pub out: PathBuf,
+    /// Skip (and count) messages that do not decode instead of stopping.
+    pub skip_bad: bool,
+    /// IMU samples in the vibration window.
+    pub window: usize,
+    /// Vibration posting rate (Hz).
+    pub rate_hz: f64,
+    /// Lowest speed at which estimates are posted (m/s).
+    pub min_speed: f64,
+    /// Highest speed at which estimates are posted (m/s).
+    pub max_speed: f64,
+    /// Gravity subtracted from the vertical acceleration (m/s²).
+    pub gravity: f64,
+    /// Map cells per side.
+    pub grid: usize,
+    /// Hyperparameters are learnt on at most this many observations (even stride).
+    pub learn_max: usize,
+    /// Extra random starts of the hyperparameter search.
+    pub restarts: usize,
+}
+
+impl Default for ReplayOptions {
+    fn default() -> Self {
+        ReplayOptions {
+            bag: PathBuf::new(),
+            imu_topic: String::new(),
+            pose_topic: String::new(),
+            pose_type: PoseType::Odometry,
+            validation: None,
+            out: PathBuf::from("replay"),
+            skip_bad: false,
+            window: 100,
+            rate_hz: 2.0,
+            min_speed: 0.4,
+            max_speed: 0.7,
+            gravity: 9.80665,
+            grid: 50,
+            learn_max: 500,
+            restarts: 2,
+        }
+    }
+}
+
 /// Streams the bag and pairs vibration estimates with poses (steps 1 and 2 of the
 /// [module docs](self)).
-pub fn read_field_data(args: &ReplayArgs) -> Result<FieldData> {
+pub fn read_field_data(args: &ReplayOptions) -> Result<FieldData> {
     let settings = VibrationSettings {
         window: args.window,
         rate_hz: args.rate_hz,
@@ -473,8 +574,9 @@ pub struct ReplayReport {
     pub fit_seconds: f64,
 }
 
-/// Runs `uibo replay` (see the [module docs](self)).
-pub fn replay(args: &ReplayArgs) -> Result<ReplayReport> {
+/// Runs `uibo replay` (see the [module docs](self)); progress lines (what was read, the learnt
+/// hyperparameters, timings) go to `log`.
+pub fn replay(args: &ReplayOptions, log: &mut dyn FnMut(&str)) -> Result<ReplayReport> {
     // Settings and the validation file are checked first: a bad one is an error before
     // minutes of reading and fitting.
     ensure!(args.learn_max >= 2, "--learn-max must be at least 2");
@@ -497,39 +599,35 @@ pub fn replay(args: &ReplayArgs) -> Result<ReplayReport> {
     let started = Instant::now();
     let data = read_field_data(args)?;
     let read_seconds = started.elapsed().as_secs_f64();
-    if !args.quiet {
-        eprintln!(
-            "read {} IMU messages and {} poses ({} skipped): {} vibration estimates paired, {} \
-             outside the pose time range ({read_seconds:.1} s)",
-            data.imu_messages,
-            data.track.samples().len(),
-            data.skipped,
-            data.observations.len(),
-            data.unpaired
-        );
-    }
+    log(&format!(
+        "read {} IMU messages and {} poses ({} skipped): {} vibration estimates paired, {} \
+         outside the pose time range ({read_seconds:.1} s)",
+        data.imu_messages,
+        data.track.samples().len(),
+        data.skipped,
+        data.observations.len(),
+        data.unpaired
+    ));
     let fit_start = Instant::now();
     let models = fit_models(&data.observations, args.learn_max, args.restarts)?;
     let fit_seconds = fit_start.elapsed().as_secs_f64();
-    if !args.quiet {
-        for m in &models {
-            let params: Vec<String> = m
-                .report
-                .names
-                .iter()
-                .zip(&m.report.params)
-                .map(|(n, v)| format!("{n} = {v:.4}"))
-                .collect();
-            eprintln!(
-                "{} GP: {}, mean = {:.4}, LML = {:.2} (subsample)",
-                m.name,
-                params.join(", "),
-                m.fitted.mean(),
-                m.report.log_marginal_likelihood
-            );
-        }
-        eprintln!("learning and fitting: {fit_seconds:.1} s");
+    for m in &models {
+        let params: Vec<String> = m
+            .report
+            .names
+            .iter()
+            .zip(&m.report.params)
+            .map(|(n, v)| format!("{n} = {v:.4}"))
+            .collect();
+        log(&format!(
+            "{} GP: {}, mean = {:.4}, LML = {:.2} (subsample)",
+            m.name,
+            params.join(", "),
+            m.fitted.mean(),
+            m.report.log_marginal_likelihood
+        ));
     }
+    log(&format!("learning and fitting: {fit_seconds:.1} s"));
     fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     write_observations(&args.out.join("observations.csv"), &data.observations)?;
@@ -642,16 +740,14 @@ fn write_map_mcap(path: &Path, grid: &MapGrid, map: &MapValues, data: &FieldData
         .last()
         .map(|o| (o.t.max(0.0) * 1e9) as u64)
         .unwrap_or(0);
-    let tmp = temporary_path(path);
     let result = (|| -> Result<()> {
-        let file =
-            fs::File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
+        let file = AtomicFile::create(path)?;
         let mut writer = WriteOptions::new()
             .compression(Some(Compression::Zstd))
             .compression_threads(0)
             .profile("")
             .library(format!("uibo {}", env!("CARGO_PKG_VERSION")))
-            .create(std::io::BufWriter::new(file))?;
+            .create(file)?;
         let mut channel = |topic: &str, schema: &str| -> Result<u16> {
             let text = serde_json::to_vec(&mcap_out::schema_of(schema))?;
             let id = writer.add_schema(schema, "jsonschema", &text)?;
@@ -723,17 +819,8 @@ fn write_map_mcap(path: &Path, grid: &MapGrid, map: &MapValues, data: &FieldData
             )?;
         }
         writer.finish()?;
-        let file = writer
-            .into_inner()
-            .into_inner()
-            .map_err(|e| e.into_error())?;
-        file.sync_all()?;
-        fs::rename(&tmp, path)
-            .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
+        writer.into_inner().commit()
     })();
-    if result.is_err() {
-        let _ = fs::remove_file(&tmp);
-    }
     result.with_context(|| format!("cannot write {}", path.display()))
 }
 
@@ -741,31 +828,22 @@ fn write_map_mcap(path: &Path, grid: &MapGrid, map: &MapValues, data: &FieldData
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
     use super::*;
-    use crate::cli::{Cli, Command};
     use crate::ros2::bag::BagWriter;
     use crate::ros2::cdr::{self, Endianness, Header, Imu, PoseWithCovarianceStamped, Vector3};
-    use clap::Parser;
 
-    fn args(bag: &Path, out: &Path, extra: &[&str]) -> ReplayArgs {
-        let mut argv = vec![
-            "uibo",
-            "replay",
-            bag.to_str().unwrap(),
-            "--imu-topic",
-            "/imu",
-            "--pose-topic",
-            "/pose",
-            "--pose-type",
-            "pose-with-covariance",
-            "--out",
-            out.to_str().unwrap(),
-            "--quiet",
-        ];
-        argv.extend_from_slice(extra);
-        match Cli::try_parse_from(argv).unwrap().command {
-            Command::Replay(a) => a,
-            _ => panic!("not replay"),
+    fn args(bag: &Path, out: &Path) -> ReplayOptions {
+        ReplayOptions {
+            bag: bag.to_path_buf(),
+            imu_topic: "/imu".into(),
+            pose_topic: "/pose".into(),
+            pose_type: PoseType::PoseWithCovariance,
+            out: out.to_path_buf(),
+            ..ReplayOptions::default()
         }
+    }
+
+    fn replay(args: &ReplayOptions) -> Result<ReplayReport> {
+        super::replay(args, &mut |_| {})
     }
 
     /// 20 s of big-endian IMU at 50 Hz (`a_z − g` alternating ±1, so every RMS is 1) and poses at
@@ -827,7 +905,10 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let bag = dir.path().join("b.mcap");
         write_bag(&bag);
-        let a = args(&bag, &dir.path().join("out"), &["--window", "10"]);
+        let a = ReplayOptions {
+            window: 10,
+            ..args(&bag, &dir.path().join("out"))
+        };
         let data = read_field_data(&a).unwrap();
         assert_eq!(data.imu_messages, 1000);
         let obs = &data.observations;
@@ -861,12 +942,17 @@ mod tests {
         let bag = dir.path().join("b.mcap");
         write_bag(&bag);
         let out = dir.path().join("out");
-        let err = replay(&args(&bag, &out, &["--min-speed", "5", "--max-speed", "6"])).unwrap_err();
+        let err = replay(&ReplayOptions {
+            min_speed: 5.0,
+            max_speed: 6.0,
+            ..args(&bag, &out)
+        })
+        .unwrap_err();
         assert!(
             format!("{err:#}").contains("only 0 vibration estimates"),
             "{err:#}"
         );
-        let mut a = args(&bag, &out, &[]);
+        let mut a = args(&bag, &out);
         a.pose_type = PoseType::Odometry;
         let err = replay(&a).unwrap_err();
         assert!(
@@ -915,7 +1001,10 @@ mod tests {
             w.write_imu(imu, &m).unwrap();
         }
         w.finish().unwrap();
-        let mut a = args(&bag, &dir.path().join("out"), &["--window", "10"]);
+        let mut a = ReplayOptions {
+            window: 10,
+            ..args(&bag, &dir.path().join("out"))
+        };
         a.pose_topic = "/odom".into();
         a.pose_type = PoseType::Odometry;
         let data = read_field_data(&a).unwrap();

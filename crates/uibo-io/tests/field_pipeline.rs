@@ -3,39 +3,22 @@
 //! standard GP on WRMSE against the true terrain.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use clap::Parser;
-use uibo_cli::cli::{Cli, Command};
-
-fn parse(args: &[&str]) -> Command {
-    Cli::try_parse_from(args).unwrap().command
-}
+use uibo_io::replay::{ReplayOptions, ValidationRow, replay};
+use uibo_io::simulate_bag::{SimulateBagOptions, simulate_bag};
 
 /// Simulates trial `trial`'s bag, replays it and returns the validation rows (uncertain,
 /// standard) and the std of the true terrain at the validation points.
-fn simulate_and_replay(trial: usize) -> (Vec<uibo_cli::replay::ValidationRow>, f64) {
+fn simulate_and_replay(trial: usize) -> (Vec<ValidationRow>, f64) {
     let dir = tempfile::tempdir().unwrap();
     let bag = dir.path().join("field.mcap");
     let validation = dir.path().join("validation.csv");
     let out = dir.path().join("out");
-    let (bag_s, validation_s, out_s) = (
-        bag.to_str().unwrap(),
-        validation.to_str().unwrap(),
-        out.to_str().unwrap(),
-    );
-    let trial_s = trial.to_string();
-    let Command::SimulateBag(sim) = parse(&[
-        "uibo",
-        "simulate-bag",
-        "--out",
-        bag_s,
-        "--validation",
-        validation_s,
-        "--trial",
-        &trial_s,
-    ]) else {
-        panic!("not simulate-bag")
-    };
-    let written = uibo_cli::simulate_bag::simulate_bag(&sim).unwrap();
+    let written = simulate_bag(&SimulateBagOptions {
+        validation: Some(validation.clone()),
+        trial,
+        ..SimulateBagOptions::new(&bag)
+    })
+    .unwrap();
     // cross-hatch of 2 × (10 lanes × 30 m + 9 × 3 m) plus the link, at 0.55 m/s, 200 Hz
     assert!(
         written.length > 654.0 && written.length < 700.0,
@@ -43,27 +26,17 @@ fn simulate_and_replay(trial: usize) -> (Vec<uibo_cli::replay::ValidationRow>, f
     );
     assert!(written.imu_messages > 230_000, "{written:?}");
 
-    let Command::Replay(args) = parse(&[
-        "uibo",
-        "replay",
-        bag_s,
-        "--imu-topic",
-        "/imu/data",
-        "--pose-topic",
-        "/odometry/filtered",
-        "--validation",
-        validation_s,
-        "--out",
-        out_s,
-        "--learn-max",
-        "300",
-        "--restarts",
-        "1",
-        "--quiet",
-    ]) else {
-        panic!("not replay")
+    let args = ReplayOptions {
+        bag: bag.clone(),
+        imu_topic: "/imu/data".into(),
+        pose_topic: "/odometry/filtered".into(),
+        validation: Some(validation.clone()),
+        out: out.clone(),
+        learn_max: 300,
+        restarts: 1,
+        ..ReplayOptions::default()
     };
-    let report = uibo_cli::replay::replay(&args).unwrap();
+    let report = replay(&args, &mut |_| {}).unwrap();
     // 2 Hz over the whole drive (constant speed, always in the band)
     let expected = (2.0 * written.duration) as usize;
     let got = report.data.observations.len();

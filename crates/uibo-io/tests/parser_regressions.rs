@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use std::io::{Cursor, Write};
 use std::path::Path;
 
-use uibo_cli::ros2::bag::{MessageKind, OnBadMessage, read_bag, read_bag_from};
+use uibo_io::ros2::bag::{MessageKind, OnBadMessage, read_bag, read_bag_from};
 
 const MAGIC: &[u8] = b"\x89MCAP0\r\n";
 

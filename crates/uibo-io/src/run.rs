@@ -12,11 +12,12 @@
 //! files of an unsharded run, byte for byte.
 
 use std::fs;
-use std::io::{IsTerminal, Write};
+use std::io::{Seek, Write};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use std::sync::Mutex;
+use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use rayon::prelude::*;
@@ -24,11 +25,10 @@ use serde::{Deserialize, Serialize};
 use uibo_sim::experiment::{REFERENCE_METHOD, SummaryRow, TrialMetrics, summarise};
 use uibo_sim::{ExperimentConfig, MethodSpec, TrialResult};
 
-use crate::cli::{Format, MergeArgs, RunArgs};
-use crate::config_io;
+use crate::atomic::{link_or_copy, write_atomic, write_text};
+use crate::config;
 use crate::mcap_out::{RunMeta, TrialMcap};
-use crate::output::{num, write_atomic, write_text};
-use crate::table;
+use crate::results::{Format, SUMMARY_HEADER, iterations_header, num};
 
 /// What one finished (method, trial) run contributes to the CSV files.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -60,39 +60,6 @@ impl TrialPart {
         }
     }
 }
-
-/// The header of `iterations.csv` for dimension `dim` (`_x`, `_y` in 2-D, `_0…` otherwise).
-pub fn iterations_header(dim: usize) -> Vec<String> {
-    let axes: Vec<String> = if dim == 2 {
-        vec!["x".into(), "y".into()]
-    } else {
-        (0..dim).map(|q| q.to_string()).collect()
-    };
-    let mut h: Vec<String> = vec!["method".into(), "trial".into(), "iteration".into()];
-    for prefix in ["target", "true", "estimate"] {
-        for a in &axes {
-            h.push(format!("{prefix}_{a}"));
-        }
-    }
-    h.extend(["observation".into(), "vibration".into(), "distance".into()]);
-    h
-}
-
-/// The columns of `summary.csv`.
-pub const SUMMARY_HEADER: [&str; 12] = [
-    "method",
-    "trials",
-    "rmse_mean",
-    "rmse_std",
-    "wrmse_mean",
-    "wrmse_std",
-    "distance_mean",
-    "distance_std",
-    "relative_vibration_mean",
-    "relative_vibration_std",
-    "mean_vibration_mean",
-    "mean_vibration_std",
-];
 
 /// One (method, trial) run of an experiment.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -221,14 +188,38 @@ pub fn execute(
     job: &Job,
     mcap: Option<&Path>,
 ) -> Result<TrialPart> {
+    match mcap.filter(|_| !job.hidden) {
+        Some(path) => {
+            let file = crate::atomic::AtomicFile::create(path)
+                .with_context(|| format!("creating {}", path.display()))?;
+            let label = path.display().to_string();
+            let (part, file) = execute_into(config, config_toml, job, Some((file, label)))?;
+            if let Some(file) = file {
+                file.commit()
+                    .with_context(|| format!("writing {}", path.display()))?;
+            }
+            Ok(part)
+        }
+        None => Ok(execute_into::<std::io::Cursor<Vec<u8>>>(config, config_toml, job, None)?.0),
+    }
+}
+
+/// Runs one job, writing its MCAP file (for a visible job) into the sink of `sink = (sink,
+/// label)` (the label names it in errors), which is handed back finished: a file, or an
+/// in-memory buffer whose bytes are exactly those [`execute`] writes.
+pub fn execute_into<W: Write + Seek>(
+    config: &ExperimentConfig,
+    config_toml: &str,
+    job: &Job,
+    sink: Option<(W, String)>,
+) -> Result<(TrialPart, Option<W>)> {
     let name = job.spec.name();
     let domain = config.domain()?;
     let terrain = uibo_sim::trial::terrain(config, job.trial)?;
     let start = uibo_sim::trial::start(config, job.trial)?;
     let context = || format!("{name} trial {}", job.trial);
-    let result = match mcap.filter(|_| !job.hidden) {
-        Some(path) => {
-            let tmp = crate::output::temporary_path(path);
+    let (result, sink) = match sink.filter(|_| !job.hidden) {
+        Some((sink, label)) => {
             let meta = RunMeta {
                 version: env!("CARGO_PKG_VERSION"),
                 method: &name,
@@ -236,8 +227,8 @@ pub fn execute(
                 seed: config.seed,
                 config_toml,
             };
-            let mut writer = TrialMcap::create(&tmp, &meta, &terrain, &domain, config.metrics.grid)
-                .with_context(|| format!("creating {}", path.display()))?;
+            let mut writer =
+                TrialMcap::start(sink, label, &meta, &terrain, &domain, config.metrics.grid)?;
             let result = uibo_sim::run_trial_observed(
                 config,
                 job.spec,
@@ -246,35 +237,17 @@ pub fn execute(
                 &domain,
                 &start,
                 &mut |view| writer.iteration(view).map_err(|e| format!("{e:#}").into()),
-            );
-            match result {
-                Ok(r) => {
-                    let finished = writer
-                        .finish()
-                        .with_context(|| format!("writing {}", path.display()))
-                        .and_then(|()| {
-                            fs::rename(&tmp, path)
-                                .with_context(|| format!("renaming {}", tmp.display()))
-                        });
-                    if let Err(e) = finished {
-                        let _ = fs::remove_file(&tmp);
-                        return Err(e);
-                    }
-                    r
-                }
-                Err(e) => {
-                    drop(writer);
-                    let _ = fs::remove_file(&tmp);
-                    return Err(e).with_context(context);
-                }
-            }
+            )
+            .with_context(context)?;
+            (result, Some(writer.finish_into()?))
         }
-        None => {
+        None => (
             uibo_sim::trial::run_trial_on(config, job.spec, job.trial, &terrain, &domain, &start)
-                .with_context(context)?
-        }
+                .with_context(context)?,
+            None,
+        ),
     };
-    Ok(TrialPart::from_result(&result))
+    Ok((TrialPart::from_result(&result), sink))
 }
 
 /// A results folder being filled: the resolved configuration, the jobs it holds, and where
@@ -302,7 +275,7 @@ impl RunFolder {
         shard: Option<Shard>,
     ) -> Result<Self> {
         config.validate().context("invalid configuration")?;
-        let config_toml = config_io::to_toml(&config)?;
+        let config_toml = config::to_toml(&config)?;
         if dir.exists() && !dir.is_dir() {
             bail!("output {} exists and is not a directory", dir.display());
         }
@@ -523,34 +496,59 @@ fn write_results(
     Ok(summary)
 }
 
-fn progress_bar(len: usize, quiet: bool) -> Option<indicatif::ProgressBar> {
-    (!quiet && std::io::stderr().is_terminal()).then(|| {
-        let bar = indicatif::ProgressBar::new(len as u64);
-        bar.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{bar:40} {pos}/{len} runs  {elapsed_precise} elapsed, ETA {eta}",
-            )
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-        );
-        bar
-    })
+/// How to run a resolved configuration into a results folder.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunOptions {
+    /// The results folder.
+    pub out: PathBuf,
+    /// What to write besides `config.toml`.
+    pub formats: Vec<Format>,
+    /// Reuse the parts an interrupted run of the same configuration (and shard) left.
+    pub resume: bool,
+    /// Run only this slice of the trials.
+    pub shard: Option<Shard>,
+    /// Parallel jobs; `None` is one per core. Outputs are identical for any value.
+    pub jobs: Option<usize>,
 }
 
-/// Runs the experiment and writes the outputs; returns the summary.
-pub fn run(args: &RunArgs) -> Result<Vec<SummaryRow>> {
-    let started = std::time::Instant::now();
-    let config = config_io::resolve(args)?;
-    let folder = RunFolder::prepare(&args.out, config, &args.format, args.resume, args.shard)?;
+/// What [`run`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunReport {
+    /// The summary, one row per configured method.
+    pub summary: Vec<SummaryRow>,
+    /// Every (method, trial) run of the folder, hidden reference runs included.
+    pub runs: usize,
+    /// The threads the runs were spread over.
+    pub threads: usize,
+    /// Wall time in seconds.
+    pub seconds: f64,
+}
+
+/// Runs every job of `config` into `options.out` in parallel and combines the results (see the
+/// [module docs](self)). `progress(done, total)` is called once before the first job (with the
+/// jobs a resumed folder already holds) and after each finished job, from any thread.
+pub fn run(
+    config: ExperimentConfig,
+    options: &RunOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<RunReport> {
+    let started = Instant::now();
+    let folder = RunFolder::prepare(
+        &options.out,
+        config,
+        &options.formats,
+        options.resume,
+        options.shard,
+    )?;
     let todo: Vec<&Job> = folder
         .jobs()
         .iter()
-        .filter(|job| !(args.resume && folder.is_done(job)))
+        .filter(|job| !(options.resume && folder.is_done(job)))
         .collect();
-    let progress = progress_bar(folder.jobs().len(), args.quiet);
-    if let Some(bar) = &progress {
-        bar.inc((folder.jobs().len() - todo.len()) as u64);
-    }
-    let threads = args.jobs.unwrap_or_else(|| {
+    let total = folder.jobs().len();
+    let done = std::sync::atomic::AtomicUsize::new(total - todo.len());
+    progress(total - todo.len(), total);
+    let threads = options.jobs.unwrap_or_else(|| {
         std::thread::available_parallelism()
             .map(|n| n.get())
             .unwrap_or(1)
@@ -569,9 +567,10 @@ pub fn run(args: &RunArgs) -> Result<Vec<SummaryRow>> {
                 return;
             }
             let result = folder.run_job(job);
-            if let Some(bar) = &progress {
-                bar.inc(1);
-            }
+            progress(
+                done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1,
+                total,
+            );
             if let Err(e) = result
                 && let Ok(mut slot) = first_error.lock()
                 && slot.is_none()
@@ -580,68 +579,49 @@ pub fn run(args: &RunArgs) -> Result<Vec<SummaryRow>> {
             }
         })
     });
-    if let Some(bar) = &progress {
-        bar.finish_and_clear();
-    }
     if let Some(e) = first_error.into_inner().ok().flatten() {
         return Err(e);
     }
-    let runs = folder.jobs().len();
-    let (trials, iterations) = (folder.config().trials, folder.config().iterations);
-    let methods = folder.config().methods.len();
-    let dir = folder.dir().to_path_buf();
     let summary = folder.finish()?;
-    if !args.quiet {
-        match args.shard {
-            None => {
-                std::io::stdout()
-                    .lock()
-                    .write_all(table::markdown(&summary).as_bytes())?;
-                eprintln!(
-                    "{runs} runs ({trials} trials × {methods} methods × {iterations} iterations) in {:.1} s wall with {threads} jobs; results in {}",
-                    started.elapsed().as_secs_f64(),
-                    dir.display()
-                );
-            }
-            Some(s) => eprintln!(
-                "shard {s}: {runs} runs (trials {:?} of {trials}) in {:.1} s wall with {threads} jobs; combine the shard folders with `uibo merge`",
-                s.trials(trials),
-                started.elapsed().as_secs_f64(),
-            ),
-        }
-    }
-    Ok(summary)
+    Ok(RunReport {
+        summary,
+        runs: total,
+        threads,
+        seconds: started.elapsed().as_secs_f64(),
+    })
 }
 
-/// Links `from` to `to` (or copies it where links are impossible), atomically.
-fn link_or_copy(from: &Path, to: &Path) -> Result<()> {
-    let tmp = crate::output::temporary_path(to);
-    let _ = fs::remove_file(&tmp);
-    if fs::hard_link(from, &tmp).is_err() {
-        fs::copy(from, &tmp)
-            .with_context(|| format!("copying {} to {}", from.display(), tmp.display()))?;
-    }
-    fs::rename(&tmp, to).with_context(|| format!("renaming {} to {}", tmp.display(), to.display()))
+/// What [`merge`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MergeReport {
+    /// The summary of the whole run.
+    pub summary: Vec<SummaryRow>,
+    /// How many shards were combined.
+    pub shards: usize,
+    /// Every (method, trial) run, hidden reference runs included.
+    pub runs: usize,
+    /// MCAP files linked (or copied) into the output.
+    pub mcap_files: usize,
 }
 
-/// `uibo merge`: combines the folders of the N shards of one run into `--out`, which then holds
-/// exactly the files an unsharded run writes (`config.toml`, `iterations.csv`, `summary.csv`
-/// and the MCAP files the shards wrote). The shard folders are left as they are.
-pub fn merge(args: &MergeArgs) -> Result<Vec<SummaryRow>> {
-    if args.dirs.is_empty() {
+/// `uibo merge`: combines the folders `dirs` of the N shards of one run into `out`, which then
+/// holds exactly the files an unsharded run writes (`config.toml`, `iterations.csv`,
+/// `summary.csv` and the MCAP files the shards wrote). The shard folders are left as they are.
+pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<MergeReport> {
+    if dirs.is_empty() {
         bail!("merge needs at least one shard folder");
     }
-    let out_canonical = fs::canonicalize(&args.out).ok();
+    let out_canonical = fs::canonicalize(out).ok();
     let mut config_toml: Option<(String, &Path)> = None;
     let mut shards: Vec<(Shard, &Path)> = Vec::new();
-    for dir in &args.dirs {
+    for dir in dirs {
         if !dir.is_dir() {
             bail!("{} is not a folder", dir.display());
         }
         if out_canonical.is_some() && fs::canonicalize(dir).ok() == out_canonical {
             bail!(
                 "--out {} is one of the shard folders; pick a new folder",
-                args.out.display()
+                out.display()
             );
         }
         let config_path = dir.join("config.toml");
@@ -669,7 +649,7 @@ pub fn merge(args: &MergeArgs) -> Result<Vec<SummaryRow>> {
     let Some((config_toml, first_dir)) = config_toml else {
         bail!("merge needs at least one shard folder");
     };
-    let config = config_io::parse(
+    let config = config::parse(
         &config_toml,
         &first_dir.join("config.toml").display().to_string(),
     )?;
@@ -727,41 +707,31 @@ pub fn merge(args: &MergeArgs) -> Result<Vec<SummaryRow>> {
         }
         let mcap = mcap_path(dir, &name, job.trial);
         if !job.hidden && mcap.is_file() {
-            mcaps.push((mcap, mcap_path(&args.out, &name, job.trial)));
+            mcaps.push((mcap, mcap_path(out, &name, job.trial)));
         }
     }
     let load = |job: &Job| -> Result<TrialPart> {
         let dir = shard_of(job.trial).context("a trial belongs to no shard")?;
         read_part(&part_path(dir, &job.spec.name(), job.trial))
     };
-    if args.out.exists() && !args.out.is_dir() {
-        bail!(
-            "output {} exists and is not a directory",
-            args.out.display()
-        );
+    if out.exists() && !out.is_dir() {
+        bail!("output {} exists and is not a directory", out.display());
     }
-    fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating output folder {}", args.out.display()))?;
+    fs::create_dir_all(out).with_context(|| format!("creating output folder {}", out.display()))?;
     for (from, to) in &mcaps {
         if let Some(parent) = to.parent() {
             fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
         }
         link_or_copy(from, to)?;
     }
-    write_text(&args.out.join("config.toml"), &config_toml)?;
-    let summary = write_results(&args.out, &config, &all_jobs, &load, true)?;
-    if !args.quiet {
-        std::io::stdout()
-            .lock()
-            .write_all(table::markdown(&summary).as_bytes())?;
-        eprintln!(
-            "merged {count} shards ({} runs, {} MCAP files) into {}",
-            all_jobs.len(),
-            mcaps.len(),
-            args.out.display()
-        );
-    }
-    Ok(summary)
+    write_text(&out.join("config.toml"), &config_toml)?;
+    let summary = write_results(out, &config, &all_jobs, &load, true)?;
+    Ok(MergeReport {
+        summary,
+        shards: count,
+        runs: all_jobs.len(),
+        mcap_files: mcaps.len(),
+    })
 }
 
 fn write_rows(writer: &mut csv::Writer<&mut dyn Write>, part: &TrialPart) -> Result<()> {

@@ -14,7 +14,7 @@
 
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{BufReader, BufWriter, Read};
+use std::io::{BufReader, Read};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
@@ -23,6 +23,7 @@ use mcap::sans_io::LinearReaderOptions;
 use mcap::{Compression, WriteOptions, Writer};
 
 use super::cdr::{self, Endianness, Imu, Odometry, PoseWithCovarianceStamped};
+use crate::atomic::AtomicFile;
 
 /// A message type the pipeline reads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -579,7 +580,7 @@ fn check_channel(channel: &mcap::Channel<'_>, kind: MessageKind) -> Result<()> {
 /// messages). Call [`finish`](Self::finish) and check its result.
 pub struct BagWriter {
     path: PathBuf,
-    writer: Writer<BufWriter<File>>,
+    writer: Writer<AtomicFile>,
     sequences: BTreeMap<u16, u32>,
 }
 
@@ -592,16 +593,16 @@ impl std::fmt::Debug for BagWriter {
 }
 
 impl BagWriter {
-    /// Creates the file at `path`.
+    /// Starts the file at `path`, atomically: it appears, complete, when
+    /// [`finish`](Self::finish) succeeds.
     pub fn create(path: &Path) -> Result<Self> {
-        let file =
-            File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+        let file = AtomicFile::create(path)?;
         let writer = WriteOptions::new()
             .compression(Some(Compression::Zstd))
             .compression_threads(0)
             .profile("ros2")
             .library(format!("uibo {}", env!("CARGO_PKG_VERSION")))
-            .create(BufWriter::new(file))
+            .create(file)
             .with_context(|| format!("cannot start MCAP file {}", path.display()))?;
         Ok(BagWriter {
             path: path.to_path_buf(),
@@ -655,19 +656,15 @@ impl BagWriter {
         )
     }
 
-    /// Finishes the file (explicit `finish()`, flush and fsync).
+    /// Finishes the file (explicit `finish()`, flush, fsync and rename into place).
     pub fn finish(mut self) -> Result<()> {
         self.writer
             .finish()
             .with_context(|| format!("cannot finish {}", self.path.display()))?;
-        let file = self
-            .writer
+        self.writer
             .into_inner()
-            .into_inner()
-            .map_err(|e| e.into_error())
-            .with_context(|| format!("cannot flush {}", self.path.display()))?;
-        file.sync_all()
-            .with_context(|| format!("cannot sync {}", self.path.display()))
+            .commit()
+            .with_context(|| format!("cannot finish {}", self.path.display()))
     }
 }
 

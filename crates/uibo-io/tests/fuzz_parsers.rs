@@ -7,7 +7,7 @@
 //! the source they came from where the API takes one.
 //!
 //! This is the bounded run CI does (a few seconds in the debug test profile). Raise the case
-//! count with `PROPTEST_CASES=100000 cargo test -p uibo-cli --test fuzz_parsers --release`;
+//! count with `PROPTEST_CASES=100000 cargo test -p uibo-io --test fuzz_parsers --release`;
 //! the coverage-guided campaign is in `fuzz/` (see `docs/fuzzing.md`).
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
@@ -21,11 +21,11 @@ use mcap::records::MessageHeader;
 use mcap::{Compression, WriteOptions};
 use proptest::prelude::*;
 use proptest::sample::Index;
-use uibo_cli::config_io;
-use uibo_cli::inspect::inspect_bytes;
-use uibo_cli::replay::read_validation_from;
-use uibo_cli::ros2::bag::{BagWriter, MessageKind, OnBadMessage, read_bag_from};
-use uibo_cli::ros2::cdr::{
+use uibo_io::config as config_io;
+use uibo_io::inspect::inspect_bytes;
+use uibo_io::replay::read_validation_from;
+use uibo_io::ros2::bag::{BagWriter, MessageKind, OnBadMessage, read_bag_from};
+use uibo_io::ros2::cdr::{
     self, Endianness, Header, Imu, Odometry, PoseWithCovariance, PoseWithCovarianceStamped,
     Quaternion, Time, Vector3,
 };
@@ -776,14 +776,14 @@ fn csv_table() -> impl Strategy<Value = String> {
 fn write_and_read_table_files(bytes: &[u8]) {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("summary.csv"), bytes).unwrap();
-    if let Err(e) = uibo_cli::table::read_summary(dir.path()) {
+    if let Err(e) = uibo_io::results::read_summary(dir.path()) {
         let message = format!("{e:#}");
         assert!(message.contains("summary.csv"), "{message}");
     }
     let path = dir.path().join("iterations.csv");
     std::fs::write(&path, bytes).unwrap();
     for dim in [1, 2] {
-        if let Err(e) = uibo_cli::plot::read_iterations(&path, dim) {
+        if let Err(e) = uibo_io::results::read_iterations(&path, dim) {
             let message = format!("{e:#}");
             assert!(message.contains("iterations.csv"), "{message}");
         }
@@ -811,10 +811,10 @@ proptest! {
 
 /// A valid summary.csv and iterations.csv (2-D), from the headers `uibo run` writes.
 fn table_samples() -> [String; 2] {
-    let summary = uibo_cli::run::SUMMARY_HEADER.join(",");
-    let values = vec!["0.5"; uibo_cli::run::SUMMARY_HEADER.len() - 2].join(",");
-    let header = uibo_cli::run::iterations_header(2).join(",");
-    let width = uibo_cli::run::iterations_header(2).len();
+    let summary = uibo_io::results::SUMMARY_HEADER.join(",");
+    let values = vec!["0.5"; uibo_io::results::SUMMARY_HEADER.len() - 2].join(",");
+    let header = uibo_io::results::iterations_header(2).join(",");
+    let width = uibo_io::results::iterations_header(2).len();
     let row = |t: usize| {
         let mut cells = vec!["bo-ducb".to_string(), "0".into(), t.to_string()];
         cells.extend((3..width).map(|k| format!("0.{k}")));
@@ -848,7 +848,7 @@ proptest! {
 // Seeds for the cargo-fuzz targets
 
 /// Writes the valid samples above as seed inputs of the cargo-fuzz targets:
-/// `UIBO_FUZZ_SEEDS=fuzz/seeds cargo test -p uibo-cli --test fuzz_parsers -- --ignored`.
+/// `UIBO_FUZZ_SEEDS=fuzz/seeds cargo test -p uibo-io --test fuzz_parsers -- --ignored`.
 #[test]
 #[ignore = "writes the seed corpus of fuzz/ when UIBO_FUZZ_SEEDS is set"]
 fn write_fuzz_seeds() {

@@ -23,9 +23,8 @@
 //! no time (time 0 after the start). The run is described by the metadata record `uibo.run`
 //! (`version`, `method`, `trial`, `seed`) and the attachment `config.toml`.
 
-use std::fs::File;
-use std::io::BufWriter;
-use std::path::{Path, PathBuf};
+use std::io::{Seek, Write};
+use std::path::Path;
 
 use anyhow::{Context, Result, ensure};
 use mcap::records::{MessageHeader, Metadata};
@@ -34,6 +33,8 @@ use nalgebra::DMatrix;
 use serde_json::{Value, json};
 use uibo_core::Inputs;
 use uibo_sim::{Domain, IterationView, Terrain};
+
+use crate::atomic::AtomicFile;
 
 /// The frame of every message.
 pub(crate) const FRAME: &str = "world";
@@ -202,10 +203,13 @@ fn poses_json(path: &[GroundPose]) -> Vec<Value> {
     path.iter().map(|p| p.json()).collect()
 }
 
-/// An MCAP file being written for one trial (see the [module docs](self)).
-pub struct TrialMcap {
-    path: PathBuf,
-    writer: Writer<BufWriter<File>>,
+/// An MCAP file being written for one trial (see the [module docs](self)), into any
+/// `Write + Seek` sink: an [`AtomicFile`] (what [`TrialMcap::create`] opens) or an in-memory
+/// buffer.
+pub struct TrialMcap<W: Write + Seek = AtomicFile> {
+    /// What the sink is called in errors (the file's path).
+    label: String,
+    writer: Writer<W>,
     channel_ids: [u16; CHANNELS.len()],
     sequences: [u32; CHANNELS.len()],
     grid: MapGrid,
@@ -214,25 +218,68 @@ pub struct TrialMcap {
     last_time: u64,
 }
 
-impl std::fmt::Debug for TrialMcap {
+impl<W: Write + Seek> std::fmt::Debug for TrialMcap<W> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("TrialMcap")
-            .field("path", &self.path)
+            .field("sink", &self.label)
             .field("messages", &self.sequences.iter().sum::<u32>())
             .finish_non_exhaustive()
     }
 }
 
-impl TrialMcap {
-    /// Opens `path` (the caller writes to a temporary name and renames after
-    /// [`finish`](Self::finish)) and writes metadata record `uibo.run` (version, method, trial,
-    /// seed), attachment `config.toml`, and `/terrain/true` (foxglove.Grid, FLOAT32 field
-    /// `vibration` at the centres of `grid × grid` cells over the domain) at t = 0.
-    ///
-    /// Errors if the domain or terrain is not 2-D, `grid` is not in `1..=4096`, or the file
-    /// cannot be created or written.
+impl TrialMcap<AtomicFile> {
+    /// Opens `path` atomically (it appears when [`finish`](Self::finish) succeeds, complete,
+    /// or not at all) and starts the file as [`TrialMcap::new`] does.
     pub fn create(
         path: &Path,
+        meta: &RunMeta<'_>,
+        terrain: &dyn Terrain,
+        domain: &Domain,
+        grid: usize,
+    ) -> Result<Self> {
+        let file = AtomicFile::create(path)?;
+        Self::start(
+            file,
+            path.display().to_string(),
+            meta,
+            terrain,
+            domain,
+            grid,
+        )
+    }
+
+    /// Finishes the file (see [`finish_into`](Self::finish_into)), then flushes, fsyncs and
+    /// renames it into place.
+    pub fn finish(self) -> Result<()> {
+        let label = self.label.clone();
+        self.finish_into()?
+            .commit()
+            .with_context(|| format!("cannot finish {label}"))
+    }
+}
+
+impl<W: Write + Seek> TrialMcap<W> {
+    /// Starts an MCAP stream in `sink` and writes metadata record `uibo.run` (version, method,
+    /// trial, seed), attachment `config.toml`, and `/terrain/true` (foxglove.Grid, FLOAT32 field
+    /// `vibration` at the centres of `grid × grid` cells over the domain) at t = 0.
+    ///
+    /// Errors if the domain or terrain is not 2-D, `grid` is not in `1..=4096`, or the sink
+    /// cannot be written.
+    pub fn new(
+        sink: W,
+        meta: &RunMeta<'_>,
+        terrain: &dyn Terrain,
+        domain: &Domain,
+        grid: usize,
+    ) -> Result<Self> {
+        Self::start(sink, "the MCAP stream".into(), meta, terrain, domain, grid)
+    }
+
+    /// As [`new`](Self::new), with `label` naming the sink in errors (e.g. the file it
+    /// becomes).
+    pub fn start(
+        sink: W,
+        label: String,
         meta: &RunMeta<'_>,
         terrain: &dyn Terrain,
         domain: &Domain,
@@ -244,16 +291,14 @@ impl TrialMcap {
             "MCAP output draws 2-D maps, but the terrain has {} dimensions",
             terrain.dim()
         );
-        let file =
-            File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
         let options = WriteOptions::new()
             .compression(Some(Compression::Zstd))
             .compression_threads(0)
             .profile("")
             .library(format!("uibo {}", meta.version));
         let mut writer = options
-            .create(BufWriter::new(file))
-            .with_context(|| format!("cannot start MCAP file {}", path.display()))?;
+            .create(sink)
+            .with_context(|| format!("cannot start MCAP file {label}"))?;
         let mut channel_ids = [0u16; CHANNELS.len()];
         for (slot, (topic, schema)) in channel_ids.iter_mut().zip(CHANNELS) {
             let text = serde_json::to_vec(&schema_of(schema))?;
@@ -280,7 +325,7 @@ impl TrialMcap {
             data: meta.config_toml.as_bytes().into(),
         })?;
         let mut out = TrialMcap {
-            path: path.to_path_buf(),
+            label,
             writer,
             channel_ids,
             sequences: [0; CHANNELS.len()],
@@ -444,22 +489,13 @@ impl TrialMcap {
         Ok(())
     }
 
-    /// Finishes the file: calls the MCAP writer's `finish()` explicitly and checks its result
-    /// (its drop would discard errors), then flushes and fsyncs the file.
-    pub fn finish(mut self) -> Result<()> {
-        let path = self.path.clone();
+    /// Finishes the stream: calls the MCAP writer's `finish()` explicitly and checks its result
+    /// (its drop would discard errors), and hands back the sink.
+    pub fn finish_into(mut self) -> Result<W> {
         self.writer
             .finish()
-            .with_context(|| format!("cannot finish MCAP file {}", path.display()))?;
-        let file = self
-            .writer
-            .into_inner()
-            .into_inner()
-            .map_err(|e| e.into_error())
-            .with_context(|| format!("cannot flush {}", path.display()))?;
-        file.sync_all()
-            .with_context(|| format!("cannot sync {}", path.display()))?;
-        Ok(())
+            .with_context(|| format!("cannot finish MCAP file {}", self.label))?;
+        Ok(self.writer.into_inner())
     }
 
     /// The log time (ns) of an iteration: its simulated time, or one second per iteration when
@@ -493,13 +529,7 @@ impl TrialMcap {
                 },
                 &data,
             )
-            .with_context(|| {
-                format!(
-                    "cannot write {} to {}",
-                    CHANNELS[channel].0,
-                    self.path.display()
-                )
-            })
+            .with_context(|| format!("cannot write {} to {}", CHANNELS[channel].0, self.label))
     }
 }
 
@@ -979,6 +1009,7 @@ mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
     use super::*;
     use std::collections::BTreeMap;
+    use std::path::PathBuf;
     use uibo_sim::{ExperimentConfig, MethodSpec, run_trial_observed, trial};
 
     /// Runs a short trial and writes it to `dir/trial.mcap`; returns the path and the number of

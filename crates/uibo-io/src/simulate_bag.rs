@@ -18,7 +18,7 @@
 //! vibration `f` at the centres of a 30 × 30 lattice over the domain is written as
 //! `x, y, vibration` (the precise-localisation validation set `uibo replay --validation` reads).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, ensure};
 use rand_distr::{Distribution, StandardNormal};
@@ -26,8 +26,8 @@ use uibo_sim::localisation::Localiser;
 use uibo_sim::seeds::{self, Stream};
 use uibo_sim::{ExperimentConfig, Terrain};
 
-use crate::cli::SimulateBagArgs;
-use crate::output::{num, temporary_path, write_text};
+use crate::atomic::write_text;
+use crate::results::num;
 use crate::ros2::bag::{BagWriter, MessageKind};
 use crate::ros2::cdr::{Header, Imu, Odometry, Quaternion, Time, Vector3};
 
@@ -121,11 +121,42 @@ fn yaw_quaternion(yaw: f64) -> Quaternion {
     }
 }
 
+/// What `uibo simulate-bag` writes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SimulateBagOptions {
+    /// Experiment configuration (TOML); `None` is the embedded `experiments/field-bag.toml`.
+    pub config: Option<PathBuf>,
+    /// The bag to write.
+    pub out: PathBuf,
+    /// Lanes of the lawnmower path.
+    pub lanes: usize,
+    /// Drive the lanes along x only (default: along x, then along y).
+    pub single_pass: bool,
+    /// Which trial's terrain (and noise streams) of the configuration.
+    pub trial: usize,
+    /// Also write the true vibration on a 30 × 30 lattice as a validation CSV.
+    pub validation: Option<PathBuf>,
+}
+
+impl SimulateBagOptions {
+    /// The defaults of `uibo simulate-bag --out out`: 10 lanes both ways, trial 0.
+    pub fn new(out: &Path) -> Self {
+        SimulateBagOptions {
+            config: None,
+            out: out.to_path_buf(),
+            lanes: 10,
+            single_pass: false,
+            trial: 0,
+            validation: None,
+        }
+    }
+}
+
 /// Resolves the configuration: the file given, or the embedded field-bag one; validated.
-pub fn config(args: &SimulateBagArgs) -> Result<ExperimentConfig> {
+pub fn config(args: &SimulateBagOptions) -> Result<ExperimentConfig> {
     let config = match &args.config {
-        Some(path) => crate::config_io::load(path)?,
-        None => crate::config_io::parse(DEFAULT_FIELD_CONFIG, "embedded field-bag.toml")?,
+        Some(path) => crate::config::load(path)?,
+        None => crate::config::parse(DEFAULT_FIELD_CONFIG, "embedded field-bag.toml")?,
     };
     config.validate().context("invalid configuration")?;
     ensure!(
@@ -136,8 +167,8 @@ pub fn config(args: &SimulateBagArgs) -> Result<ExperimentConfig> {
     Ok(config)
 }
 
-/// Writes the bag (and the validation CSV) of [`SimulateBagArgs`]; see the [module docs](self).
-pub fn simulate_bag(args: &SimulateBagArgs) -> Result<SimulatedBag> {
+/// Writes the bag (and the validation CSV) of [`SimulateBagOptions`]; see the [module docs](self).
+pub fn simulate_bag(args: &SimulateBagOptions) -> Result<SimulatedBag> {
     ensure!(args.lanes >= 1, "--lanes must be at least 1");
     let config = config(args)?;
     let domain = config.domain()?;
@@ -166,9 +197,8 @@ pub fn simulate_bag(args: &SimulateBagArgs) -> Result<SimulatedBag> {
     let mut imu_rng = seeds::rng(config.seed, args.trial, Stream::Observation);
     let mut localiser = Localiser::new(config.localisation_model()?, 2, &points[0]);
 
-    let tmp = temporary_path(&args.out);
     let result = (|| -> Result<SimulatedBag> {
-        let mut bag = BagWriter::create(&tmp)?;
+        let mut bag = BagWriter::create(&args.out)?;
         let imu_channel = bag.add_topic("/imu/data", MessageKind::Imu)?;
         let odom_channel = bag.add_topic("/odometry/filtered", MessageKind::Odometry)?;
         let truth_channel = bag.add_topic("/ground_truth/odom", MessageKind::Odometry)?;
@@ -225,8 +255,6 @@ pub fn simulate_bag(args: &SimulateBagArgs) -> Result<SimulatedBag> {
             }
         }
         bag.finish()?;
-        std::fs::rename(&tmp, &args.out)
-            .with_context(|| format!("renaming {} to {}", tmp.display(), args.out.display()))?;
         Ok(SimulatedBag {
             imu_messages: imu_count,
             odometry_messages,
@@ -234,9 +262,6 @@ pub fn simulate_bag(args: &SimulateBagArgs) -> Result<SimulatedBag> {
             length,
         })
     })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
     let written = result?;
     if let Some(path) = &args.validation {
         write_validation(path, &terrain, lower, upper)?;

@@ -1,14 +1,14 @@
 //! Writes one short trial (uibo-ducb, 5 iterations, the default scenario) as an MCAP file:
 //!
 //! ```text
-//! cargo run -q -p uibo-cli --example write_sample_mcap -- OUT.mcap
+//! cargo run -q -p uibo-io --example write_sample_mcap -- OUT.mcap
 //! ```
 //!
 //! The Python test `python/tests/test_mcap_outputs.py` reads it back with the official `mcap`
 //! reader and validates it against Foxglove's published schemas.
 
 use anyhow::{Context, Result, bail};
-use uibo_cli::mcap_out::{RunMeta, TrialMcap};
+use uibo_io::mcap_out::{RunMeta, TrialMcap};
 use uibo_sim::{ExperimentConfig, MethodSpec, run_trial_observed, trial};
 
 fn main() -> Result<()> {

@@ -1,11 +1,9 @@
 //! Reading and writing experiment configurations (TOML).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use uibo_sim::ExperimentConfig;
-
-use crate::cli::RunArgs;
 
 /// The embedded default: `experiments/paper-sim.toml`.
 pub const DEFAULT_CONFIG: &str = include_str!("../../../experiments/paper-sim.toml");
@@ -90,8 +88,26 @@ pub fn apply_set(config: &ExperimentConfig, assignment: &str) -> Result<Experime
     set_value(config, key, value).with_context(|| format!("--set {assignment}"))
 }
 
-/// Defaults < file < `--set` < the other flags; validated.
-pub fn resolve(args: &RunArgs) -> Result<ExperimentConfig> {
+/// Where a run's configuration comes from and what is changed on top of it, in order of
+/// precedence: the embedded default (or `file`) < each `set` assignment < the other fields.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Overrides {
+    /// A TOML file replacing the embedded default.
+    pub config: Option<PathBuf>,
+    /// `KEY=VALUE` assignments (see [`apply_set`]), applied in order.
+    pub set: Vec<String>,
+    /// Number of trials.
+    pub trials: Option<usize>,
+    /// Planner iterations per trial.
+    pub iterations: Option<usize>,
+    /// Master seed.
+    pub seed: Option<u64>,
+    /// Method names, e.g. `bo-ducb`.
+    pub methods: Option<Vec<String>>,
+}
+
+/// Defaults < file < `--set` < the other overrides; validated.
+pub fn resolve(args: &Overrides) -> Result<ExperimentConfig> {
     let mut config = match &args.config {
         Some(path) => load(path)?,
         None => parse(DEFAULT_CONFIG, "embedded paper-sim.toml")?,
