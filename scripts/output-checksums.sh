@@ -19,7 +19,7 @@ S=(--trials 3 --iterations 6 --quiet)
 "$B" simulate-bag --out "$W/bag.mcap" --lanes 4 --validation "$W/validation.csv" >/dev/null
 "$B" replay "$W/bag.mcap" --imu-topic /imu/data --pose-topic /odometry/filtered \
     --validation "$W/validation.csv" --out "$W/replay" --quiet >/dev/null
-"$B" inspect "$W/bag.mcap" > "$W/inspect.txt"
+"$B" inspect "$W/bag.mcap" | sed "s#$W#W#g" > "$W/inspect.txt"
 "$B" table "$W/run" > "$W/table.md"
 python3 - "$W" <<'PY'
 import hashlib, sys, pathlib
