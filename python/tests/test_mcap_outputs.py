@@ -1,4 +1,4 @@
-"""MCAP files as tools nobody here wrote read them (OUTPUTS.md, "MCAP with Foxglove schemas").
+"""MCAP files as tools nobody here wrote read them (docs/outputs.md, "MCAP with Foxglove schemas").
 
 A short trial is written by the Rust side (`cargo run -p uibo-io --example write_sample_mcap`),
 read back by the official `mcap` Python reader with CRC validation, and every `foxglove.*`
@@ -29,7 +29,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 
-# The channel table of OUTPUTS.md: topic -> schema name (all JSON, all in frame `world`).
+# The channel table of docs/outputs.md: topic -> schema name (all JSON, all in frame `world`).
 TOPICS = {
     "/terrain/true": "foxglove.Grid",
     "/gp/posterior": "foxglove.Grid",

@@ -2,7 +2,7 @@
 
 The bag holds a deterministic vertical acceleration, so the vibration estimates `uibo replay`
 writes to observations.csv can be checked against RMS values computed here by hand, with the
-estimator's rules (METHOD.md §7): a sliding window of `WINDOW` samples of `a_z - g`, posted at
+estimator's rules (docs/method.md §7): a sliding window of `WINDOW` samples of `a_z - g`, posted at
 `RATE` Hz once the window is full, only while the speed is within [0.4, 0.7] m/s.
 
 The same data is also written with the pose as `geometry_msgs/msg/PoseWithCovarianceStamped`

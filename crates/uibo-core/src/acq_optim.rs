@@ -1,4 +1,4 @@
-//! The acquisition optimiser: maximises an [`Objective`] over a box (METHOD.md §3).
+//! The acquisition optimiser: maximises an [`Objective`] over a box (docs/method.md §3).
 //!
 //! Two stages, deterministic for a seed:
 //!

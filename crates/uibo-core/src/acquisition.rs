@@ -1,4 +1,4 @@
-//! Acquisition functions (METHOD.md §3). Vibration is a cost, so the objective `f` is
+//! Acquisition functions (docs/method.md §3). Vibration is a cost, so the objective `f` is
 //! *minimised*; every acquisition here is *maximised*.
 //!
 //! An acquisition has two parts:

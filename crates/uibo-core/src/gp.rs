@@ -1,4 +1,4 @@
-//! Gaussian-process regression on Gaussian (uncertain) inputs (METHOD.md §2).
+//! Gaussian-process regression on Gaussian (uncertain) inputs (docs/method.md §2).
 //!
 //! Three types, in the order a user meets them: [`GpParams`] (plain, unchecked settings) →
 //! [`Gp`] (checked configuration, the prior) → [`FittedGp`] (the posterior, which stores its

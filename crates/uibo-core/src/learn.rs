@@ -1,4 +1,4 @@
-//! Hyperparameter learning by maximising the log marginal likelihood (METHOD.md §2).
+//! Hyperparameter learning by maximising the log marginal likelihood (docs/method.md §2).
 //!
 //! The variables are the log-hyperparameters `θ = (log l_1…log l_D, log sf, log sn)`; each may
 //! be learnt within bounds or held fixed. Two learners:

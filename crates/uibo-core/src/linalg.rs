@@ -16,7 +16,7 @@ use crate::error::{Error, Result};
 /// Problems at least this large are parallelised.
 const PARALLEL_THRESHOLD: usize = 192;
 
-/// Relative jitters tried in turn when the Cholesky factorisation fails (METHOD.md §2):
+/// Relative jitters tried in turn when the Cholesky factorisation fails (docs/method.md §2):
 /// `0, 1e-10·s, 1e-8·s, 1e-6·s, 1e-4·s` where `s` is the prior variance.
 pub const JITTER_SCHEDULE: [f64; 5] = [0.0, 1e-10, 1e-8, 1e-6, 1e-4];
 

@@ -1,4 +1,4 @@
-//! The ask/tell planner (METHOD.md §4): it owns a GP and an acquisition, suggests where to go
+//! The ask/tell planner (docs/method.md §4): it owns a GP and an acquisition, suggests where to go
 //! next and takes observations back. No I/O, no global state, an explicit seed, `Send + Sync`,
 //! so a robot stack can embed it directly.
 //!
@@ -742,7 +742,7 @@ impl<K: ExpectedKernelGradient> Planner<K> {
     ///
     /// This is exactly the function the optimiser sees without safety: the method's query model
     /// (point, unscented average or expected over `N(x, Σ_x)`) applied to the chosen point
-    /// acquisition, minus `γ ‖x - x̂‖` for DUCB (METHOD.md §4). With path-aware safety on,
+    /// acquisition, minus `γ ‖x - x̂‖` for DUCB (docs/method.md §4). With path-aware safety on,
     /// `suggest` maximises this `h` with the risk penalty or constraint added, which is not
     /// included here. Before any observation every value is 0 (as in [`Suggestion::value`]).
     ///

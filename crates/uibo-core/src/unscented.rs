@@ -1,6 +1,6 @@
 //! The unscented transform (Julier and Uhlmann 1997), as used by unscented Bayesian optimisation
 //! (Nogueira et al. 2016) to average a point acquisition over a query distribution
-//! (METHOD.md §3, UBO).
+//! (docs/method.md §3, UBO).
 //!
 //! For `N(x, Σ)` in dimension `D` and a scaling `k` with `D + k > 0`, the `2D + 1` sigma points
 //! are

@@ -87,7 +87,7 @@ fn point_input_gp_equals_scikit_learn_in_mean_std_and_likelihood() {
 
 #[test]
 fn equal_isotropic_covariances_make_an_ordinary_gp_with_adjusted_hyperparameters() {
-    // METHOD.md §1: with S_i = s² I the uncertain-input GP trains like an ordinary GP with
+    // docs/method.md §1: with S_i = s² I the uncertain-input GP trains like an ordinary GP with
     // lengthscale sqrt(l² + 2s²), amplitude sf²(1 + 2s²/l²)^(-D/2) and extra white noise
     // sf²(1 - (1 + 2s²/l²)^(-D/2)).
     let (l, sf, sn, s2, dim) = (0.15f64, 1.3f64, 0.1f64, 0.05f64 * 0.05, 2usize);

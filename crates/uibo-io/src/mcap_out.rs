@@ -1,4 +1,4 @@
-//! One MCAP file per (method, trial), ready for Foxglove (OUTPUTS.md, "MCAP with Foxglove
+//! One MCAP file per (method, trial), ready for Foxglove (docs/outputs.md, "MCAP with Foxglove
 //! schemas").
 //!
 //! Messages are JSON with `jsonschema` schemas named as Foxglove's (`foxglove.Grid`, …) so the 3D

@@ -1,4 +1,4 @@
-//! `uibo replay`: the paper's field pipeline (§5.2, METHOD.md §7) on a recorded ROS 2 bag.
+//! `uibo replay`: the paper's field pipeline (§5.2, docs/method.md §7) on a recorded ROS 2 bag.
 //!
 //! 1. The bag is streamed ([`crate::ros2::bag::read_bag`]); IMU samples are fed one by one to
 //!    [`uibo_sim::vibration::VibrationEstimator`] (RMS of `linear_acceleration.z − g` over a
@@ -21,7 +21,7 @@
 //!    the observations, padded by 5 %), `map.mcap` (Foxglove: `/map` grid with the four map
 //!    fields, `/observations` point cloud, `/path` of pose estimates), and with `--validation`
 //!    (CSV `x, y, vibration` measured with precise localisation) `validation.csv`
-//!    (`model, rmse, wrmse` of each posterior mean at the validation points, METHOD.md §5).
+//!    (`model, rmse, wrmse` of each posterior mean at the validation points, docs/method.md §5).
 
 use std::collections::BTreeMap;
 use std::fs;
@@ -458,7 +458,7 @@ pub struct ValidationRow {
     pub model: String,
     /// RMSE of the posterior mean at the validation points.
     pub rmse: f64,
-    /// WRMSE (METHOD.md §5) of the posterior mean at the validation points.
+    /// WRMSE (docs/method.md §5) of the posterior mean at the validation points.
     pub wrmse: f64,
 }
 

@@ -1,4 +1,4 @@
-//! The heteroscedastic-localisation ablation (METHOD.md §6.2): on the very observations one
+//! The heteroscedastic-localisation ablation (docs/method.md §6.2): on the very observations one
 //! closed-loop run collected, compare the uncertain-input GP given each observation's reported
 //! covariance, the same GP given one constant covariance (the mean reported variance), and the
 //! standard GP on the estimated locations.

@@ -1,4 +1,4 @@
-//! Experiment configuration. Every default is the paper's protocol (METHOD.md §6.1); every
+//! Experiment configuration. Every default is the paper's protocol (docs/method.md §6.1); every
 //! choice the paper leaves open is a value here, not a constant in code.
 //!
 //! The types derive serde with `deny_unknown_fields`, so a TOML or JSON reader rejects unknown
@@ -140,7 +140,7 @@ impl Default for NoiseConfig {
     }
 }
 
-/// `[localisation]`: `isotropic` (the paper) or `gps-denied` zones (METHOD.md §6.2).
+/// `[localisation]`: `isotropic` (the paper) or `gps-denied` zones (docs/method.md §6.2).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LocalisationConfig {
@@ -222,7 +222,7 @@ impl Default for PlannerConfig {
     }
 }
 
-/// `[observations]`: on arrival (the paper) or along the path (field mode, METHOD.md §6.3).
+/// `[observations]`: on arrival (the paper) or along the path (field mode, docs/method.md §6.3).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ObservationConfig {

@@ -1,6 +1,6 @@
 //! # uibo-sim
 //!
-//! The simulated world of the paper's experiments (Oliveira et al., ISRR 2017, §5.1; METHOD.md
+//! The simulated world of the paper's experiments (Oliveira et al., ISRR 2017, §5.1; docs/method.md
 //! §5–6): random RKHS terrains, a robot driving straight lines with execution noise, isotropic
 //! or GPS-denied localisation, observations on arrival or along the path (optionally through a
 //! simulated IMU and the field vibration estimator), trials with common random numbers, and the

@@ -32,7 +32,7 @@ pub enum LocalisationModel {
         /// Error std per coordinate.
         std: f64,
     },
-    /// Heteroscedastic localisation (METHOD.md §6.2). Outside the zones a GPS fix gives
+    /// Heteroscedastic localisation (docs/method.md §6.2). Outside the zones a GPS fix gives
     /// independent `N(0, gps_std² I)` errors. Inside, the error is a random walk whose covariance
     /// grows by `growth_per_metre · I` per unit distance driven, starting from the last fix; the
     /// reported covariance is the walk's current covariance, so errors are drawn from exactly the

@@ -1,4 +1,4 @@
-//! The paper's metrics (§5.1, METHOD.md §5).
+//! The paper's metrics (§5.1, docs/method.md §5).
 
 /// `RMSE = sqrt(mean_j (m_j - f_j)²)`. Returns NaN for empty input.
 pub fn rmse(predicted: &[f64], truth: &[f64]) -> f64 {

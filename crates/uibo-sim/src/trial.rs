@@ -1,4 +1,4 @@
-//! One trial: one method on one scenario from a seed (METHOD.md §6).
+//! One trial: one method on one scenario from a seed (docs/method.md §6).
 //!
 //! Iteration `t`: the planner chooses `x_t` from the last estimate `x̂_{t-1}`; the robot drives a
 //! straight line from its true position to `x_t + e_e` (clipped to the domain); observations are

@@ -1,4 +1,4 @@
-//! The vibration estimator of the field robot (METHOD.md §7): RMS of vertical linear
+//! The vibration estimator of the field robot (docs/method.md §7): RMS of vertical linear
 //! acceleration with gravity removed, over a sliding window of IMU samples, posted at a fixed
 //! rate only while the speed is within a band. The field pipeline and the simulated IMU share it.
 

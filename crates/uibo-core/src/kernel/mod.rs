@@ -21,7 +21,7 @@ use crate::error::{Error, Result};
 use crate::input::{InputRef, Inputs};
 
 /// Which value the expected kernel takes on the diagonal of a Gram matrix, where an input is
-/// paired with *itself* (METHOD.md §1).
+/// paired with *itself* (docs/method.md §1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum Diagonal {
