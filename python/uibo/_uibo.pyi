@@ -1,10 +1,33 @@
-"""Type stubs of the native module ``uibo._uibo`` (re-exported by ``uibo``)."""
+"""Type stubs of the native module ``uibo._uibo`` (re-exported by ``uibo``).
+
+They describe the runtime signatures (``python3 -m mypy.stubtest uibo._uibo`` checks them):
+the classes are pyo3 classes, so they cannot be subclassed (``@final``) and are built by
+``__new__``; a default pyo3 does not expose (a Rust ``Vec::new()``) is written ``...``.
+"""
 
 from os import PathLike
-from typing import Any, Literal, Mapping, Sequence, overload
+from typing import Any, Literal, Sequence, TypeAlias, final, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "__version__",
+    "GaussianProcess",
+    "Planner",
+    "expected_se_kernel",
+    "sigma_points",
+    "run_experiment",
+    "sweep_config",
+    "run_job",
+    "_RunFolder",
+    "UiboError",
+    "InvalidInputError",
+    "ShapeError",
+    "ConfigError",
+    "NumericalError",
+    "NotFittedError",
+]
 
 __version__: str
 
@@ -26,8 +49,23 @@ class NumericalError(UiboError, ValueError):
 class NotFittedError(UiboError, ValueError, AttributeError):
     """The model has no data yet: call fit (or observe) first."""
 
-Diagonal = Literal["same-input", "embedding"]
+# Stub-only aliases (absent at runtime, hence private).
+_Diagonal: TypeAlias = Literal["same-input", "embedding"]
+"""The diagonal convention of the expected kernel."""
+_Method: TypeAlias = Literal["bo", "ubo", "uibo"]
+"""A planner method."""
+_Acquisition: TypeAlias = Literal["ducb", "es", "ucb", "ei"]
+"""An acquisition as the planner reports it (``"lcb"`` is accepted as ``"ucb"``)."""
+_Learner: TypeAlias = Literal["lbfgs", "l-bfgs", "l-bfgs-b", "cobyla"]
+"""A hyperparameter optimiser (the three L-BFGS names are the same one)."""
+_Config: TypeAlias = None | str | PathLike[str] | dict[str, Any]
+"""An experiment configuration: ``None`` (the paper's protocol), a ``dict`` (a ``dict``
+subclass, not any mapping), a TOML string (a ``str`` holding a newline or ``=``) or a path
+(any other ``str``, or an ``os.PathLike``) to a TOML file."""
+_Columns: TypeAlias = dict[str, NDArray[Any]]
+"""Equal-length 1-D numpy arrays by column name, ready for ``pandas.DataFrame``."""
 
+@final
 class GaussianProcess:
     """GP regression on Gaussian inputs ``N(X[i], X_cov[i])`` with the expected SE kernel.
 
@@ -36,14 +74,14 @@ class GaussianProcess:
     function (no observation noise in ``std``/``cov``).
     """
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         lengthscale: float | ArrayLike,
         signal_std: float = 1.0,
         noise_std: float = 0.1,
         mean: float = 0.0,
-        diagonal: Diagonal = "same-input",
-    ) -> None: ...
+        diagonal: _Diagonal = "same-input",
+    ) -> GaussianProcess: ...
     def fit(self, X: ArrayLike, y: ArrayLike, X_cov: ArrayLike | None = None) -> GaussianProcess:
         """Fits to ``y[i]`` observed at ``N(X[i], X_cov[i])``; returns self."""
     @overload
@@ -53,7 +91,46 @@ class GaussianProcess:
         X_cov: ArrayLike | None = None,
         return_std: Literal[False] = False,
         return_cov: Literal[False] = False,
-    ) -> NDArray[np.float64]: ...
+    ) -> NDArray[np.float64]:
+        """Posterior mean ``(n,)`` at ``N(X[i], X_cov[i])``."""
+    @overload
+    def predict(
+        self,
+        X: ArrayLike,
+        X_cov: ArrayLike | None,
+        return_std: Literal[True],
+        return_cov: Literal[False] = False,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(mean (n,), std (n,))``, the latent standard deviation."""
+    @overload
+    def predict(
+        self,
+        X: ArrayLike,
+        X_cov: ArrayLike | None = None,
+        *,
+        return_std: Literal[True],
+        return_cov: Literal[False] = False,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(mean (n,), std (n,))``, the latent standard deviation."""
+    @overload
+    def predict(
+        self,
+        X: ArrayLike,
+        X_cov: ArrayLike | None,
+        return_std: Literal[False],
+        return_cov: Literal[True],
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(mean (n,), cov (n, n))``, the latent covariance."""
+    @overload
+    def predict(
+        self,
+        X: ArrayLike,
+        X_cov: ArrayLike | None = None,
+        *,
+        return_std: Literal[False] = False,
+        return_cov: Literal[True],
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(mean (n,), cov (n, n))``, the latent covariance."""
     @overload
     def predict(
         self,
@@ -61,49 +138,86 @@ class GaussianProcess:
         X_cov: ArrayLike | None = None,
         return_std: bool = False,
         return_cov: bool = False,
-    ) -> NDArray[np.float64] | tuple[NDArray[np.float64], NDArray[np.float64]]: ...
-    def add(self, x: ArrayLike, y: float, x_cov: ArrayLike | None = None) -> None:
-        """Adds one observation in O(n²) (the first one fits)."""
+    ) -> NDArray[np.float64] | tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The mean, or ``(mean, std)`` / ``(mean, cov)``; both flags raise
+        :class:`InvalidInputError`."""
+    def add(self, x: ArrayLike, y: float | ArrayLike, x_cov: ArrayLike | None = None) -> None:
+        """Adds one observation ``y`` (a single number) at ``N(x, x_cov)`` in O(n²) (the first
+        one fits); ``x_cov`` is ``None``, ``(d,)`` variances or ``(d, d)``."""
     @overload
-    def log_marginal_likelihood(self, eval_gradient: Literal[False] = False) -> float: ...
+    def log_marginal_likelihood(self, eval_gradient: Literal[False] = False) -> float:
+        """The log marginal likelihood of the data."""
     @overload
     def log_marginal_likelihood(
         self, eval_gradient: Literal[True]
-    ) -> tuple[float, NDArray[np.float64]]: ...
+    ) -> tuple[float, NDArray[np.float64]]:
+        """``(value, gradient)``, the gradient with respect to ``log(lengthscale…),
+        log(signal_std), log(noise_std)``."""
+    @overload
+    def log_marginal_likelihood(
+        self, eval_gradient: bool
+    ) -> float | tuple[float, NDArray[np.float64]]: ...
     def optimize(
         self,
-        method: Literal["lbfgs", "cobyla"] = "lbfgs",
+        method: _Learner = "lbfgs",
         restarts: int = 5,
         seed: int = 0,
         max_evaluations: int = 500,
-        bounds: Mapping[str, tuple[float, float]] | None = None,
+        bounds: dict[str, tuple[float, float]] | None = None,
         fixed: Sequence[str] | None = None,
     ) -> GaussianProcess:
-        """Learns the hyperparameters by maximising the log marginal likelihood; returns self."""
+        """Learns the hyperparameters by maximising the log marginal likelihood; returns self.
+
+        ``bounds`` maps hyperparameter names (``"lengthscale"``, ``"lengthscale[q]"``,
+        ``"signal_std"``, ``"noise_std"``) to ``(lower, upper)``; ``fixed`` names those held at
+        their current value.
+        """
     def training_data(
         self,
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """``(X (n, d), X_cov (n, d, d), y (n,))``."""
+    def __reduce__(
+        self,
+    ) -> tuple[
+        type[GaussianProcess],
+        tuple[NDArray[np.float64], float, float, float, _Diagonal],
+        tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] | None,
+    ]:
+        """Pickling: the constructor arguments, then the training data (refitted on load)."""
+    def __setstate__(self, state: tuple[ArrayLike, ArrayLike, ArrayLike] | None) -> None:
+        """Restores the training data saved by ``__reduce__`` (refits, so O(n³))."""
     @property
-    def lengthscale(self) -> NDArray[np.float64]: ...
+    def lengthscale(self) -> NDArray[np.float64]:
+        """The lengthscales, one per dimension (one entry if isotropic and not fitted yet)."""
     @property
-    def signal_std(self) -> float: ...
+    def signal_std(self) -> float:
+        """The signal standard deviation ``sf``."""
     @property
-    def noise_std(self) -> float: ...
+    def noise_std(self) -> float:
+        """The observation-noise standard deviation ``sn``."""
     @property
-    def mean(self) -> float: ...
+    def mean(self) -> float:
+        """The constant prior mean ``m0``."""
     @property
-    def diagonal(self) -> Diagonal: ...
+    def diagonal(self) -> _Diagonal:
+        """The diagonal convention: ``"same-input"`` or ``"embedding"``."""
     @property
-    def hyperparameters(self) -> dict[str, float]: ...
+    def hyperparameters(self) -> dict[str, float]:
+        """Hyperparameters by name, natural units (the order of the LML gradient)."""
     @property
-    def is_fitted(self) -> bool: ...
+    def is_fitted(self) -> bool:
+        """Whether the model has data."""
     @property
-    def n_samples(self) -> int: ...
+    def n_samples(self) -> int:
+        """Number of observations (0 before fit)."""
     @property
-    def n_features(self) -> int | None: ...
+    def n_features(self) -> int | None:
+        """Input dimension (``None`` before fit)."""
     @property
-    def optimization_report(self) -> dict[str, Any] | None: ...
+    def optimization_report(self) -> dict[str, Any] | None:
+        """What the last ``optimize`` achieved: ``log_marginal_likelihood``, ``params`` (by
+        name), ``evaluations``, ``converged``, ``successful_starts`` (``None`` if the data or
+        hyperparameters changed since)."""
 
 def expected_se_kernel(
     mean_a: ArrayLike,
@@ -113,20 +227,26 @@ def expected_se_kernel(
     lengthscale: float | ArrayLike,
     signal_std: float = 1.0,
 ) -> float:
-    """``E[k(x_a, x_b)]`` for independent Gaussian ``x_a``, ``x_b`` and the SE kernel."""
+    """``E[k(x_a, x_b)]`` for independent Gaussian ``x_a``, ``x_b`` and the SE kernel.
+
+    Covariances: ``None``, ``(d,)`` variances or ``(d, d)``.
+    """
 
 def sigma_points(
     mean: ArrayLike, cov: ArrayLike, k: float = 1.0
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Unscented sigma points ``(2d+1, d)`` and weights ``(2d+1,)`` of ``N(mean, cov)``."""
+    """Unscented sigma points ``(2d+1, d)`` and weights ``(2d+1,)`` of ``N(mean, cov)``
+    (``d + k > 0``)."""
 
+@final
 class Planner:
-    """The ask/tell planner (BO, UBO, UIBO × DUCB, ES, UCB, EI)."""
+    """The ask/tell planner (BO, UBO, UIBO × DUCB, ES, UCB, EI): ``suggest`` where to go next,
+    ``observe`` what was felt there."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         bounds: ArrayLike,
-        method: Literal["bo", "ubo", "uibo"] = "uibo",
+        method: _Method = "uibo",
         acquisition: Literal["ducb", "es", "ucb", "lcb", "ei"] = "ducb",
         kappa: float = 10.0,
         gamma: float = 1.0,
@@ -139,75 +259,109 @@ class Planner:
         *,
         xi: float = 0.01,
         unscented_k: float = 1.0,
-        diagonal: Diagonal = "same-input",
+        diagonal: _Diagonal = "same-input",
         relearn_every: int | None = None,
         candidates: int | None = None,
-    ) -> None: ...
+    ) -> Planner:
+        """``bounds`` is ``(d, 2)``: lower, upper per coordinate."""
     def suggest(
         self, estimate: ArrayLike, estimate_cov: ArrayLike | None = None
     ) -> NDArray[np.float64]:
-        """The next target ``(d,)`` from the current location estimate."""
-    def observe(self, x: ArrayLike, y: float, x_cov: ArrayLike | None = None) -> None:
-        """Adds the observation ``y`` at ``N(x, x_cov)``."""
+        """The next target ``(d,)`` from the location estimate (and its covariance, read by
+        path-aware safety under UIBO)."""
+    def observe(self, x: ArrayLike, y: float | ArrayLike, x_cov: ArrayLike | None = None) -> None:
+        """Adds the observation ``y`` (a single number) felt at ``N(x, x_cov)`` (``x_cov``
+        ``None``, ``(d,)`` variances or ``(d, d)``); may relearn hyperparameters (see
+        ``relearn_every``)."""
     def posterior(
         self, X: ArrayLike, X_cov: ArrayLike | None = None
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Posterior ``(mean, std)`` of the planner's GP."""
+        """Posterior ``(mean, std)`` (latent std) of the planner's GP at ``N(X[i], X_cov[i])``."""
     def acquisition_values(self, estimate: ArrayLike, points: ArrayLike) -> NDArray[np.float64]:
-        """The acquisition ``suggest`` maximises, at the rows of ``points``."""
+        """The acquisition ``suggest`` maximises from ``estimate``, at the rows of ``points``
+        ``(m, d)``."""
     def relearn(self) -> bool:
-        """Re-estimates the hyperparameters now; returns whether it did."""
+        """Re-estimates the hyperparameters now (only with ``relearn_every`` set); returns
+        whether it did."""
     @property
-    def n_observations(self) -> int: ...
+    def n_observations(self) -> int:
+        """Number of observations."""
     @property
-    def dim(self) -> int: ...
+    def dim(self) -> int:
+        """The dimension ``d``."""
     @property
-    def method(self) -> str: ...
+    def method(self) -> _Method:
+        """``"bo"``, ``"ubo"`` or ``"uibo"``."""
     @property
-    def acquisition(self) -> str: ...
+    def acquisition(self) -> _Acquisition:
+        """``"ducb"``, ``"es"``, ``"ucb"`` or ``"ei"``."""
     @property
-    def hyperparameters(self) -> dict[str, float]: ...
+    def hyperparameters(self) -> dict[str, float]:
+        """The current hyperparameters by name (natural units)."""
 
 def run_experiment(
-    config: None | str | PathLike[str] | Mapping[str, Any] = None,
+    config: _Config = None,
     trials: int | None = None,
     iterations: int | None = None,
     seed: int | None = None,
     jobs: int | None = None,
     methods: Sequence[str] | None = None,
 ) -> dict[str, Any]:
-    """The CLI's experiment; returns ``iterations``, ``summary``, ``trials`` (dicts of numpy
-    arrays) and ``config`` (the resolved TOML)."""
+    """The CLI's experiment (``uibo run``), every (method, trial) with the GIL released.
+
+    Returns ``iterations``, ``summary`` and ``trials`` (each a dict of equal-length numpy
+    arrays) and ``config`` (the resolved TOML). ``jobs`` is the number of threads (``None``:
+    one per core); ``None`` leaves a configuration value as it is.
+    """
 
 # The native half of uibo.distributed (not public API).
 
 def sweep_config(
-    config: None | str | PathLike[str] | Mapping[str, Any] = None,
+    config: _Config = None,
     trials: int | None = None,
     iterations: int | None = None,
     seed: int | None = None,
     methods: Sequence[str] | None = None,
-    overrides: Sequence[tuple[str, str]] = (),
+    overrides: Sequence[tuple[str, str]] = ...,
 ) -> str:
-    """The resolved configuration TOML; overrides are (dotted key, JSON value) pairs."""
+    """The resolved configuration TOML, as ``uibo run`` writes ``config.toml``.
+
+    Precedence: defaults < ``config`` < ``overrides`` ((dotted key, JSON value) pairs, in
+    order; none by default) < ``trials``, ``iterations``, ``seed``, ``methods``.
+    """
 
 def run_job(
     config_toml: str, method: str, trial: int, hidden: bool, mcap: bool
 ) -> tuple[str, bytes | None]:
-    """Runs one (method, trial) job: its part (JSON) and its MCAP bytes."""
+    """Runs one (method, trial) job: its part (JSON) and, with ``mcap`` (and a visible job),
+    its MCAP bytes."""
 
+@final
 class _RunFolder:
     """A results folder laid out as ``uibo run`` does."""
 
-    def __init__(
-        self, out: str, config_toml: str, formats: Sequence[str] = ("csv",), resume: bool = False
-    ) -> None: ...
+    def __new__(
+        cls,
+        out: str | PathLike[str],
+        config_toml: str,
+        formats: Sequence[str] = ...,
+        resume: bool = False,
+    ) -> _RunFolder:
+        """Prepares ``out`` for the configuration ``config_toml`` (see ``uibo run --resume``);
+        ``formats`` holds ``"csv"`` and/or ``"mcap"`` (default ``["csv"]``)."""
     @property
-    def config_toml(self) -> str: ...
+    def config_toml(self) -> str:
+        """The resolved configuration as written to ``config.toml``."""
     @property
-    def writes_mcap(self) -> bool: ...
-    def pending(self) -> list[tuple[str, int, bool]]: ...
+    def writes_mcap(self) -> bool:
+        """Whether MCAP files are written."""
+    def pending(self) -> list[tuple[str, int, bool]]:
+        """The jobs still to run, as ``(method, trial, hidden)`` in output order."""
     def store(
         self, method: str, trial: int, hidden: bool, part: str, mcap: bytes | None = None
-    ) -> None: ...
-    def finish(self) -> dict[str, Any]: ...
+    ) -> None:
+        """Stores one job's result (from :func:`run_job`) atomically: MCAP bytes first, then
+        the part."""
+    def finish(self) -> _Columns:
+        """Writes ``iterations.csv`` and ``summary.csv`` from the stored parts and returns the
+        summary columns (as ``run_experiment(...)["summary"]``)."""
