@@ -8,15 +8,19 @@ lint:
 	cargo clippy --workspace --all-targets -- -D warnings
 
 # The serde round trip is run explicitly with the feature on, not left to feature unification
-# through uibo-py.
+# through uibo-py; uibo-core also builds and tests alone without its default features; the
+# cargo-fuzz targets (their own workspace) must compile.
 rust-test:
 	cargo test --workspace
 	cargo test -p uibo-core --features serde --test gp serde
+	cargo test -p uibo-core --no-default-features
+	cargo check --manifest-path fuzz/Cargo.toml
 
 docs:
 	RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps
 
-# Builds the `uibo` package (maturin, abi3) into the current Python, then runs its tests. A dev
+# Builds the `uibo` package (maturin, abi3) into the current Python, checks the repository's
+# stubs (python/uibo/_uibo.pyi) against the built module with stubtest, then runs its tests. A dev
 # build reuses the dependencies rust-test compiled (the test profile inherits dev's opt-level 3
 # for dependencies), so it takes about a minute; `pip install .` without MATURIN_PEP517_ARGS
 # builds the release wheel. (Cargo's `test` profile cannot be used: it yields a test harness,
@@ -24,5 +28,6 @@ docs:
 python-test:
 	MATURIN_PEP517_ARGS="--profile dev" python3 -m pip install --quiet --no-build-isolation \
 		--no-deps --force-reinstall --root-user-action=ignore .
+	MYPYPATH=python python3 -m mypy.stubtest uibo._uibo
 	cargo build -q -p uibo-cli
 	python3 -m pytest -q -rs python/tests

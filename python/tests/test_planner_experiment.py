@@ -139,6 +139,8 @@ def test_run_experiment_equals_the_cli_summary_for_the_same_config_and_seed(tmp_
         cwd=REPO, check=True,
     )
     ours = uibo.run_experiment(**SMALL, seed=7)
+    # the resolved configuration is the CLI's config.toml, to the byte
+    assert ours["config"] == (out / "config.toml").read_text()
     with open(out / "summary.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert list(rows[0]) == list(ours["summary"])

@@ -1,8 +1,8 @@
 //! `uibo.run_experiment`: the CLI's experiment (`uibo run`) from Python, results as columns.
 //!
-//! The configuration is parsed and validated here in Rust with the same serde types the CLI
-//! reads (`uibo_sim::ExperimentConfig`, unknown keys rejected); precedence is the CLI's:
-//! defaults < configuration < keyword overrides.
+//! The configuration is parsed and loaded by `uibo_io::config`, as the CLI does (unknown keys
+//! rejected); precedence is the CLI's: defaults < configuration < keyword overrides. The
+//! resolved configuration returned as `config` is the text of the CLI's `config.toml`.
 
 use std::path::Path;
 
@@ -24,19 +24,11 @@ fn axes(dim: usize) -> Vec<String> {
 }
 
 fn parse_toml(text: &str, origin: &str) -> Result<ExperimentConfig> {
-    toml::from_str(text).map_err(|e| Error::Config(format!("{origin}: {e}")))
+    uibo_io::config::parse(text, origin).map_err(|e| Error::Config(format!("{e:#}")))
 }
 
 fn load(path: &Path) -> Result<ExperimentConfig> {
-    if path.is_dir() {
-        return Err(Error::Config(format!(
-            "config {} is a directory, expected a TOML file",
-            path.display()
-        )));
-    }
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| Error::Config(format!("reading config {}: {e}", path.display())))?;
-    parse_toml(&text, &path.display().to_string())
+    uibo_io::config::load(path).map_err(|e| Error::Config(format!("{e:#}")))
 }
 
 /// `None` (the paper's protocol), a dict, a TOML string, or a path (`str` or `os.PathLike`).
@@ -134,7 +126,7 @@ pub(crate) fn run_experiment<'py>(
     out.set_item("summary", summary_columns(py, &result.summary)?)?;
     out.set_item("trials", trial_columns(py, &result)?)?;
     let resolved =
-        toml::to_string(&config).map_err(|e| Error::Config(format!("serialising: {e}")))?;
+        uibo_io::config::to_toml(&config).map_err(|e| Error::Config(format!("{e:#}")))?;
     out.set_item("config", resolved)?;
     Ok(out)
 }
