@@ -8,8 +8,8 @@ use std::collections::BTreeMap;
 use std::io::{Read, Write};
 use std::path::Path;
 
+use crate::mcap_check::CheckedRecords;
 use anyhow::{Context, Result, bail};
-use mcap::read::LinearReader;
 use mcap::records::{ChunkHeader, Record};
 
 /// One channel as the file declares it, with what was counted.
@@ -60,11 +60,11 @@ fn scan(bytes: &[u8]) -> Result<Report> {
     let mut report = Report::default();
     let mut footer = false;
     // Top-level records, chunks whole; every record length is checked against the file size.
-    for record in LinearReader::new(bytes)? {
+    for record in CheckedRecords::new(bytes) {
         match record? {
             Record::Chunk { header, data } => {
                 let records = decompress_chunk(&header, &data)?;
-                for inner in LinearReader::sans_magic(&records) {
+                for inner in CheckedRecords::sans_magic(&records) {
                     match inner? {
                         r @ (Record::Schema { .. }
                         | Record::Channel(_)

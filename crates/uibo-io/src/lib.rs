@@ -10,6 +10,7 @@
 pub mod atomic;
 pub mod config;
 pub mod inspect;
+pub mod mcap_check;
 pub mod mcap_out;
 pub mod replay;
 pub mod results;

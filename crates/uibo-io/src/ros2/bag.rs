@@ -249,7 +249,7 @@ pub fn read_bag_from(
 ) -> Result<BagStats> {
     let limit = usize::try_from(size.max(MIN_RECORD_LIMIT)).unwrap_or(usize::MAX);
     let options = LinearReaderOptions::default().with_record_length_limit(limit);
-    let reader = mcap::io::MessageReader::new_with_options(FramingGuard::new(source), options);
+    let reader = crate::mcap_check::CheckedMessages::new(FramingGuard::new(source), options);
     let mut stats = BagStats::default();
     // channel id → (kind), checked once per channel
     let mut checked: BTreeMap<u16, Option<MessageKind>> = BTreeMap::new();
