@@ -1,15 +1,15 @@
 //! `uibo simulate-bag`: a ROS 2 bag (MCAP, CDR) of the simulated field robot, for trying
 //! `uibo replay` without a robot and for testing it against a known terrain.
 //!
-//! The robot drives a lawnmower over the configured domain: `lanes` lanes along x at
-//! `y_k = lower_y + (k + ½)·H/lanes`, alternating direction, joined along y at the ends, then
-//! (unless `--single-pass`) the same along y ([`crosshatch`]), at the constant
-//! `observations.speed`. The terrain is trial `trial`'s RKHS terrain of the
-//! configuration ([`uibo_sim::trial::terrain`]). Topics:
+//! The robot is [`uibo_sim::field_robot::FieldRobot`]: a lawnmower over the configured domain,
+//! `lanes` lanes along x at `y_k = lower_y + (k + ½)·H/lanes`, alternating direction, joined
+//! along y at the ends, then (unless `--single-pass`) the same along y, at the constant
+//! `observations.speed`, over trial `trial`'s RKHS terrain of the configuration. This module
+//! only turns its samples into ROS 2 messages. Topics:
 //!
 //! | topic | type | content |
 //! |---|---|---|
-//! | `/imu/data` | `sensor_msgs/msg/Imu` | at `observations.imu_rate_hz`: `linear_acceleration.z = g + |f(x_true)|·ε`, `ε ~ N(0, 1)` (the simulator's IMU model, so the RMS over a window estimates `f`) |
+//! | `/imu/data` | `sensor_msgs/msg/Imu` | at `observations.imu_rate_hz`: `linear_acceleration.z = g + f(x_true)·ε`, `ε ~ N(0, 1)` (the simulator's IMU model, [`uibo_sim::field_robot::imu_vertical_acceleration`], so the RMS over a window estimates `|f|`) |
 //! | `/odometry/filtered` | `nav_msgs/msg/Odometry` | at 20 Hz: the localiser's estimate ([`uibo_sim::localisation::Localiser`]: GPS error outside the denied zones, a random walk with growing variance inside) with its variance on the x and y diagonal of the 6×6 covariance; twist = the forward speed |
 //! | `/ground_truth/odom` | `nav_msgs/msg/Odometry` | at 20 Hz: the true pose (zero covariance) |
 //!
@@ -21,9 +21,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, ensure};
-use rand_distr::{Distribution, StandardNormal};
-use uibo_sim::localisation::Localiser;
-use uibo_sim::seeds::{self, Stream};
+use uibo_sim::field_robot::FieldRobot;
 use uibo_sim::{ExperimentConfig, Terrain};
 
 use crate::atomic::write_text;
@@ -50,59 +48,6 @@ pub struct SimulatedBag {
     pub duration: f64,
     /// Path length (m).
     pub length: f64,
-}
-
-/// The cross-hatch waypoints: [`lawnmower`] lanes along x, then the same along y starting
-/// from the end of the first pass, so every area is seen twice and at different distances into
-/// a GPS-denied zone.
-pub fn crosshatch(lower: [f64; 2], upper: [f64; 2], lanes: usize) -> Vec<[f64; 2]> {
-    let mut points = lawnmower(lower, upper, lanes);
-    let swapped = lawnmower([lower[1], lower[0]], [upper[1], upper[0]], lanes);
-    let end = points.last().copied().unwrap_or(lower);
-    // start the second pass at the corner nearest to where the first ended
-    let mut second: Vec<[f64; 2]> = swapped.iter().map(|p| [p[1], p[0]]).collect();
-    let near = |p: &[f64; 2]| (p[0] - end[0]).hypot(p[1] - end[1]);
-    let first = second.first().map(near).unwrap_or(0.0);
-    let last = second.last().map(near).unwrap_or(0.0);
-    if last < first {
-        second.reverse();
-    }
-    points.extend(second);
-    points
-}
-
-/// The lawnmower waypoints over `[lower, upper]` with `lanes` lanes along x.
-pub fn lawnmower(lower: [f64; 2], upper: [f64; 2], lanes: usize) -> Vec<[f64; 2]> {
-    let h = (upper[1] - lower[1]) / lanes as f64;
-    let mut points = Vec::with_capacity(2 * lanes);
-    for k in 0..lanes {
-        let y = lower[1] + (k as f64 + 0.5) * h;
-        let (a, b) = if k % 2 == 0 {
-            (lower[0], upper[0])
-        } else {
-            (upper[0], lower[0])
-        };
-        points.push([a, y]);
-        points.push([b, y]);
-    }
-    points
-}
-
-/// The position at arc length `s` along the polyline (clamped to its ends) and the heading of
-/// its segment.
-fn along(points: &[[f64; 2]], cumulative: &[f64], s: f64) -> ([f64; 2], f64) {
-    let k = cumulative
-        .partition_point(|c| *c <= s)
-        .clamp(1, points.len().saturating_sub(1).max(1));
-    let (a, b) = (points[k - 1], points[k.min(points.len() - 1)]);
-    let len = cumulative[k.min(cumulative.len() - 1)] - cumulative[k - 1];
-    let u = if len > 0.0 {
-        ((s - cumulative[k - 1]) / len).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    let p = [a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1])];
-    (p, (b[1] - a[1]).atan2(b[0] - a[0]))
 }
 
 fn header(ns: u64, frame: &str) -> Header {
@@ -172,81 +117,66 @@ pub fn simulate_bag(args: &SimulateBagOptions) -> Result<SimulatedBag> {
     ensure!(args.lanes >= 1, "--lanes must be at least 1");
     let config = config(args)?;
     let domain = config.domain()?;
-    let terrain = uibo_sim::trial::terrain(&config, args.trial)?;
     let lower = [domain.lower()[0], domain.lower()[1]];
     let upper = [domain.upper()[0], domain.upper()[1]];
-    let points = if args.single_pass {
-        lawnmower(lower, upper, args.lanes)
-    } else {
-        crosshatch(lower, upper, args.lanes)
-    };
-    let mut cumulative = vec![0.0];
-    for w in points.windows(2) {
-        let last = cumulative.last().copied().unwrap_or(0.0);
-        cumulative.push(last + (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]));
-    }
-    let length = cumulative.last().copied().unwrap_or(0.0);
-    let speed = config.observations.speed;
-    let imu_hz = config.observations.imu_rate_hz;
-    let gravity = config.vibration_settings().gravity;
-    let duration = length / speed;
-    let imu_count = (duration * imu_hz).floor() as usize + 1;
-    let odom_every = (imu_hz / ODOMETRY_HZ).round().max(1.0) as usize;
-
-    let mut loc_rng = seeds::rng(config.seed, args.trial, Stream::Localisation);
-    let mut imu_rng = seeds::rng(config.seed, args.trial, Stream::Observation);
-    let mut localiser = Localiser::new(config.localisation_model()?, 2, &points[0]);
+    let robot = FieldRobot::new(
+        &config,
+        args.trial,
+        args.lanes,
+        args.single_pass,
+        ODOMETRY_HZ,
+    )?;
+    let terrain = robot.terrain().clone();
+    let (imu_messages, duration, length, speed) = (
+        robot.imu_count(),
+        robot.duration(),
+        robot.length(),
+        robot.speed(),
+    );
 
     let result = (|| -> Result<SimulatedBag> {
         let mut bag = BagWriter::create(&args.out)?;
         let imu_channel = bag.add_topic("/imu/data", MessageKind::Imu)?;
         let odom_channel = bag.add_topic("/odometry/filtered", MessageKind::Odometry)?;
         let truth_channel = bag.add_topic("/ground_truth/odom", MessageKind::Odometry)?;
-        let mut previous = points[0];
         let mut odometry_messages = 0;
-        for k in 0..imu_count {
-            let t = k as f64 / imu_hz;
-            let ns = START_NS + (t * 1e9).round() as u64;
-            let (true_xy, yaw) = along(&points, &cumulative, speed * t);
-            localiser.travel(&previous, &true_xy, &mut loc_rng);
-            previous = true_xy;
-            let epsilon: f64 = StandardNormal.sample(&mut imu_rng);
-            let amplitude = terrain.value(&true_xy).abs();
+        for sample in robot {
+            let ns = START_NS + (sample.time * 1e9).round() as u64;
             let imu = Imu {
                 header: header(ns, "imu_link"),
-                orientation: yaw_quaternion(yaw),
+                orientation: yaw_quaternion(sample.yaw),
                 orientation_covariance: diagonal3(1e-4),
                 angular_velocity: Vector3::default(),
                 angular_velocity_covariance: diagonal3(1e-4),
                 linear_acceleration: Vector3 {
                     x: 0.0,
                     y: 0.0,
-                    z: gravity + amplitude * epsilon,
+                    z: sample.vertical_acceleration,
                 },
                 linear_acceleration_covariance: diagonal3(1e-2),
             };
             bag.write_imu(imu_channel, &imu)?;
-            if k % odom_every == 0 {
-                let (estimate, variance) = localiser.estimate(&true_xy, &mut loc_rng);
+            if let Some(estimate) = sample.estimate {
+                let variance = estimate.variance;
                 let mut odom = Odometry {
                     header: header(ns, "map"),
                     child_frame_id: "base_link".into(),
                     ..Odometry::default()
                 };
                 odom.pose.pose.position = Vector3 {
-                    x: estimate[0],
-                    y: estimate[1],
+                    x: estimate.position[0],
+                    y: estimate.position[1],
                     z: 0.0,
                 };
-                odom.pose.pose.orientation = yaw_quaternion(yaw);
+                odom.pose.pose.orientation = yaw_quaternion(sample.yaw);
                 odom.pose.covariance = diagonal6([variance, variance, 1e-2, 1e-3, 1e-3, 1e-2]);
                 odom.twist.twist.linear.x = speed;
                 odom.twist.covariance = diagonal6([1e-3; 6]);
                 bag.write_odometry(odom_channel, &odom)?;
                 let mut truth = odom.clone();
                 truth.pose.pose.position = Vector3 {
-                    x: true_xy[0],
-                    y: true_xy[1],
+                    x: sample.true_position[0],
+                    y: sample.true_position[1],
                     z: 0.0,
                 };
                 truth.pose.covariance = [0.0; 36];
@@ -256,7 +186,7 @@ pub fn simulate_bag(args: &SimulateBagOptions) -> Result<SimulatedBag> {
         }
         bag.finish()?;
         Ok(SimulatedBag {
-            imu_messages: imu_count,
+            imu_messages,
             odometry_messages,
             duration,
             length,
@@ -303,22 +233,4 @@ fn diagonal6(d: [f64; 6]) -> [f64; 36] {
         m[7 * i] = d[i];
     }
     m
-}
-
-#[cfg(test)]
-mod tests {
-    #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-    use super::*;
-
-    #[test]
-    fn the_lawnmower_alternates_direction_on_evenly_spaced_lanes() {
-        let p = lawnmower([0.0, 0.0], [10.0, 4.0], 2);
-        assert_eq!(p, vec![[0.0, 1.0], [10.0, 1.0], [10.0, 3.0], [0.0, 3.0]]);
-        let cumulative = [0.0, 10.0, 12.0, 22.0];
-        assert_eq!(along(&p, &cumulative, 5.0).0, [5.0, 1.0]);
-        assert_eq!(along(&p, &cumulative, 11.0).0, [10.0, 2.0]);
-        assert_eq!(along(&p, &cumulative, 17.0).0, [5.0, 3.0]);
-        assert_eq!(along(&p, &cumulative, 99.0).0, [0.0, 3.0]);
-        assert!((along(&p, &cumulative, 17.0).1 - std::f64::consts::PI).abs() < 1e-12);
-    }
 }

@@ -254,8 +254,11 @@ impl World<'_> {
                     prev = p;
                     if self.imu.is_some() {
                         let amplitude = self.terrain.value(&self.true_in_world);
-                        let accel = self.config.vibration_settings().gravity
-                            + amplitude * normal(&mut self.obs_rng);
+                        let accel = crate::field_robot::imu_vertical_acceleration(
+                            self.config.vibration_settings().gravity,
+                            amplitude,
+                            normal(&mut self.obs_rng),
+                        );
                         let posted = self
                             .imu
                             .as_mut()
