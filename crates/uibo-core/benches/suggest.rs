@@ -12,7 +12,8 @@ use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
 use std::hint::black_box;
-use uibo_core::{GpParams, Method, Planner, PlannerConfig, SquaredExponential};
+use uibo_core::planner::Method;
+use uibo_core::{GpParams, Planner, PlannerConfig, SquaredExponential};
 
 fn planner(method: Method, n: usize) -> Planner<SquaredExponential> {
     let gp = GpParams::new(SquaredExponential::isotropic(2, 0.1, 1.0).unwrap(), 0.1)

@@ -8,7 +8,7 @@
 //!    call (for a GP acquisition: one batched [`FittedGp::predict`](crate::FittedGp::predict)).
 //! 2. **Refine.** From the best few candidates, kept apart by at least two candidate spacings so
 //!    that they sit in different basins, bounded L-BFGS
-//!    ([`minimize_bounded`]) on `-h` with the analytic gradient,
+//!    (the crate's projected L-BFGS) on `-h` with the analytic gradient,
 //!    projected onto the box. The best of the refined points and the scanned candidates wins, so
 //!    refinement can never make the answer worse than the scan.
 
@@ -18,7 +18,8 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::acquisition::Objective;
 use crate::error::{Error, Result, check_dim, check_finite};
-use crate::optim::{BoundedOptions, minimize_bounded};
+pub use crate::optim::BoundedOptions;
+use crate::optim::minimize_bounded;
 
 /// How the scan's candidates are laid out in the box.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

@@ -8,7 +8,8 @@
 //!   [`ExpectedImprovement`]);
 //! * an [`Acquisition`]: `a` evaluated on a fitted GP under a [`QueryModel`] (a point, a query
 //!   distribution `P_x = N(x, Σ_x)`, or the unscented average over its sigma points), minus an
-//!   optional [`Distance`] penalty `γ d(x̂_{t-1}, x)` from the last estimated location:
+//!   optional distance penalty `γ d(x̂_{t-1}, x)` from the last estimated location
+//!   ([`Acquisition::with_distance`]):
 //!
 //! `h(x) = Σ_i w^i a(m(Q_i(x)), v(Q_i(x))) - γ ‖x - x̂_{t-1}‖`,
 //!
@@ -191,11 +192,11 @@ impl QueryModel {
 
 /// The distance penalty `γ ‖x - x̂_{t-1}‖` of DUCB, from the last estimated location.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Distance {
+pub(crate) struct Distance {
     /// `x̂_{t-1}`, the estimated location of the last observation.
-    pub from: Vec<f64>,
+    from: Vec<f64>,
     /// Weight `γ ≥ 0`.
-    pub weight: f64,
+    weight: f64,
 }
 
 impl Distance {

@@ -19,6 +19,7 @@ use rayon::prelude::*;
 use crate::error::{Error, Result, check_dim, check_finite, check_positive};
 use crate::input::{GaussianInput, InputRef, Inputs};
 use crate::kernel::{Diagonal, ExpectedKernelGradient};
+pub use crate::linalg::JITTER_SCHEDULE;
 use crate::linalg::{self, Factor};
 
 /// How the constant prior mean `m0` is chosen.

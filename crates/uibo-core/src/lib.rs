@@ -23,36 +23,53 @@
 //! assert!(p.mean[0] < 3.0 && p.latent_variance[0] < 1.0);
 //! # Ok::<(), uibo_core::Error>(())
 //! ```
+//!
+//! # Where things are
+//!
+//! The crate root re-exports the types a robot stack uses to build, feed and ask a planner or a
+//! GP: the Gaussian inputs ([`GaussianInput`], [`Inputs`]), the kernel
+//! ([`SquaredExponential`]), the GP in its three stages ([`GpParams`] → [`Gp`] →
+//! [`FittedGp`], predicting a [`Prediction`]), learning ([`LearnOptions`], [`Learner`]), the
+//! planner ([`PlannerConfig`] → [`Planner`], answering a [`Suggestion`], with
+//! [`SafetyOptions`]) and the error type ([`Error`], [`Result`]).
+//!
+//! Everything else is public only at its module path, by topic:
+//!
+//! | module | holds |
+//! |---|---|
+//! | [`input`] | covariances ([`input::Covariance`]), borrowed views ([`input::InputRef`]) |
+//! | [`kernel`] | the kernel traits ([`kernel::Kernel`], [`kernel::ExpectedKernel`], [`kernel::ExpectedKernelGradient`]), [`kernel::Diagonal`] |
+//! | [`gp`] | [`gp::MeanPolicy`], the likelihood, gradient predictions, [`gp::QueryCache`], [`gp::JITTER_SCHEDULE`] |
+//! | [`learn`] | [`learn::LearnReport`] |
+//! | [`acquisition`] | point acquisitions, query models, [`acquisition::Acquisition`], the normal distribution |
+//! | [`acq_optim`] | the candidate scan and the refinement ([`acq_optim::maximize`]) |
+//! | [`planner`] | [`planner::Method`], [`planner::AcquisitionKind`], [`planner::RelearnPolicy`] and the other settings |
+//! | [`safety`] | [`safety::SafetyMode`], path risk |
+//! | [`unscented`] | sigma points |
+//!
+//! The rule: every item has exactly one public path, its module's, except the root set above,
+//! which is also reachable at the root (and only there for [`Error`] and [`Result`]). Nothing
+//! else is re-exported.
+
+mod error;
+mod linalg;
+mod optim;
+mod special;
 
 pub mod acq_optim;
 pub mod acquisition;
-pub mod error;
 pub mod gp;
 pub mod input;
 pub mod kernel;
 pub mod learn;
-mod linalg;
-pub mod optim;
 pub mod planner;
 pub mod safety;
-mod special;
 pub mod unscented;
 
-pub use acq_optim::{
-    AcqOptimOptions, AcqOptimum, CandidateSet, candidates, maximize, refine_from_scan, scan_points,
-};
-pub use acquisition::{
-    Acquisition, Distance, ExpectedImprovement, GradientPrediction, Lcb, Objective, Partials,
-    PointAcquisition, QueryModel, Variance, normal_cdf, normal_pdf, predict_with_gradients,
-};
 pub use error::{Error, Result};
-pub use gp::{
-    FittedGp, Gp, GpParams, LogLikelihood, MeanPolicy, PointPrediction, Prediction, QueryCache,
-};
-pub use input::{CovRef, Covariance, GaussianInput, InputRef, Inputs};
-pub use kernel::{Diagonal, ExpectedKernel, ExpectedKernelGradient, Kernel, SquaredExponential};
-pub use learn::{LearnOptions, LearnReport, Learner};
-pub use linalg::JITTER_SCHEDULE;
-pub use planner::{AcquisitionKind, Method, Planner, PlannerConfig, RelearnPolicy, Suggestion};
-pub use safety::{PathRisk, SafeObjective, SafetyMode, SafetyOptions};
-pub use unscented::{DEFAULT_UNSCENTED_K, SigmaOffsets, sigma_points};
+pub use gp::{FittedGp, Gp, GpParams, Prediction};
+pub use input::{GaussianInput, Inputs};
+pub use kernel::SquaredExponential;
+pub use learn::{LearnOptions, Learner};
+pub use planner::{Planner, PlannerConfig, Suggestion};
+pub use safety::SafetyOptions;

@@ -9,7 +9,8 @@
 //! a gradient pointing outward), a backtracking search on `x(t) = P(x + t d)` with the Armijo
 //! condition `f(x(t)) ≤ f(x) + c₁ ∇f(x)ᵀ (x(t) - x)`, and a curvature-checked memory update.
 
-/// Stopping rules for [`minimize_bounded`].
+/// Stopping rules of the projected L-BFGS minimiser behind each local refinement of the
+/// acquisition optimiser ([`AcqOptimOptions::local`](crate::acq_optim::AcqOptimOptions::local)).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BoundedOptions {
     /// Largest number of iterations.
@@ -38,7 +39,7 @@ impl Default for BoundedOptions {
 
 /// The result of [`minimize_bounded`].
 #[derive(Debug, Clone, PartialEq)]
-pub struct BoundedResult {
+pub(crate) struct BoundedResult {
     /// The best point found (inside the box).
     pub x: Vec<f64>,
     /// `f(x)`.
@@ -69,7 +70,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// Minimises `f` over the box `bounds` from `x0` (projected into the box first). `f` returns the
 /// value and writes the gradient into its second argument; a non-finite value marks a point the
 /// search must step back from. Returns `None` if `f(x0)` is not finite.
-pub fn minimize_bounded<F>(
+pub(crate) fn minimize_bounded<F>(
     mut f: F,
     x0: &[f64],
     bounds: &[(f64, f64)],

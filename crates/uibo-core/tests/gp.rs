@@ -5,10 +5,8 @@
 
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
-use uibo_core::{
-    Diagonal, ExpectedKernel, ExpectedKernelGradient, GaussianInput, Gp, GpParams, Inputs, Kernel,
-    SquaredExponential,
-};
+use uibo_core::kernel::{Diagonal, ExpectedKernel, ExpectedKernelGradient, Kernel};
+use uibo_core::{GaussianInput, Gp, GpParams, Inputs, SquaredExponential};
 
 fn json_matrix(v: &serde_json::Value) -> DMatrix<f64> {
     let rows: Vec<Vec<f64>> = serde_json::from_value(v.clone()).unwrap();

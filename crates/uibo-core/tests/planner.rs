@@ -3,10 +3,12 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use nalgebra::DMatrix;
+use uibo_core::acq_optim::{AcqOptimOptions, maximize};
+use uibo_core::acquisition::{Acquisition, Lcb, QueryModel};
+use uibo_core::planner::{AcquisitionKind, Method, RelearnPolicy};
 use uibo_core::{
-    AcqOptimOptions, Acquisition, AcquisitionKind, Error, Gp, GpParams, Inputs, Lcb, LearnOptions,
-    Method, Planner, PlannerConfig, QueryModel, RelearnPolicy, SafetyOptions, SquaredExponential,
-    maximize,
+    Error, Gp, GpParams, Inputs, LearnOptions, Planner, PlannerConfig, SafetyOptions,
+    SquaredExponential,
 };
 
 fn gp() -> Gp<SquaredExponential> {

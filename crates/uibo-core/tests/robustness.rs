@@ -10,9 +10,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use nalgebra::DMatrix;
-use uibo_core::{
-    GaussianInput, Gp, GpParams, Inputs, Kernel, Planner, PlannerConfig, SquaredExponential,
-};
+use uibo_core::kernel::Kernel;
+use uibo_core::{GaussianInput, Gp, GpParams, Inputs, Planner, PlannerConfig, SquaredExponential};
 
 fn gp(lengthscale: f64, signal_std: f64, noise_std: f64, mean: f64) -> Gp<SquaredExponential> {
     GpParams::new(

@@ -33,9 +33,9 @@ use mcap::records::MessageHeader;
 use mcap::{Compression, WriteOptions};
 use nalgebra::DMatrix;
 use serde_json::json;
-use uibo_core::{
-    FittedGp, GpParams, Inputs, LearnOptions, LearnReport, Learner, MeanPolicy, SquaredExponential,
-};
+use uibo_core::gp::MeanPolicy;
+use uibo_core::learn::LearnReport;
+use uibo_core::{FittedGp, GpParams, Inputs, LearnOptions, Learner, SquaredExponential};
 use uibo_sim::Domain;
 use uibo_sim::metrics::{rmse, wrmse};
 use uibo_sim::vibration::{VibrationEstimator, VibrationSettings};

@@ -2,7 +2,7 @@
 
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
-use uibo_core::{ExpectedKernel, Kernel};
+use uibo_core::kernel::{ExpectedKernel, Kernel};
 
 use crate::convert::{self, to_array1};
 use crate::errors::{Error, Result};
@@ -47,7 +47,7 @@ pub(crate) fn sigma_points<'py>(
 ) -> Result<Bound<'py, PyTuple>> {
     let mean = convert::vector(mean, "mean")?;
     let cov = convert::covariance(Some(cov), mean.len(), "cov")?;
-    let (points, weights) = uibo_core::sigma_points(&mean, &cov, k)?;
+    let (points, weights) = uibo_core::unscented::sigma_points(&mean, &cov, k)?;
     Ok(PyTuple::new(
         py,
         [

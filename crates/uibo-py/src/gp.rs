@@ -3,10 +3,9 @@
 use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyFloat, PyTuple};
-use uibo_core::{
-    Diagonal, FittedGp, Gp, GpParams, Inputs, LearnOptions, LearnReport, Learner,
-    SquaredExponential,
-};
+use uibo_core::kernel::Diagonal;
+use uibo_core::learn::LearnReport;
+use uibo_core::{FittedGp, Gp, GpParams, Inputs, LearnOptions, Learner, SquaredExponential};
 
 use crate::convert::{self, covariances_to_array3, rows_to_array2, to_array1, to_array2};
 use crate::errors::{Error, Result, extract_count, extract_usize};

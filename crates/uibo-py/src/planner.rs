@@ -3,10 +3,9 @@
 use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
-use uibo_core::{
-    AcquisitionKind, Diagonal, GpParams, LearnOptions, Method, PlannerConfig, RelearnPolicy,
-    SquaredExponential,
-};
+use uibo_core::kernel::Diagonal;
+use uibo_core::planner::{AcquisitionKind, Method, RelearnPolicy};
+use uibo_core::{GpParams, LearnOptions, PlannerConfig, SquaredExponential};
 
 use crate::convert::{self, to_array1};
 use crate::errors::{Error, Result, extract_count, extract_usize};

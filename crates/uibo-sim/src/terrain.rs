@@ -3,7 +3,8 @@
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
-use uibo_core::{Kernel, SquaredExponential};
+use uibo_core::SquaredExponential;
+use uibo_core::kernel::Kernel;
 
 use crate::domain::Domain;
 use crate::error::{Error, Result, invalid};
