@@ -42,22 +42,18 @@ fn suggest(c: &mut Criterion) {
             let p = planner(method, n);
             p.suggest(&[0.5, 0.5]).unwrap(); // warm the scan cache, as the previous step would
             let cov = DMatrix::from_diagonal_element(2, 2, 0.07 * 0.07);
+            group.bench_with_input(BenchmarkId::new(format!("step/{method}"), n), &p, |b, p| {
+                b.iter_batched(
+                    || p.clone(),
+                    |mut p| {
+                        p.observe_with_covariance(&[0.31, 0.62], &cov, 3.2).unwrap();
+                        black_box(p.suggest(black_box(&[0.31, 0.62])).unwrap())
+                    },
+                    criterion::BatchSize::LargeInput,
+                )
+            });
             group.bench_with_input(
-                BenchmarkId::new(format!("step/{}", method.name()), n),
-                &p,
-                |b, p| {
-                    b.iter_batched(
-                        || p.clone(),
-                        |mut p| {
-                            p.observe_with_covariance(&[0.31, 0.62], &cov, 3.2).unwrap();
-                            black_box(p.suggest(black_box(&[0.31, 0.62])).unwrap())
-                        },
-                        criterion::BatchSize::LargeInput,
-                    )
-                },
-            );
-            group.bench_with_input(
-                BenchmarkId::new(format!("suggest/{}", method.name()), n),
+                BenchmarkId::new(format!("suggest/{method}"), n),
                 &p,
                 |b, p| b.iter(|| black_box(p.suggest(black_box(&[0.5, 0.5])).unwrap())),
             );

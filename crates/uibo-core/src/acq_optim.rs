@@ -12,6 +12,9 @@
 //!    projected onto the box. The best of the refined points and the scanned candidates wins, so
 //!    refinement can never make the answer worse than the scan.
 
+use std::fmt;
+use std::str::FromStr;
+
 use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -33,9 +36,11 @@ pub enum CandidateSet {
     Grid,
 }
 
-impl CandidateSet {
-    /// Parses `"halton"` or `"grid"`.
-    pub fn from_name(name: &str) -> Result<Self> {
+/// Parses `"halton"` or `"grid"`; anything else is [`Error::UnknownName`] listing them.
+impl FromStr for CandidateSet {
+    type Err = Error;
+
+    fn from_str(name: &str) -> Result<Self> {
         match name {
             "halton" => Ok(CandidateSet::Halton),
             "grid" => Ok(CandidateSet::Grid),
@@ -45,6 +50,16 @@ impl CandidateSet {
                 expected: "halton, grid".into(),
             }),
         }
+    }
+}
+
+/// Writes the name [`FromStr`] accepts: `halton` or `grid`.
+impl fmt::Display for CandidateSet {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            CandidateSet::Halton => "halton",
+            CandidateSet::Grid => "grid",
+        })
     }
 }
 
@@ -501,8 +516,11 @@ mod tests {
             Err(Error::NotFinite { .. })
         ));
         assert!(matches!(
-            CandidateSet::from_name("sobol"),
+            "sobol".parse::<CandidateSet>(),
             Err(Error::UnknownName { .. })
         ));
+        for set in [CandidateSet::Halton, CandidateSet::Grid] {
+            assert_eq!(set.to_string().parse::<CandidateSet>(), Ok(set));
+        }
     }
 }

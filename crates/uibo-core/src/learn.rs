@@ -11,6 +11,9 @@
 //! Input covariances are data and are never learnt. Lengthscale and input noise partly trade
 //! off, so bounds and restarts matter.
 
+use std::fmt;
+use std::str::FromStr;
+
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -30,9 +33,12 @@ pub enum Learner {
     Cobyla,
 }
 
-impl Learner {
-    /// Parses `"lbfgs"` or `"cobyla"`.
-    pub fn from_name(name: &str) -> Result<Self> {
+/// Parses `"lbfgs"` (aliases `"l-bfgs"`, `"l-bfgs-b"`) or `"cobyla"`; anything else is
+/// [`Error::UnknownName`] listing them.
+impl FromStr for Learner {
+    type Err = Error;
+
+    fn from_str(name: &str) -> Result<Self> {
         match name {
             "lbfgs" | "l-bfgs" | "l-bfgs-b" => Ok(Learner::Lbfgs),
             "cobyla" => Ok(Learner::Cobyla),
@@ -42,6 +48,16 @@ impl Learner {
                 expected: "lbfgs, cobyla".into(),
             }),
         }
+    }
+}
+
+/// Writes the canonical name [`FromStr`] accepts: `lbfgs` or `cobyla`.
+impl fmt::Display for Learner {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Learner::Lbfgs => "lbfgs",
+            Learner::Cobyla => "cobyla",
+        })
     }
 }
 

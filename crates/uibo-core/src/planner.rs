@@ -39,6 +39,8 @@
 //! # Ok::<(), uibo_core::Error>(())
 //! ```
 
+use std::fmt;
+use std::str::FromStr;
 use std::sync::Mutex;
 
 use nalgebra::DMatrix;
@@ -71,9 +73,11 @@ pub enum Method {
     Uibo,
 }
 
-impl Method {
-    /// Parses `"bo"`, `"ubo"` or `"uibo"`.
-    pub fn from_name(name: &str) -> Result<Self> {
+/// Parses `"bo"`, `"ubo"` or `"uibo"`; anything else is [`Error::UnknownName`] listing them.
+impl FromStr for Method {
+    type Err = Error;
+
+    fn from_str(name: &str) -> Result<Self> {
         match name {
             "bo" => Ok(Method::Bo),
             "ubo" => Ok(Method::Ubo),
@@ -85,14 +89,16 @@ impl Method {
             }),
         }
     }
+}
 
-    /// The name accepted by [`Method::from_name`].
-    pub fn name(self) -> &'static str {
-        match self {
+/// Writes the name [`FromStr`] accepts: `bo`, `ubo` or `uibo`.
+impl fmt::Display for Method {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
             Method::Bo => "bo",
             Method::Ubo => "ubo",
             Method::Uibo => "uibo",
-        }
+        })
     }
 }
 
@@ -110,9 +116,12 @@ pub enum AcquisitionKind {
     Ei,
 }
 
-impl AcquisitionKind {
-    /// Parses `"ducb"`, `"es"`, `"ucb"` (alias `"lcb"`) or `"ei"`.
-    pub fn from_name(name: &str) -> Result<Self> {
+/// Parses `"ducb"`, `"es"`, `"ucb"` (alias `"lcb"`) or `"ei"`; anything else is
+/// [`Error::UnknownName`] listing them.
+impl FromStr for AcquisitionKind {
+    type Err = Error;
+
+    fn from_str(name: &str) -> Result<Self> {
         match name {
             "ducb" => Ok(AcquisitionKind::Ducb),
             "es" => Ok(AcquisitionKind::Es),
@@ -125,15 +134,17 @@ impl AcquisitionKind {
             }),
         }
     }
+}
 
-    /// The name accepted by [`AcquisitionKind::from_name`].
-    pub fn name(self) -> &'static str {
-        match self {
+/// Writes the canonical name [`FromStr`] accepts: `ducb`, `es`, `ucb` or `ei`.
+impl fmt::Display for AcquisitionKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
             AcquisitionKind::Ducb => "ducb",
             AcquisitionKind::Es => "es",
             AcquisitionKind::Ucb => "ucb",
             AcquisitionKind::Ei => "ei",
-        }
+        })
     }
 }
 
@@ -259,9 +270,9 @@ impl<K: ExpectedKernelGradient> PlannerConfig<K> {
         self
     }
 
-    /// Sets the method by name (see [`Method::from_name`]).
+    /// Sets the method by name (see [`Method`]'s [`FromStr`]).
     pub fn with_method_name(self, name: &str) -> Result<Self> {
-        Ok(self.with_method(Method::from_name(name)?))
+        Ok(self.with_method(name.parse()?))
     }
 
     /// Sets the acquisition.
@@ -270,9 +281,9 @@ impl<K: ExpectedKernelGradient> PlannerConfig<K> {
         self
     }
 
-    /// Sets the acquisition by name (see [`AcquisitionKind::from_name`]).
+    /// Sets the acquisition by name (see [`AcquisitionKind`]'s [`FromStr`]).
     pub fn with_acquisition_name(self, name: &str) -> Result<Self> {
-        Ok(self.with_acquisition(AcquisitionKind::from_name(name)?))
+        Ok(self.with_acquisition(name.parse()?))
     }
 
     /// Sets `Σ_x = variance · I`.

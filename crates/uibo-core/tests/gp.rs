@@ -6,7 +6,7 @@
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
 use uibo_core::kernel::{Diagonal, ExpectedKernel, ExpectedKernelGradient, Kernel};
-use uibo_core::{GaussianInput, Gp, GpParams, Inputs, SquaredExponential};
+use uibo_core::{GaussianInput, Gp, GpParams, Inputs, Learner, SquaredExponential};
 
 fn json_matrix(v: &serde_json::Value) -> DMatrix<f64> {
     let rows: Vec<Vec<f64>> = serde_json::from_value(v.clone()).unwrap();
@@ -15,6 +15,28 @@ fn json_matrix(v: &serde_json::Value) -> DMatrix<f64> {
 
 fn json_vec(v: &serde_json::Value) -> Vec<f64> {
     serde_json::from_value(v.clone()).unwrap()
+}
+
+#[test]
+fn diagonal_and_learner_names_round_trip_and_unknown_names_list_the_accepted_ones() {
+    for d in [Diagonal::SameInput, Diagonal::Embedding] {
+        assert_eq!(d.to_string().parse::<Diagonal>(), Ok(d));
+    }
+    assert_eq!(Diagonal::SameInput.to_string(), "same-input");
+    assert_eq!(
+        "nope".parse::<Diagonal>().unwrap_err().to_string(),
+        r#"unknown diagonal convention "nope"; expected one of same-input, embedding"#
+    );
+    for l in [Learner::Lbfgs, Learner::Cobyla] {
+        assert_eq!(l.to_string().parse::<Learner>(), Ok(l));
+    }
+    for alias in ["l-bfgs", "l-bfgs-b"] {
+        assert_eq!(alias.parse::<Learner>(), Ok(Learner::Lbfgs));
+    }
+    assert_eq!(
+        "adam".parse::<Learner>().unwrap_err().to_string(),
+        r#"unknown learner "adam"; expected one of lbfgs, cobyla"#
+    );
 }
 
 #[test]

@@ -53,17 +53,26 @@ fn planner_is_send_and_sync() {
 #[test]
 fn methods_and_acquisitions_are_chosen_by_name_and_unknown_names_are_errors() {
     for m in ["bo", "ubo", "uibo"] {
-        assert_eq!(Method::from_name(m).unwrap().name(), m);
+        assert_eq!(m.parse::<Method>().unwrap().to_string(), m);
     }
     for a in ["ducb", "es", "ucb", "ei"] {
-        assert_eq!(AcquisitionKind::from_name(a).unwrap().name(), a);
+        assert_eq!(a.parse::<AcquisitionKind>().unwrap().to_string(), a);
     }
     assert_eq!(
-        AcquisitionKind::from_name("lcb").unwrap(),
+        "lcb".parse::<AcquisitionKind>().unwrap(),
         AcquisitionKind::Ucb
     );
-    let err = Method::from_name("gp-ucb").unwrap_err();
+    let err = "gp-ucb".parse::<Method>().unwrap_err();
     assert!(matches!(err, Error::UnknownName { ref got, .. } if got == "gp-ucb"));
+    // The message lists the accepted names.
+    assert_eq!(
+        err.to_string(),
+        r#"unknown method "gp-ucb"; expected one of bo, ubo, uibo"#
+    );
+    assert_eq!(
+        "pi".parse::<AcquisitionKind>().unwrap_err().to_string(),
+        r#"unknown acquisition "pi"; expected one of ducb, es, ucb, lcb, ei"#
+    );
     assert!(matches!(
         PlannerConfig::new(gp(), unit()).with_acquisition_name("pi"),
         Err(Error::UnknownName { .. })

@@ -66,7 +66,7 @@ impl GaussianProcess {
             signal_std,
             noise_std,
             mean,
-            diagonal: Diagonal::from_name(diagonal)?,
+            diagonal: diagonal.parse::<Diagonal>()?,
             fitted: None,
             report: None,
             lengthscale,
@@ -191,7 +191,7 @@ impl GaussianProcess {
         let fitted = slf.fitted()?;
         let (inputs, targets) = (fitted.inputs().clone(), fitted.targets().to_vec());
         let gp = slf.prior(inputs.dim())?;
-        let mut options = LearnOptions::for_gp(&gp).with_learner(Learner::from_name(method)?);
+        let mut options = LearnOptions::for_gp(&gp).with_learner(method.parse::<Learner>()?);
         if let Some(r) = restarts {
             options.restarts = extract_usize(r, "restarts")?;
         }
@@ -243,8 +243,8 @@ impl GaussianProcess {
 
     /// The diagonal convention: `"same-input"` or `"embedding"`.
     #[getter]
-    fn diagonal(&self) -> &'static str {
-        self.diagonal.name()
+    fn diagonal(&self) -> String {
+        self.diagonal.to_string()
     }
 
     /// Hyperparameters by name, natural units (the order of the LML gradient).
@@ -323,7 +323,7 @@ impl GaussianProcess {
             this.signal_std,
             this.noise_std,
             this.mean,
-            this.diagonal.name(),
+            this.diagonal.to_string(),
         );
         let state: Bound<'py, PyAny> = match &this.fitted {
             Some(_) => this.training_data(py)?.into_any(),
@@ -365,7 +365,7 @@ impl GaussianProcess {
             self.signal_std,
             self.noise_std,
             self.mean,
-            self.diagonal.name(),
+            self.diagonal.to_string(),
             self.n_samples()
         )
     }

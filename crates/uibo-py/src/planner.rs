@@ -81,11 +81,11 @@ impl Planner {
         let kernel = convert::se_kernel(&lengthscale, signal_std, dim)?;
         let gp = GpParams::new(kernel, noise_std)
             .with_mean(mean)
-            .with_diagonal(Diagonal::from_name(diagonal)?)
+            .with_diagonal(diagonal.parse::<Diagonal>()?)
             .check()?;
         let mut config = PlannerConfig::new(gp.clone(), bounds)
-            .with_method(Method::from_name(method)?)
-            .with_acquisition(AcquisitionKind::from_name(acquisition)?)
+            .with_method(method.parse::<Method>()?)
+            .with_acquisition(acquisition.parse::<AcquisitionKind>()?)
             .with_query_std(query_std)?;
         config.kappa = kappa;
         config.gamma = gamma;
@@ -200,14 +200,14 @@ impl Planner {
 
     /// `"bo"`, `"ubo"` or `"uibo"`.
     #[getter]
-    fn method(&self) -> &'static str {
-        self.inner.config().method.name()
+    fn method(&self) -> String {
+        self.inner.config().method.to_string()
     }
 
     /// `"ducb"`, `"es"`, `"ucb"` or `"ei"`.
     #[getter]
-    fn acquisition(&self) -> &'static str {
-        self.inner.config().acquisition.name()
+    fn acquisition(&self) -> String {
+        self.inner.config().acquisition.to_string()
     }
 
     /// The current hyperparameters by name (natural units).
@@ -225,8 +225,8 @@ impl Planner {
         let c = self.inner.config();
         format!(
             "Planner(method={:?}, acquisition={:?}, dim={}, n_observations={})",
-            c.method.name(),
-            c.acquisition.name(),
+            c.method.to_string(),
+            c.acquisition.to_string(),
             self.inner.gp().dim(),
             self.inner.len()
         )

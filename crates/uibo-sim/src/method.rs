@@ -19,9 +19,9 @@ impl MethodSpec {
         let (m, a) = name
             .split_once('-')
             .ok_or_else(|| Error::UnknownMethod(name.into()))?;
-        let method = Method::from_name(m).map_err(|_| Error::UnknownMethod(name.into()))?;
-        let acquisition =
-            AcquisitionKind::from_name(a).map_err(|_| Error::UnknownMethod(name.into()))?;
+        let method: Method = m.parse().map_err(|_| Error::UnknownMethod(name.into()))?;
+        let acquisition: AcquisitionKind =
+            a.parse().map_err(|_| Error::UnknownMethod(name.into()))?;
         Ok(MethodSpec {
             method,
             acquisition,
@@ -30,7 +30,7 @@ impl MethodSpec {
 
     /// The canonical name.
     pub fn name(&self) -> String {
-        format!("{}-{}", self.method.name(), self.acquisition.name())
+        format!("{}-{}", self.method, self.acquisition)
     }
 }
 

@@ -15,7 +15,9 @@ mod se;
 
 pub use se::SquaredExponential;
 
+use std::fmt;
 use std::ops::Range;
+use std::str::FromStr;
 
 use crate::error::{Error, Result};
 use crate::input::{InputRef, Inputs};
@@ -36,9 +38,12 @@ pub enum Diagonal {
     Embedding,
 }
 
-impl Diagonal {
-    /// Parses `"same-input"` or `"embedding"`.
-    pub fn from_name(name: &str) -> Result<Self> {
+/// Parses `"same-input"` or `"embedding"`; anything else is [`Error::UnknownName`] listing
+/// them.
+impl FromStr for Diagonal {
+    type Err = Error;
+
+    fn from_str(name: &str) -> Result<Self> {
         match name {
             "same-input" => Ok(Diagonal::SameInput),
             "embedding" => Ok(Diagonal::Embedding),
@@ -49,13 +54,15 @@ impl Diagonal {
             }),
         }
     }
+}
 
-    /// The name accepted by [`Diagonal::from_name`].
-    pub fn name(self) -> &'static str {
-        match self {
+/// Writes the name [`FromStr`] accepts: `same-input` or `embedding`.
+impl fmt::Display for Diagonal {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
             Diagonal::SameInput => "same-input",
             Diagonal::Embedding => "embedding",
-        }
+        })
     }
 }
 
