@@ -16,10 +16,8 @@ fn readme_gp_snippet_runs() -> Result<(), uibo_core::Error> {
         .with_mean(3.0)
         .check()?;
     let posterior = gp.fit(&inputs, &[3.2, 2.5, 3.9])?;
-    let p = posterior.predict(
-        &Inputs::from_points(&DMatrix::from_row_slice(1, 2, &[0.5, 0.5]))?,
-        false,
-    )?;
+    let at = Inputs::from_points(&DMatrix::from_row_slice(1, 2, &[0.5, 0.5]))?;
+    let p = posterior.predict(&at)?; // predict_with_covariance also gives the full covariance
     assert!(p.mean[0] < 3.0 && p.latent_variance[0] > 0.0 && p.latent_variance[0] < 1.0);
     Ok(())
 }

@@ -68,15 +68,10 @@ fn bench_gp(c: &mut Criterion) {
             });
             let fitted = gp.fit(&inputs, &z).unwrap();
             group.bench_with_input(BenchmarkId::new("predict_10k", n), &n, |b, _| {
-                b.iter(|| fitted.predict(black_box(&q), false).unwrap())
+                b.iter(|| fitted.predict(black_box(&q)).unwrap())
             });
             group.bench_with_input(BenchmarkId::new("fit_predict_10k", n), &n, |b, _| {
-                b.iter(|| {
-                    gp.fit(black_box(&inputs), &z)
-                        .unwrap()
-                        .predict(&q, false)
-                        .unwrap()
-                })
+                b.iter(|| gp.fit(black_box(&inputs), &z).unwrap().predict(&q).unwrap())
             });
             let (extra, ez) = data(1, gaussian, 7);
             let new = extra.gaussian(0).unwrap();

@@ -43,7 +43,7 @@ fn main() {
             let t = Instant::now();
             let f = gp.fit(&inputs, &z).unwrap();
             let fit_t = t.elapsed().as_secs_f64();
-            let p = f.predict(&q, false).unwrap();
+            let p = f.predict(&q).unwrap();
             std::hint::black_box(p.latent_std());
             fp.push(t.elapsed().as_secs_f64() * 1e3);
             fit.push(fit_t * 1e3);

@@ -326,7 +326,7 @@ impl<K: ExpectedKernelGradient, A: PointAcquisition> Objective for Acquisition<'
     fn values(&self, points: &DMatrix<f64>) -> Result<Vec<f64>> {
         check_dim("target dimension", self.dim(), points.ncols())?;
         let queries = self.query_inputs(points)?;
-        let p = self.posterior.predict(&queries, false)?;
+        let p = self.posterior.predict(&queries)?;
         self.values_from_moments(points, p.mean.as_slice(), p.latent_variance.as_slice())
     }
 
@@ -727,7 +727,7 @@ mod tests {
         let x = [0.4, 0.35];
         let (points, weights) = sigma_points(&x, &cov, 1.0).unwrap();
         let p = post
-            .predict(&Inputs::from_points(&points).unwrap(), false)
+            .predict(&Inputs::from_points(&points).unwrap())
             .unwrap();
         let mut expected = 0.0;
         for i in 0..points.nrows() {

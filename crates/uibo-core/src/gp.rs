@@ -115,8 +115,6 @@ pub struct Prediction {
     pub latent_variance: DVector<f64>,
     /// Noisy variance `v(P*) + sn²`.
     pub noisy_variance: DVector<f64>,
-    /// Full latent covariance between the queries, when asked for.
-    pub covariance: Option<DMatrix<f64>>,
 }
 
 impl Prediction {
@@ -464,9 +462,30 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
         self.factor.solve_lower_block(out, cols, stride);
     }
 
-    /// Posterior mean and latent/noisy variance at each query (points or Gaussian queries), and
-    /// the full latent covariance between them when `full_covariance` is set.
-    pub fn predict(&self, queries: &Inputs, full_covariance: bool) -> Result<Prediction> {
+    /// Posterior mean and latent/noisy variance at each query (points or Gaussian queries).
+    ///
+    /// Errors if the queries' dimension is not the GP's, or if a prediction is not finite.
+    pub fn predict(&self, queries: &Inputs) -> Result<Prediction> {
+        Ok(self.predict_inner(queries, false)?.0)
+    }
+
+    /// As [`FittedGp::predict`], and also the full `m × m` latent posterior covariance between
+    /// the queries, `k_p(P*_a, P*_b) - k*_aᵀ K_y⁻¹ k*_b` (its diagonal is the latent variance).
+    /// Costs an extra `m × m` product and prior Gram matrix.
+    pub fn predict_with_covariance(&self, queries: &Inputs) -> Result<(Prediction, DMatrix<f64>)> {
+        let (prediction, covariance) = self.predict_inner(queries, true)?;
+        let covariance = covariance.ok_or_else(|| Error::Numerical {
+            what: "posterior covariance".into(),
+        })?;
+        Ok((prediction, covariance))
+    }
+
+    /// The prediction, with the full latent covariance when `full_covariance` is set.
+    fn predict_inner(
+        &self,
+        queries: &Inputs,
+        full_covariance: bool,
+    ) -> Result<(Prediction, Option<DMatrix<f64>>)> {
         check_dim("query dimension", self.gp.dim(), queries.dim())?;
         let (n, m) = (self.len(), queries.len());
         let sn2 = self.gp.noise_std * self.gp.noise_std;
@@ -523,12 +542,12 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
             });
         }
         let noisy_variance = var.add_scalar(sn2);
-        Ok(Prediction {
+        let prediction = Prediction {
             mean,
             latent_variance: var,
             noisy_variance,
-            covariance,
-        })
+        };
+        Ok((prediction, covariance))
     }
 
     /// Posterior mean and latent variance at one query with their gradients with respect to
@@ -909,11 +928,11 @@ mod tests {
         }
         let refit = gp.fit(&inputs, &z).unwrap();
         let (q, _) = random_inputs(25, 9, true);
-        let a = fitted.predict(&q, true).unwrap();
-        let b = refit.predict(&q, true).unwrap();
+        let (a, a_cov) = fitted.predict_with_covariance(&q).unwrap();
+        let (b, b_cov) = refit.predict_with_covariance(&q).unwrap();
         assert!((&a.mean - &b.mean).abs().max() < 1e-9);
         assert!((&a.latent_variance - &b.latent_variance).abs().max() < 1e-9);
-        assert!((a.covariance.unwrap() - b.covariance.unwrap()).abs().max() < 1e-9);
+        assert!((a_cov - b_cov).abs().max() < 1e-9);
         assert!((fitted.log_marginal_likelihood() - refit.log_marginal_likelihood()).abs() < 1e-9);
     }
 
@@ -960,7 +979,7 @@ mod tests {
         let mut cache = QueryCache::new(queries.clone());
         let check = |cache: &mut QueryCache, fitted: &FittedGp<SquaredExponential>| {
             let (m, v) = cache.moments(fitted).unwrap();
-            let p = fitted.predict(&queries, false).unwrap();
+            let p = fitted.predict(&queries).unwrap();
             for j in 0..queries.len() {
                 assert!((m[j] - p.mean[j]).abs() < 1e-9, "mean {j}");
                 assert!((v[j] - p.latent_variance[j]).abs() < 1e-9, "variance {j}");
@@ -1034,7 +1053,7 @@ mod tests {
             let (queries, _) = random_inputs(PREDICT_BLOCK * 2 + 37, 12, kind == 2);
             let gp = gp();
             let fitted = gp.fit(&inputs, &z).unwrap();
-            let p = fitted.predict(&queries, false).unwrap();
+            let p = fitted.predict(&queries).unwrap();
             let (mean, var) = dense_reference(&gp, &inputs, &z, &queries);
             for j in 0..queries.len() {
                 let scale = 1.0 + mean[j].abs();
@@ -1050,7 +1069,7 @@ mod tests {
             }
             for j in [0, 1, PREDICT_BLOCK - 1, PREDICT_BLOCK, queries.len() - 1] {
                 let alone = Inputs::from_gaussians(&[queries.gaussian(j).unwrap()]).unwrap();
-                let a = fitted.predict(&alone, false).unwrap();
+                let a = fitted.predict(&alone).unwrap();
                 assert!((a.mean[0] - p.mean[j]).abs() < 1e-13 * (1.0 + p.mean[j].abs()));
                 assert!((a.latent_variance[0] - p.latent_variance[j]).abs() < 1e-13);
             }
@@ -1068,17 +1087,14 @@ mod tests {
             .unwrap();
         for (inputs, z) in [(&inputs, &z), (&points, &zp)] {
             let fitted = gp().fit(inputs, z).unwrap();
-            let par = fitted.predict(&queries, false).unwrap();
-            let seq = pool.install(|| fitted.predict(&queries, false).unwrap());
+            let par = fitted.predict(&queries).unwrap();
+            let seq = pool.install(|| fitted.predict(&queries).unwrap());
             assert_eq!(
                 par, seq,
                 "predictions must be bitwise equal on 1 and more threads"
             );
-            let full = fitted.predict(&queries, true).unwrap();
-            assert_eq!(
-                (&full.mean, &full.latent_variance),
-                (&par.mean, &par.latent_variance)
-            );
+            let (full, _) = fitted.predict_with_covariance(&queries).unwrap();
+            assert_eq!(full, par, "the covariance request changes no moment");
             let mut cache = QueryCache::new(queries.clone());
             let cached = cache.moments(&fitted).unwrap();
             let mut cache = QueryCache::new(queries.clone());
@@ -1091,8 +1107,8 @@ mod tests {
         let (inputs, z) = random_inputs(30, 2, true);
         let fitted = gp().fit(&inputs, &z).unwrap();
         let (q, _) = random_inputs(20, 3, false);
-        let p = fitted.predict(&q, true).unwrap();
-        let c = p.covariance.unwrap();
+        let (p, c) = fitted.predict_with_covariance(&q).unwrap();
+        assert_eq!((c.nrows(), c.ncols()), (20, 20));
         for j in 0..20 {
             assert!((c[(j, j)] - p.latent_variance[j]).abs() < 1e-12);
         }

@@ -19,7 +19,7 @@
 //! let gp = GpParams::new(SquaredExponential::isotropic(2, 0.1, 1.0)?, 0.1).with_mean(3.0).check()?;
 //! let posterior = gp.fit(&inputs, &[3.2, 2.5, 3.9])?;
 //! let at = Inputs::from_points(&DMatrix::from_row_slice(1, 2, &[0.5, 0.5]))?;
-//! let p = posterior.predict(&at, false)?;
+//! let p = posterior.predict(&at)?;
 //! assert!(p.mean[0] < 3.0 && p.latent_variance[0] < 1.0);
 //! # Ok::<(), uibo_core::Error>(())
 //! ```

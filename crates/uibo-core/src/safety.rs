@@ -177,7 +177,7 @@ impl<'a, K: ExpectedKernelGradient> PathRisk<'a, K> {
                 queries.push(&g)?;
             }
         }
-        let p = self.posterior.predict(&queries, false)?;
+        let p = self.posterior.predict(&queries)?;
         Ok(DMatrix::from_fn(m, samples, |j, s| {
             let i = j * samples + s;
             p.mean[i] + self.beta * p.latent_variance[i].max(0.0).sqrt()
@@ -368,9 +368,7 @@ mod tests {
             let (a, b) = if q == 0 { (0.1, 0.9) } else { (0.1, 0.5) };
             a + t * (b - a)
         });
-        let p = post
-            .predict(&Inputs::from_points(&pts).unwrap(), false)
-            .unwrap();
+        let p = post.predict(&Inputs::from_points(&pts).unwrap()).unwrap();
         let want = (0..4)
             .map(|s| p.mean[s] + 1.5 * p.latent_variance[s].sqrt())
             .fold(f64::MIN, f64::max);

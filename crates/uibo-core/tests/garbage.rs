@@ -147,7 +147,7 @@ proptest! {
             prop_assert!(!fitted.log_marginal_likelihood().is_nan());
             FITTED.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
             if let Ok(q) = Inputs::from_points(&queries)
-                && let Ok(p) = fitted.predict(&q, true)
+                && let Ok((p, _covariance)) = fitted.predict_with_covariance(&q)
             {
                 prop_assert!(all_finite(p.mean.iter()), "mean {:?}", p.mean);
                 prop_assert!(all_finite(p.latent_variance.iter()));

@@ -65,7 +65,7 @@ fn point_input_gp_equals_scikit_learn_in_mean_std_and_likelihood() {
             .unwrap();
         assert_eq!(fitted.jitter(), 0.0, "{name}");
         let p = fitted
-            .predict(&Inputs::from_points(&json_matrix(&c["Xq"])).unwrap(), false)
+            .predict(&Inputs::from_points(&json_matrix(&c["Xq"])).unwrap())
             .unwrap();
         let (mean, std) = (json_vec(&c["mean"]), json_vec(&c["std"]));
         for j in 0..mean.len() {
@@ -139,14 +139,9 @@ fn equal_isotropic_covariances_make_an_ordinary_gp_with_adjusted_hyperparameters
     // is the adjusted GP's latent variance plus the extra white noise.
     let qm = DMatrix::from_fn(20, dim, |i, j| (i as f64 + 0.5 * j as f64) / 20.0);
     let pu = fu
-        .predict(
-            &Inputs::from_variances(&qm, &DMatrix::from_element(20, dim, s2)).unwrap(),
-            false,
-        )
+        .predict(&Inputs::from_variances(&qm, &DMatrix::from_element(20, dim, s2)).unwrap())
         .unwrap();
-    let pa = fa
-        .predict(&Inputs::from_points(&qm).unwrap(), false)
-        .unwrap();
+    let pa = fa.predict(&Inputs::from_points(&qm).unwrap()).unwrap();
     assert!((&pu.mean - &pa.mean).abs().max() < 1e-9);
     assert!(
         (&pu.latent_variance - pa.latent_variance.add_scalar(extra))
@@ -171,10 +166,7 @@ fn duplicated_and_near_singular_inputs_still_fit_and_report_jitter() {
     let fitted = gp.fit(&Inputs::from_points(&pts).unwrap(), &z).unwrap();
     assert!(fitted.jitter() > 0.0, "500 copies of one point need jitter");
     let p = fitted
-        .predict(
-            &Inputs::from_points(&DMatrix::from_row_slice(1, 2, &[0.5, 0.5])).unwrap(),
-            false,
-        )
+        .predict(&Inputs::from_points(&DMatrix::from_row_slice(1, 2, &[0.5, 0.5])).unwrap())
         .unwrap();
     assert!(
         p.mean[0].is_finite() && (p.mean[0] - 1.001).abs() < 1e-2,
@@ -197,7 +189,7 @@ fn gradient_free_predictions_are_not_nan_far_from_data_or_with_huge_input_covari
         .unwrap();
     let fitted = gp.fit(&inputs, &[1.0, 2.0]).unwrap();
     let q = Inputs::from_points(&DMatrix::from_row_slice(2, 2, &[1e3, -1e3, 0.5, 0.5])).unwrap();
-    let p = fitted.predict(&q, true).unwrap();
+    let (p, covariance) = fitted.predict_with_covariance(&q).unwrap();
     // The far query still correlates with the huge-covariance input, but only by
     // k_p = sf² e^(-½ d²/(l² + 1e6)) / |I + 1e6 W⁻¹|^½ ≈ 4 · e^-1 / 1e8 ≈ 1.5e-8 per unit weight:
     // the posterior there is the prior to 1e-6.
@@ -209,6 +201,7 @@ fn gradient_free_predictions_are_not_nan_far_from_data_or_with_huge_input_covari
         p.mean
             .iter()
             .chain(p.latent_variance.iter())
+            .chain(covariance.iter())
             .all(|v| v.is_finite())
     );
 }
@@ -269,7 +262,7 @@ proptest! {
         prop_assert!(min_eig > -1e-10 * sf2, "min eigenvalue {}", min_eig);
         let z: Vec<f64> = (0..inputs.len()).map(|i| (i as f64).cos()).collect();
         let fitted = gp.fit(&batch, &z).unwrap();
-        let p = fitted.predict(&Inputs::from_gaussians(&queries).unwrap(), false).unwrap();
+        let p = fitted.predict(&Inputs::from_gaussians(&queries).unwrap()).unwrap();
         for v in p.latent_variance.iter() {
             prop_assert!(*v >= 0.0 && *v <= sf2 * (1.0 + 1e-12));
         }
@@ -359,7 +352,7 @@ proptest! {
         let z: Vec<f64> = (0..inputs.len()).map(|i| (2.3 * i as f64).cos()).collect();
         let fitted = gp.fit(&batch, &z).unwrap();
         let p = fitted.predict_with_gradient(query.as_ref()).unwrap();
-        let batched = fitted.predict(&Inputs::from_gaussians(std::slice::from_ref(&query)).unwrap(), false).unwrap();
+        let batched = fitted.predict(&Inputs::from_gaussians(std::slice::from_ref(&query)).unwrap()).unwrap();
         prop_assert!((batched.mean[0] - p.mean).abs() < 1e-10);
         prop_assert!((batched.latent_variance[0] - p.latent_variance).abs() < 1e-10);
         for q in 0..2 {
@@ -401,8 +394,5 @@ fn a_fitted_gp_survives_a_serde_round_trip() {
     let back: uibo_core::FittedGp<SquaredExponential> = serde_json::from_str(&text).unwrap();
     assert_eq!(back, fitted);
     let q = Inputs::from_points(&DMatrix::from_row_slice(2, 2, &[0.3, 0.3, 0.7, 0.1])).unwrap();
-    assert_eq!(
-        back.predict(&q, false).unwrap(),
-        fitted.predict(&q, false).unwrap()
-    );
+    assert_eq!(back.predict(&q).unwrap(), fitted.predict(&q).unwrap());
 }

@@ -124,8 +124,8 @@ fn bo_posterior_uses_input_means_and_uibo_posterior_keeps_their_covariances() {
             &[0.1, 0.2, 0.5, 0.5, 0.9, 0.7],
         ))
         .unwrap();
-        let a = planner.posterior().unwrap().predict(&q, false).unwrap();
-        let b = refit.predict(&q, false).unwrap();
+        let a = planner.posterior().unwrap().predict(&q).unwrap();
+        let b = refit.predict(&q).unwrap();
         assert!((&a.mean - &b.mean).abs().max() < 1e-9);
         assert!((&a.latent_variance - &b.latent_variance).abs().max() < 1e-9);
     }

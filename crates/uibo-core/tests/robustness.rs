@@ -57,9 +57,7 @@ fn a_lengthscale_of_1e_minus_6_decouples_the_inputs() {
         .fit(&Inputs::from_points(&x).unwrap(), &y)
         .unwrap();
     // At the training points: the single-observation posterior of each.
-    let p = fitted
-        .predict(&Inputs::from_points(&x).unwrap(), false)
-        .unwrap();
+    let p = fitted.predict(&Inputs::from_points(&x).unwrap()).unwrap();
     for i in 0..64 {
         let (m, v) = constant_posterior(1.0, y[i], m0, sf, sn);
         assert!(close(p.mean[i], m, 1e-9), "mean[{i}] {} vs {m}", p.mean[i]);
@@ -67,9 +65,7 @@ fn a_lengthscale_of_1e_minus_6_decouples_the_inputs() {
     }
     // Between them: the prior.
     let q = DMatrix::from_row_slice(2, 2, &[0.031, 0.017, 0.5001, 0.2503]);
-    let p = fitted
-        .predict(&Inputs::from_points(&q).unwrap(), false)
-        .unwrap();
+    let p = fitted.predict(&Inputs::from_points(&q).unwrap()).unwrap();
     for j in 0..2 {
         assert!(close(p.mean[j], m0, 1e-12) && close(p.latent_variance[j], sf * sf, 1e-12));
     }
@@ -80,9 +76,7 @@ fn a_lengthscale_of_1e_minus_6_decouples_the_inputs() {
             &y,
         )
         .unwrap();
-    let p = fitted
-        .predict(&Inputs::from_points(&q).unwrap(), false)
-        .unwrap();
+    let p = fitted.predict(&Inputs::from_points(&q).unwrap()).unwrap();
     assert!(
         p.mean
             .iter()
@@ -104,9 +98,7 @@ fn a_lengthscale_of_1e6_sees_one_constant() {
         .unwrap();
     let (m, v) = constant_posterior(n as f64, ybar, m0, sf, sn);
     let q = DMatrix::from_row_slice(3, 2, &[0.0, 0.0, 0.4, 0.9, 7.0, -3.0]);
-    let p = fitted
-        .predict(&Inputs::from_points(&q).unwrap(), false)
-        .unwrap();
+    let p = fitted.predict(&Inputs::from_points(&q).unwrap()).unwrap();
     for j in 0..3 {
         assert!(close(p.mean[j], m, 1e-6), "mean {} vs {m}", p.mean[j]);
         // The latent variance is a difference of nearly equal numbers (sf² − sf²·n/(n+ε)):
@@ -134,10 +126,7 @@ fn thousands_of_duplicated_inputs_fit_to_the_closed_form() {
         .unwrap();
     let (m, v) = constant_posterior(n as f64, ybar, m0, sf, sn);
     let p = fitted
-        .predict(
-            &Inputs::from_points(&x.rows(0, 1).into_owned()).unwrap(),
-            false,
-        )
+        .predict(&Inputs::from_points(&x.rows(0, 1).into_owned()).unwrap())
         .unwrap();
     assert!(close(p.mean[0], m, 1e-8), "{} vs {m}", p.mean[0]);
     assert!(
@@ -155,7 +144,7 @@ fn thousands_of_duplicated_inputs_fit_to_the_closed_form() {
         .unwrap();
     assert!(fitted.jitter() > 0.0);
     let p = fitted
-        .predict(&Inputs::from_points(&grid_points(9)).unwrap(), false)
+        .predict(&Inputs::from_points(&grid_points(9)).unwrap())
         .unwrap();
     assert!(
         p.mean
@@ -176,7 +165,7 @@ fn huge_input_covariances_give_the_prior_not_nan() {
         // The expected kernel between such inputs is (l²/(l² + 2σ²))^(D/2)·sf² ≈ 0: the
         // observations say nothing about any point, so the posterior is the prior.
         let p = fitted
-            .predict(&Inputs::from_points(&grid_points(4)).unwrap(), false)
+            .predict(&Inputs::from_points(&grid_points(4)).unwrap())
             .unwrap();
         for j in 0..4 {
             assert!(
@@ -202,7 +191,7 @@ fn huge_input_covariances_give_the_prior_not_nan() {
     let inputs = Inputs::from_gaussians(&[input]).unwrap();
     let fitted = gp(0.1, sf, sn, m0).fit(&inputs, &[3.5]).unwrap();
     let p = fitted
-        .predict(&Inputs::from_points(&grid_points(4)).unwrap(), false)
+        .predict(&Inputs::from_points(&grid_points(4)).unwrap())
         .unwrap();
     for j in 0..4 {
         assert!(close(p.mean[j], m0, 1e-12), "mean {}", p.mean[j]);
@@ -299,7 +288,7 @@ fn targets_whose_data_fit_overflows_are_a_numerical_error_and_add_changes_nothin
         .fit(&inputs, &[1.0, 0.0, 1.0])
         .unwrap();
     let queries = Inputs::from_points(&grid_points(3)).unwrap();
-    let before = fitted.predict(&queries, false).unwrap();
+    let before = fitted.predict(&queries).unwrap();
     let lml = fitted.log_marginal_likelihood();
     let err = fitted
         .add(&GaussianInput::point(&[0.5, 0.6]).unwrap(), 1e200)
@@ -307,7 +296,7 @@ fn targets_whose_data_fit_overflows_are_a_numerical_error_and_add_changes_nothin
         .to_string();
     assert!(err.contains("data fit"), "{err}");
     assert_eq!(fitted.len(), 3);
-    assert_eq!(fitted.predict(&queries, false).unwrap().mean, before.mean);
+    assert_eq!(fitted.predict(&queries).unwrap().mean, before.mean);
     assert_eq!(fitted.log_marginal_likelihood(), lml);
     // a large but representable target is fine
     fitted

@@ -359,7 +359,7 @@ impl<W: Write + Seek> TrialMcap<W> {
 
         if let Some(posterior) = view.planner.posterior() {
             let queries = Inputs::from_points(&self.grid.points)?;
-            let prediction = posterior.predict(&queries, false)?;
+            let prediction = posterior.predict(&queries)?;
             let std: Vec<f64> = prediction.latent_std().iter().copied().collect();
             let acquisition = view
                 .planner

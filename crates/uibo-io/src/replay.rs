@@ -534,7 +534,7 @@ pub fn validate(
     models
         .iter()
         .map(|m| {
-            let prediction = m.fitted.predict(&queries, false)?;
+            let prediction = m.fitted.predict(&queries)?;
             let predicted = prediction.mean.as_slice();
             Ok(ValidationRow {
                 model: m.name.to_string(),
@@ -697,7 +697,7 @@ fn predict_map(models: &[FittedModel], grid: &MapGrid) -> Result<MapValues> {
     let queries = Inputs::from_points(&grid.points)?;
     let mut columns = Vec::new();
     for m in models {
-        let prediction = m.fitted.predict(&queries, false)?;
+        let prediction = m.fitted.predict(&queries)?;
         columns.push((
             format!("{}_mean", m.name),
             prediction.mean.as_slice().to_vec(),

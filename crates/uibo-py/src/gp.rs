@@ -113,15 +113,17 @@ impl GaussianProcess {
         }
         let fitted = self.fitted()?;
         let queries = convert::inputs(X, X_cov)?;
-        let p = py.detach(|| fitted.predict(&queries, return_cov))?;
+        if return_cov {
+            let (p, cov) = py.detach(|| fitted.predict_with_covariance(&queries))?;
+            let mean = to_array1(py, p.mean.as_slice()).into_any();
+            let cov = to_array2(py, &cov).into_any();
+            return Ok(PyTuple::new(py, [mean, cov])?.into_any());
+        }
+        let p = py.detach(|| fitted.predict(&queries))?;
         let mean = to_array1(py, p.mean.as_slice()).into_any();
         if return_std {
             let std = to_array1(py, p.latent_std().as_slice()).into_any();
             Ok(PyTuple::new(py, [mean, std])?.into_any())
-        } else if return_cov {
-            let cov = p.covariance.map(|c| to_array2(py, &c));
-            let cov = cov.ok_or_else(|| Error::Value("no covariance computed".into()))?;
-            Ok(PyTuple::new(py, [mean, cov])?.into_any())
         } else {
             Ok(mean)
         }

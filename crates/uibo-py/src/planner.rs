@@ -159,7 +159,7 @@ impl Planner {
             .posterior()
             .ok_or_else(|| Error::NotFitted("the planner has no observations yet".into()))?;
         let queries = convert::inputs(X, X_cov)?;
-        let p = py.detach(|| fitted.predict(&queries, false))?;
+        let p = py.detach(|| fitted.predict(&queries))?;
         let mean = to_array1(py, p.mean.as_slice()).into_any();
         let std = to_array1(py, p.latent_std().as_slice()).into_any();
         Ok(PyTuple::new(py, [mean, std])?)

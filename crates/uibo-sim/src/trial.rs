@@ -449,7 +449,7 @@ pub fn evaluate(
     let dim = domain.dim();
     let flat: Vec<f64> = pts.iter().flatten().copied().collect();
     let queries = Inputs::from_points(&DMatrix::from_row_slice(pts.len(), dim, &flat))?;
-    let pred = posterior.predict(&queries, false)?;
+    let pred = posterior.predict(&queries)?;
     let truth: Vec<f64> = pts.iter().map(|p| terrain.value(p)).collect();
     let mean = pred.mean.as_slice();
     Ok((metrics::rmse(mean, &truth), metrics::wrmse(mean, &truth)))
