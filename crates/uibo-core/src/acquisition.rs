@@ -350,12 +350,12 @@ impl<K: ExpectedKernelGradient, A: PointAcquisition> Objective for Acquisition<'
                 cov,
             })
             .collect();
-        let preds = predict_with_gradients(self.posterior, &queries)?;
+        let preds = self.posterior.predict_with_gradients(&queries)?;
         grad.iter_mut().for_each(|g| *g = 0.0);
         let mut h = 0.0;
         for (s, p) in preds.iter().enumerate() {
             let w = self.query.weight(s);
-            let a = self.point.evaluate(p.mean, p.variance);
+            let a = self.point.evaluate(p.mean, p.latent_variance);
             h += w * a.value;
             for q in 0..dim {
                 grad[q] += w * (a.d_mean * p.mean_grad[q] + a.d_variance * p.variance_grad[q]);
@@ -440,81 +440,6 @@ impl<K: ExpectedKernelGradient, A: PointAcquisition> Acquisition<'_, K, A> {
             _ => Inputs::from_points(&means),
         }
     }
-}
-
-/// Posterior mean and latent variance with gradients with respect to the query mean.
-#[derive(Debug, Clone, PartialEq)]
-pub struct GradientPrediction {
-    /// `m(Q)`.
-    pub mean: f64,
-    /// `v(Q)`, clamped to `[0, k_p(Q, Q)]`.
-    pub variance: f64,
-    /// `∂m/∂u = Jᵀα`.
-    pub mean_grad: Vec<f64>,
-    /// `∂v/∂u = -2 Jᵀ K_y⁻¹ k* = -2 (L⁻¹J)ᵀ (L⁻¹k*)`, zero where `v` was clamped.
-    pub variance_grad: Vec<f64>,
-}
-
-/// [`FittedGp::predict_with_gradient`] for a small batch of queries in one pass over the
-/// Cholesky factor: a single forward solve `L⁻¹ [k*_1, J_1, …, k*_q, J_q]`, using
-/// `∂v/∂u = -2 (L⁻¹J)ᵀ (L⁻¹k*)`. For large `n` this reads `L` once instead of twice per query.
-pub fn predict_with_gradients<K: ExpectedKernelGradient>(
-    posterior: &FittedGp<K>,
-    queries: &[InputRef<'_>],
-) -> Result<Vec<GradientPrediction>> {
-    let gp = posterior.gp();
-    let dim = gp.dim();
-    let n = posterior.len();
-    let train = posterior.inputs();
-    let alpha = posterior.alpha();
-    let cols = dim + 1;
-    let mut rhs = DMatrix::zeros(n, queries.len() * cols);
-    let mut g = vec![0.0; dim];
-    for (s, query) in queries.iter().enumerate() {
-        check_dim("query dimension", dim, query.mean.len())?;
-        for i in 0..n {
-            let k = gp.kernel().expected_mean_grad(*query, train.get(i), &mut g);
-            rhs[(i, s * cols)] = k;
-            for q in 0..dim {
-                rhs[(i, s * cols + 1 + q)] = g[q];
-            }
-        }
-    }
-    let mut out = Vec::with_capacity(queries.len());
-    let mut means = Vec::with_capacity(queries.len());
-    for s in 0..queries.len() {
-        let mean = posterior.mean() + rhs.column(s * cols).dot(alpha);
-        let mean_grad: Vec<f64> = (0..dim)
-            .map(|q| rhs.column(s * cols + 1 + q).dot(alpha))
-            .collect();
-        means.push((mean, mean_grad));
-    }
-    posterior.solve_lower_in_place(&mut rhs);
-    for (s, (query, (mean, mean_grad))) in queries.iter().zip(means).enumerate() {
-        let w = rhs.column(s * cols);
-        let prior = gp.prior_variance(*query);
-        let raw = prior - w.norm_squared();
-        let variance = raw.clamp(0.0, prior);
-        let variance_grad = if raw > 0.0 && raw < prior {
-            (0..dim)
-                .map(|q| -2.0 * rhs.column(s * cols + 1 + q).dot(&w))
-                .collect()
-        } else {
-            vec![0.0; dim]
-        };
-        if !mean.is_finite() || !variance.is_finite() {
-            return Err(Error::Numerical {
-                what: "prediction".into(),
-            });
-        }
-        out.push(GradientPrediction {
-            mean,
-            variance,
-            mean_grad,
-            variance_grad,
-        });
-    }
-    Ok(out)
 }
 
 #[cfg(test)]
@@ -735,23 +660,5 @@ mod tests {
         }
         expected -= 0.7 * ((0.4f64 - 0.1).powi(2) + (0.35f64 - 0.9).powi(2)).sqrt();
         assert!((acq.value(&x).unwrap() - expected).abs() < 1e-12);
-    }
-
-    #[test]
-    fn batched_gradient_prediction_equals_the_single_query_one() {
-        let post = random_posterior(5, 30, true);
-        let cov = [0.01, 0.02];
-        let q = InputRef {
-            mean: &[0.3, 0.6],
-            cov: CovRef::Diagonal(&cov),
-        };
-        let a = post.predict_with_gradient(q).unwrap();
-        let b = &predict_with_gradients(&post, &[InputRef::point(&[0.1, 0.1]), q]).unwrap()[1];
-        assert!((a.mean - b.mean).abs() < 1e-12);
-        assert!((a.latent_variance - b.variance).abs() < 1e-12);
-        for d in 0..2 {
-            assert!((a.mean_grad[d] - b.mean_grad[d]).abs() < 1e-10);
-            assert!((a.variance_grad[d] - b.variance_grad[d]).abs() < 1e-10);
-        }
     }
 }

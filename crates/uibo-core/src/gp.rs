@@ -124,17 +124,18 @@ impl Prediction {
     }
 }
 
-/// The posterior at one query with gradients with respect to the query mean `u*`:
-/// `∂m/∂u* = Jᵀ α`, `∂v/∂u* = -2 Jᵀ K_y⁻¹ k*`, `J = ∂k*/∂u*`.
+/// The posterior at one query with its gradients with respect to the query mean `u*`
+/// (from [`FittedGp::predict_with_gradients`]): `∂m/∂u* = Jᵀ α`,
+/// `∂v/∂u* = -2 Jᵀ K_y⁻¹ k* = -2 (L⁻¹J)ᵀ (L⁻¹k*)`, `J = ∂k*/∂u*`.
 #[derive(Debug, Clone, PartialEq)]
-pub struct PointPrediction {
-    /// Posterior mean.
+pub struct GradientPrediction {
+    /// Posterior mean `m(P*)`.
     pub mean: f64,
-    /// Latent variance (clamped to `[0, prior]`).
+    /// Latent variance `v(P*)`, clamped to `[0, k_p(P*, P*)]`.
     pub latent_variance: f64,
     /// `∂m/∂u*`.
     pub mean_grad: Vec<f64>,
-    /// `∂v/∂u*` (zero where the variance was clamped).
+    /// `∂v/∂u*`, zero where the variance was clamped.
     pub variance_grad: Vec<f64>,
 }
 
@@ -391,19 +392,6 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
         &self.bz - &self.b1 * self.mean
     }
 
-    /// Solves `L X = B` in place (`L` the stored Cholesky factor).
-    pub(crate) fn solve_lower_in_place(&self, b: &mut DMatrix<f64>) {
-        self.factor.solve_lower_in_place(b);
-    }
-
-    /// Solves `K_y x = b` through `L`.
-    fn solve(&self, b: DVector<f64>) -> DVector<f64> {
-        let mut m = DMatrix::from_column_slice(b.len(), 1, b.as_slice());
-        self.factor.solve_lower_in_place(&mut m);
-        self.factor.solve_lower_transpose_in_place(&mut m);
-        DVector::from_column_slice(m.as_slice())
-    }
-
     /// Computes `L⁻¹ z`, `L⁻¹ 1` (one O(n²) solve) and `m0` after a fit.
     fn update_weights(&mut self) -> Result<()> {
         let n = self.targets.len();
@@ -550,47 +538,69 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
         Ok((prediction, covariance))
     }
 
-    /// Posterior mean and latent variance at one query with their gradients with respect to
-    /// the query mean (O(n²)): `∂m/∂u* = Jᵀα`, `∂v/∂u* = -2 Jᵀ K_y⁻¹ k*`.
-    pub fn predict_with_gradient(&self, query: InputRef<'_>) -> Result<PointPrediction> {
-        let d = self.gp.dim();
-        check_dim("query dimension", d, query.mean.len())?;
+    /// Posterior mean and latent variance at each of `queries` with their gradients with
+    /// respect to the query mean, in one pass over the Cholesky factor: a single forward solve
+    /// `L⁻¹ [k*_1, J_1, …, k*_q, J_q]`, then `∂v/∂u = -2 (L⁻¹J)ᵀ (L⁻¹k*)`. For large `n` this
+    /// reads `L` once for the whole batch; one query is a one-element slice.
+    ///
+    /// Errors if a query's dimension is not the GP's, or if a prediction is not finite.
+    pub fn predict_with_gradients(
+        &self,
+        queries: &[InputRef<'_>],
+    ) -> Result<Vec<GradientPrediction>> {
+        let gp = &self.gp;
+        let dim = gp.dim();
         let n = self.len();
-        let mut ks = DVector::zeros(n);
-        let mut jac = DMatrix::zeros(n, d);
-        let mut g = vec![0.0; d];
-        for i in 0..n {
-            ks[i] = self
-                .gp
-                .kernel
-                .expected_mean_grad(query, self.inputs.get(i), &mut g);
-            for q in 0..d {
-                jac[(i, q)] = g[q];
+        let train = &self.inputs;
+        let alpha = self.alpha();
+        let cols = dim + 1;
+        let mut rhs = DMatrix::zeros(n, queries.len() * cols);
+        let mut g = vec![0.0; dim];
+        for (s, query) in queries.iter().enumerate() {
+            check_dim("query dimension", dim, query.mean.len())?;
+            for i in 0..n {
+                let k = gp.kernel.expected_mean_grad(*query, train.get(i), &mut g);
+                rhs[(i, s * cols)] = k;
+                for q in 0..dim {
+                    rhs[(i, s * cols + 1 + q)] = g[q];
+                }
             }
         }
-        let prior = self.gp.prior_variance(query);
-        let w = self.solve(ks.clone());
-        let alpha = self.alpha();
-        let mean = self.mean + ks.dot(alpha);
-        let raw = prior - ks.dot(&w);
-        let latent_variance = raw.clamp(0.0, prior);
-        let mean_grad = jac.tr_mul(alpha).as_slice().to_vec();
-        let variance_grad = if raw > 0.0 && raw < prior {
-            (jac.tr_mul(&w) * -2.0).as_slice().to_vec()
-        } else {
-            vec![0.0; d]
-        };
-        if !mean.is_finite() || !latent_variance.is_finite() {
-            return Err(Error::Numerical {
-                what: "prediction".into(),
+        let mut out = Vec::with_capacity(queries.len());
+        let mut means = Vec::with_capacity(queries.len());
+        for s in 0..queries.len() {
+            let mean = self.mean + rhs.column(s * cols).dot(alpha);
+            let mean_grad: Vec<f64> = (0..dim)
+                .map(|q| rhs.column(s * cols + 1 + q).dot(alpha))
+                .collect();
+            means.push((mean, mean_grad));
+        }
+        self.factor.solve_lower_in_place(&mut rhs);
+        for (s, (query, (mean, mean_grad))) in queries.iter().zip(means).enumerate() {
+            let w = rhs.column(s * cols);
+            let prior = gp.prior_variance(*query);
+            let raw = prior - w.norm_squared();
+            let latent_variance = raw.clamp(0.0, prior);
+            let variance_grad = if raw > 0.0 && raw < prior {
+                (0..dim)
+                    .map(|q| -2.0 * rhs.column(s * cols + 1 + q).dot(&w))
+                    .collect()
+            } else {
+                vec![0.0; dim]
+            };
+            if !mean.is_finite() || !latent_variance.is_finite() {
+                return Err(Error::Numerical {
+                    what: "prediction".into(),
+                });
+            }
+            out.push(GradientPrediction {
+                mean,
+                latent_variance,
+                mean_grad,
+                variance_grad,
             });
         }
-        Ok(PointPrediction {
-            mean,
-            latent_variance,
-            mean_grad,
-            variance_grad,
-        })
+        Ok(out)
     }
 
     /// Adds one observation in O(n²) by extending the Cholesky factor by one row:
@@ -1074,6 +1084,77 @@ mod tests {
                 assert!((a.latent_variance[0] - p.latent_variance[j]).abs() < 1e-13);
             }
         }
+    }
+
+    #[test]
+    fn gradient_predictions_equal_the_dense_reference_alone_and_in_a_batch() {
+        // Reference by the textbook route: nalgebra's Cholesky of the dense K_y,
+        // m = m0 + k*ᵀα, v = prior - k*ᵀK_y⁻¹k*, ∂m/∂u* = Jᵀα, ∂v/∂u* = -2 JᵀK_y⁻¹k*.
+        let (inputs, z) = random_inputs(30, 16, true);
+        let gp = gp();
+        let fitted = gp.fit(&inputs, &z).unwrap();
+        let n = inputs.len();
+        let k = gp.kernel();
+        let sn2 = gp.noise_std() * gp.noise_std();
+        let ky = DMatrix::from_fn(n, n, |i, j| {
+            if i == j {
+                gp.prior_variance(inputs.get(i)) + sn2
+            } else {
+                k.expected(inputs.get(i), inputs.get(j))
+            }
+        });
+        let chol = ky.cholesky().unwrap();
+        let alpha = chol.solve(&DVector::from_fn(n, |i, _| z[i] - gp.mean()));
+        let cov = [0.01, 0.02];
+        let queries = [
+            InputRef::point(&[0.1, 0.1]),
+            InputRef {
+                mean: &[0.3, 0.6],
+                cov: crate::input::CovRef::Diagonal(&cov),
+            },
+        ];
+        let batch = fitted.predict_with_gradients(&queries).unwrap();
+        assert_eq!(batch.len(), 2);
+        for (s, q) in queries.iter().enumerate() {
+            let mut ks = DVector::zeros(n);
+            let mut jac = DMatrix::zeros(n, 2);
+            let mut g = vec![0.0; 2];
+            for i in 0..n {
+                ks[i] = k.expected_mean_grad(*q, inputs.get(i), &mut g);
+                jac[(i, 0)] = g[0];
+                jac[(i, 1)] = g[1];
+            }
+            let w = chol.solve(&ks);
+            let mean = gp.mean() + ks.dot(&alpha);
+            let variance = gp.prior_variance(*q) - ks.dot(&w);
+            assert!(
+                variance > 1e-6,
+                "not clamped, so the variance gradient is live"
+            );
+            let mean_grad = jac.tr_mul(&alpha);
+            let variance_grad = jac.tr_mul(&w) * -2.0;
+            let alone = fitted
+                .predict_with_gradients(std::slice::from_ref(q))
+                .unwrap()
+                .remove(0);
+            for p in [&batch[s], &alone] {
+                assert!((p.mean - mean).abs() < 1e-10 * (1.0 + mean.abs()), "{s}");
+                assert!((p.latent_variance - variance).abs() < 1e-10, "{s}");
+                for d in 0..2 {
+                    assert!((p.mean_grad[d] - mean_grad[d]).abs() < 1e-8, "{s} {d}");
+                    assert!(
+                        (p.variance_grad[d] - variance_grad[d]).abs() < 1e-8,
+                        "{s} {d}"
+                    );
+                }
+            }
+            assert!((batch[s].mean - alone.mean).abs() < 1e-12);
+            assert!((batch[s].latent_variance - alone.latent_variance).abs() < 1e-12);
+        }
+        assert!(matches!(
+            fitted.predict_with_gradients(&[InputRef::point(&[0.1])]),
+            Err(Error::DimensionMismatch { .. })
+        ));
     }
 
     #[test]

@@ -18,7 +18,7 @@
 
 use nalgebra::DMatrix;
 
-use crate::acquisition::{Objective, predict_with_gradients};
+use crate::acquisition::Objective;
 use crate::error::{Error, Result, check_dim, check_finite, check_positive};
 use crate::gp::FittedGp;
 use crate::input::{CovRef, Covariance, InputRef, Inputs};
@@ -210,10 +210,10 @@ impl<'a, K: ExpectedKernelGradient> PathRisk<'a, K> {
                 },
             })
             .collect();
-        let preds = predict_with_gradients(self.posterior, &queries)?;
+        let preds = self.posterior.predict_with_gradients(&queries)?;
         let mut total = 0.0;
         for (s, p) in preds.iter().enumerate() {
-            let std = p.variance.sqrt();
+            let std = p.latent_variance.sqrt();
             let over = p.mean + self.beta * std - threshold;
             if over <= 0.0 {
                 continue;

@@ -351,7 +351,7 @@ proptest! {
         let batch = Inputs::from_gaussians(&inputs).unwrap();
         let z: Vec<f64> = (0..inputs.len()).map(|i| (2.3 * i as f64).cos()).collect();
         let fitted = gp.fit(&batch, &z).unwrap();
-        let p = fitted.predict_with_gradient(query.as_ref()).unwrap();
+        let p = fitted.predict_with_gradients(&[query.as_ref()]).unwrap().remove(0);
         let batched = fitted.predict(&Inputs::from_gaussians(std::slice::from_ref(&query)).unwrap()).unwrap();
         prop_assert!((batched.mean[0] - p.mean).abs() < 1e-10);
         prop_assert!((batched.latent_variance[0] - p.latent_variance).abs() < 1e-10);
@@ -361,7 +361,7 @@ proptest! {
                 let mut u = query.mean().to_vec();
                 u[q] += s;
                 let g = GaussianInput::new(&DVector::from_vec(u), &query.cov_matrix()).unwrap();
-                fitted.predict_with_gradient(g.as_ref()).unwrap()
+                fitted.predict_with_gradients(&[g.as_ref()]).unwrap().remove(0)
             };
             let (pp, pm) = (shifted(h), shifted(-h));
             let fd_m = (pp.mean - pm.mean) / (2.0 * h);
