@@ -139,6 +139,14 @@ impl LearnOptions {
         }
         Ok(self)
     }
+
+    /// Validates these options for `gp`'s hyperparameters, as [`Gp::learn`] does before it
+    /// starts: a bound and a mask entry per hyperparameter, finite `0 < lower ≤ upper`, and
+    /// `max_evaluations ≥ 1`.
+    pub fn check<K: ExpectedKernelGradient>(&self, gp: &Gp<K>) -> Result<()> {
+        let current = gp.log_params();
+        validate(self, current.len(), &current).map(|_| ())
+    }
 }
 
 fn matching<K: ExpectedKernelGradient>(gp: &Gp<K>, name: &str) -> Result<Vec<usize>> {

@@ -11,6 +11,11 @@
 //! * [`RelearnPolicy`] and [`PlannerConfig::learn`] choose whether and when the
 //!   hyperparameters are re-estimated.
 //!
+//! As with [`GpParams`](crate::GpParams) → [`Gp`], the settings are plain data until
+//! [`PlannerConfig::check`] validates every field once into a [`CheckedPlannerConfig`]
+//! (an invalid value is refused there, by name, not at the first suggest or relearn);
+//! [`Planner::new`] does that check, [`Planner::from_checked`] starts from a checked one.
+//!
 //! ```
 //! use uibo_core::{Gp, GpParams, Planner, PlannerConfig, SquaredExponential};
 //!
@@ -159,8 +164,10 @@ pub enum RelearnPolicy {
     Every(usize),
 }
 
-/// The planner's settings; [`PlannerConfig::new`] gives the paper's defaults
-/// (UIBO-DUCB, `κ = 10`, `γ = 1`, `Σ_x = 0.1² I`, fixed hyperparameters).
+/// The planner's settings, unchecked: [`PlannerConfig::new`] gives the paper's defaults
+/// (UIBO-DUCB, `κ = 10`, `γ = 1`, `Σ_x = 0.1² I`, fixed hyperparameters), the `with_*` methods
+/// and the public fields change them, and [`PlannerConfig::check`] (which [`Planner::new`]
+/// calls) validates every field once, into a [`CheckedPlannerConfig`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlannerConfig<K> {
     /// The GP prior, with the initial (or fixed) hyperparameters.
@@ -295,9 +302,9 @@ impl<K: ExpectedKernelGradient> PlannerConfig<K> {
 
     /// Sets `Σ_x = std² · I` from the query-distribution standard deviation `σ_x`.
     ///
-    /// Unlike [`PlannerConfig::with_query_variance`], which a negative variance fails later in
-    /// [`Planner::new`], this rejects a negative or non-finite `std` here (squaring would hide
-    /// the sign). `std = 0` gives point queries.
+    /// Unlike [`PlannerConfig::with_query_variance`], whose negative variance
+    /// [`PlannerConfig::check`] refuses, this rejects a negative or non-finite `std` here
+    /// (squaring would hide the sign). `std = 0` gives point queries.
     pub fn with_query_std(self, std: f64) -> Result<Self> {
         check_finite("query_std", None, std)?;
         if std < 0.0 {
@@ -329,6 +336,142 @@ impl<K: ExpectedKernelGradient> PlannerConfig<K> {
     pub fn with_seed(mut self, seed: u64) -> Self {
         self.seed = seed;
         self
+    }
+
+    /// Validates every setting once, naming the offending field in the error:
+    ///
+    /// * `bounds`: one finite `(lower, upper)` with `lower ≤ upper` per dimension of the GP;
+    /// * `kappa`, `gamma`, `xi`: finite and `≥ 0`;
+    /// * `query_covariance`: `D × D`, finite, symmetric and positive semi-definite;
+    /// * `unscented_k`: finite with `D + k > 0` (checked for every method);
+    /// * `learn`: bounds and mask for every hyperparameter, `0 < lower ≤ upper`, at least one
+    ///   evaluation (what [`Gp::learn`] would refuse at the first relearn);
+    /// * `relearn`: not `Every(0)`;
+    /// * `optimiser`: at least one candidate, finite non-negative tolerances;
+    /// * `safety`: see [`SafetyOptions::check`].
+    ///
+    /// The method, acquisition, seed and `large_posterior` take any value.
+    pub fn check(self) -> Result<CheckedPlannerConfig<K>> {
+        let dim = self.gp.dim();
+        if dim == 0 {
+            return Err(Error::Empty {
+                what: "input dimension".into(),
+            });
+        }
+        check_bounds(&self.bounds, dim)?;
+        for (what, v) in [
+            ("kappa", self.kappa),
+            ("gamma", self.gamma),
+            ("xi", self.xi),
+        ] {
+            check_nonnegative(what, v)?;
+        }
+        if self.optimiser.candidates == 0 {
+            return Err(Error::Invalid {
+                what: "optimiser candidates".into(),
+                reason: "must be ≥ 1".into(),
+            });
+        }
+        if let RelearnPolicy::Every(0) = self.relearn {
+            return Err(Error::Invalid {
+                what: "relearn policy".into(),
+                reason: "every 0 observations".into(),
+            });
+        }
+        if let Some(s) = &self.safety {
+            s.check()?;
+        }
+        let cov = check_query_covariance(&self.query_covariance, dim)?;
+        check_finite("unscented_k", None, self.unscented_k)?;
+        if dim as f64 + self.unscented_k <= 0.0 {
+            return Err(Error::OutOfRange {
+                what: "unscented_k".into(),
+                index: None,
+                value: self.unscented_k,
+                lower: -(dim as f64),
+                upper: f64::INFINITY,
+            });
+        }
+        if let Some(learn) = &self.learn {
+            learn.check(&self.gp)?;
+        }
+        check_nonnegative(
+            "optimiser local gradient_tolerance",
+            self.optimiser.local.gradient_tolerance,
+        )?;
+        check_nonnegative(
+            "optimiser local f_tolerance",
+            self.optimiser.local.f_tolerance,
+        )?;
+        let query = match self.method {
+            Method::Bo => QueryModel::Point,
+            Method::Ubo => QueryModel::Unscented(SigmaOffsets::new(&cov, dim, self.unscented_k)?),
+            Method::Uibo => QueryModel::Distribution(cov),
+        };
+        Ok(CheckedPlannerConfig {
+            config: self,
+            query,
+        })
+    }
+}
+
+/// `value` finite and `≥ 0`, else an error naming `what`.
+fn check_nonnegative(what: &str, value: f64) -> Result<()> {
+    check_finite(what, None, value)?;
+    if value < 0.0 {
+        return Err(Error::OutOfRange {
+            what: what.into(),
+            index: None,
+            value,
+            lower: 0.0,
+            upper: f64::INFINITY,
+        });
+    }
+    Ok(())
+}
+
+/// The query covariance `Σ_x` checked as an input covariance, with the errors naming
+/// `query_covariance`.
+fn check_query_covariance(cov: &DMatrix<f64>, dim: usize) -> Result<Covariance> {
+    check_dim("query_covariance rows", dim, cov.nrows())?;
+    check_dim("query_covariance columns", dim, cov.ncols())?;
+    Covariance::from_matrix(cov, dim, None).map_err(|e| match e {
+        Error::NotFinite { what, index, value } => Error::NotFinite {
+            what: format!("query_{what}"),
+            index,
+            value,
+        },
+        other => Error::Invalid {
+            what: "query_covariance".into(),
+            reason: other.to_string(),
+        },
+    })
+}
+
+/// A [`PlannerConfig`] whose every setting has been validated ([`PlannerConfig::check`]), with
+/// the query model it implies. [`Planner::from_checked`] starts a planner from it without
+/// further checks; [`CheckedPlannerConfig::into_config`] gives the settings back to change.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CheckedPlannerConfig<K> {
+    config: PlannerConfig<K>,
+    query: QueryModel,
+}
+
+impl<K> CheckedPlannerConfig<K> {
+    /// The validated settings.
+    pub fn config(&self) -> &PlannerConfig<K> {
+        &self.config
+    }
+
+    /// The settings, unchecked again (to change and [`PlannerConfig::check`] anew).
+    pub fn into_config(self) -> PlannerConfig<K> {
+        self.config
+    }
+
+    /// How targets become GP queries under the configured method: points (BO), the sigma
+    /// points of `N(x, Σ_x)` (UBO) or the distribution itself (UIBO).
+    pub fn query_model(&self) -> &QueryModel {
+        &self.query
     }
 }
 
@@ -364,50 +507,21 @@ pub struct Planner<K> {
 const FORBID_WEIGHT: f64 = 1e4;
 
 impl<K: ExpectedKernelGradient> Planner<K> {
-    /// Checks `config` and starts with no observations.
+    /// Checks `config` ([`PlannerConfig::check`]) and starts with no observations.
     pub fn new(config: PlannerConfig<K>) -> Result<Self> {
-        let dim = config.gp.dim();
-        check_bounds(&config.bounds, dim)?;
-        for (what, v) in [
-            ("kappa", config.kappa),
-            ("gamma", config.gamma),
-            ("xi", config.xi),
-        ] {
-            check_finite(what, None, v)?;
-            if v < 0.0 {
-                return Err(Error::OutOfRange {
-                    what: what.into(),
-                    index: None,
-                    value: v,
-                    lower: 0.0,
-                    upper: f64::INFINITY,
-                });
-            }
-        }
-        if config.optimiser.candidates == 0 {
-            return Err(Error::Invalid {
-                what: "optimiser candidates".into(),
-                reason: "must be ≥ 1".into(),
-            });
-        }
-        if let RelearnPolicy::Every(0) = config.relearn {
-            return Err(Error::Invalid {
-                what: "relearn policy".into(),
-                reason: "every 0 observations".into(),
-            });
-        }
-        if let Some(s) = &config.safety {
-            s.check()?;
-        }
-        let cov = Covariance::from_matrix(&config.query_covariance, dim, None)?;
-        let query = match config.method {
-            Method::Bo => QueryModel::Point,
-            Method::Ubo => QueryModel::Unscented(SigmaOffsets::new(&cov, dim, config.unscented_k)?),
-            Method::Uibo => QueryModel::Distribution(cov),
-        };
-        Ok(Planner {
+        Ok(Planner::from_checked(config.check()?))
+    }
+
+    /// Starts with no observations from settings already checked.
+    pub fn from_checked(config: CheckedPlannerConfig<K>) -> Self {
+        let CheckedPlannerConfig { config, query } = config;
+        Planner {
             gp: config.gp.clone(),
-            inputs: Inputs::empty(dim)?,
+            inputs: Inputs {
+                dim: config.gp.dim(),
+                means: Vec::new(),
+                covs: Vec::new(),
+            },
             config,
             query,
             targets: Vec::new(),
@@ -415,10 +529,10 @@ impl<K: ExpectedKernelGradient> Planner<K> {
             since_learn: 0,
             relearns: 0,
             scan: ScanCache::default(),
-        })
+        }
     }
 
-    /// The configuration.
+    /// The configuration (as checked).
     pub fn config(&self) -> &PlannerConfig<K> {
         &self.config
     }

@@ -6,6 +6,7 @@ use nalgebra::DMatrix;
 use uibo_core::acq_optim::{AcqOptimOptions, maximize};
 use uibo_core::acquisition::{Acquisition, Lcb, QueryModel};
 use uibo_core::planner::{AcquisitionKind, Method, RelearnPolicy};
+use uibo_core::safety::SafetyMode;
 use uibo_core::{
     Error, Gp, GpParams, Inputs, LearnOptions, Planner, PlannerConfig, SafetyOptions,
     SquaredExponential,
@@ -208,6 +209,203 @@ fn invalid_observations_are_rejected_and_leave_the_planner_unchanged() {
         Planner::new(PlannerConfig::new(gp(), vec![(0.0, 1.0)])),
         Err(Error::DimensionMismatch { .. })
     ));
+}
+
+#[test]
+fn every_invalid_setting_is_refused_at_construction_with_its_name() {
+    type Edit = Box<dyn Fn(PlannerConfig<SquaredExponential>) -> PlannerConfig<SquaredExponential>>;
+    let base = || PlannerConfig::new(gp(), unit());
+    let safety = |edit: fn(&mut SafetyOptions)| {
+        let mut s = SafetyOptions::forbid(3.0);
+        edit(&mut s);
+        s
+    };
+    let cases: Vec<(&str, Edit)> = vec![
+        (
+            "bounds",
+            Box::new(|c| PlannerConfig {
+                bounds: vec![],
+                ..c
+            }),
+        ),
+        (
+            "bounds",
+            Box::new(|c| PlannerConfig {
+                bounds: vec![(0.0, 1.0); 3],
+                ..c
+            }),
+        ),
+        (
+            "bounds of coordinate 1",
+            Box::new(|c| PlannerConfig {
+                bounds: vec![(0.0, 1.0), (1.0, 0.5)],
+                ..c
+            }),
+        ),
+        (
+            "lower bound",
+            Box::new(|c| PlannerConfig {
+                bounds: vec![(f64::NAN, 1.0), (0.0, 1.0)],
+                ..c
+            }),
+        ),
+        (
+            "upper bound",
+            Box::new(|c| PlannerConfig {
+                bounds: vec![(0.0, 1.0), (0.0, f64::INFINITY)],
+                ..c
+            }),
+        ),
+        ("kappa", Box::new(|c| PlannerConfig { kappa: -1.0, ..c })),
+        (
+            "kappa",
+            Box::new(|c| PlannerConfig {
+                kappa: f64::NAN,
+                ..c
+            }),
+        ),
+        ("gamma", Box::new(|c| PlannerConfig { gamma: -0.5, ..c })),
+        (
+            "gamma",
+            Box::new(|c| PlannerConfig {
+                gamma: f64::INFINITY,
+                ..c
+            }),
+        ),
+        ("xi", Box::new(|c| PlannerConfig { xi: -0.01, ..c })),
+        (
+            "query_covariance",
+            Box::new(|c| c.with_query_variance(-0.01)),
+        ),
+        (
+            "query_covariance",
+            Box::new(|c| c.with_query_variance(f64::NAN)),
+        ),
+        (
+            "query_covariance",
+            Box::new(|c| PlannerConfig {
+                query_covariance: DMatrix::zeros(3, 3),
+                ..c
+            }),
+        ),
+        (
+            "query_covariance",
+            Box::new(|c| PlannerConfig {
+                query_covariance: DMatrix::from_row_slice(2, 2, &[0.01, 0.005, 0.0, 0.01]),
+                ..c
+            }),
+        ),
+        (
+            "unscented_k",
+            Box::new(|c| PlannerConfig {
+                unscented_k: -2.0,
+                ..c
+            }),
+        ),
+        (
+            "unscented_k",
+            Box::new(|c| PlannerConfig {
+                unscented_k: f64::NAN,
+                ..c
+            }),
+        ),
+        (
+            "relearn policy",
+            Box::new(|c| c.with_learning(LearnOptions::for_gp(&gp()), RelearnPolicy::Every(0))),
+        ),
+        (
+            "max_evaluations",
+            Box::new(|c| {
+                let learn = LearnOptions {
+                    max_evaluations: 0,
+                    ..LearnOptions::for_gp(&gp())
+                };
+                c.with_learning(learn, RelearnPolicy::Never)
+            }),
+        ),
+        (
+            "hyperparameter bounds",
+            Box::new(|c| {
+                let learn = LearnOptions {
+                    bounds: vec![(0.1, 1.0)],
+                    ..LearnOptions::for_gp(&gp())
+                };
+                c.with_learning(learn, RelearnPolicy::Every(5))
+            }),
+        ),
+        (
+            "bounds of hyperparameter 2",
+            Box::new(|c| {
+                let learn = LearnOptions::for_gp(&gp())
+                    .bound(&gp(), "signal_std", 2.0, 1.0)
+                    .unwrap();
+                c.with_learning(learn, RelearnPolicy::Every(5))
+            }),
+        ),
+        (
+            "optimiser candidates",
+            Box::new(|c| {
+                let mut c = c;
+                c.optimiser.candidates = 0;
+                c
+            }),
+        ),
+        (
+            "gradient_tolerance",
+            Box::new(|c| {
+                let mut c = c;
+                c.optimiser.local.gradient_tolerance = f64::NAN;
+                c
+            }),
+        ),
+        (
+            "f_tolerance",
+            Box::new(|c| {
+                let mut c = c;
+                c.optimiser.local.f_tolerance = -1e-12;
+                c
+            }),
+        ),
+        (
+            "safety threshold",
+            Box::new(move |c| c.with_safety(safety(|s| s.threshold = f64::NAN))),
+        ),
+        (
+            "safety beta",
+            Box::new(move |c| c.with_safety(safety(|s| s.beta = -1.0))),
+        ),
+        (
+            "safety samples",
+            Box::new(move |c| c.with_safety(safety(|s| s.samples = 0))),
+        ),
+        (
+            "safety penalty weight",
+            Box::new(move |c| {
+                c.with_safety(safety(|s| s.mode = SafetyMode::Penalty { weight: -1.0 }))
+            }),
+        ),
+    ];
+    for (name, edit) in &cases {
+        for method in [Method::Bo, Method::Ubo, Method::Uibo] {
+            let config = edit(base().with_method(method));
+            let err = config.clone().check().expect_err(name);
+            assert!(
+                err.to_string().contains(name),
+                "{method}: the error for {name} does not name it: {err}"
+            );
+            assert!(!matches!(err, Error::Numerical { .. }), "{name}: {err}");
+            // (compared as text: a NaN value is not equal to itself)
+            let again = Planner::new(config).unwrap_err().to_string();
+            assert_eq!(again, err.to_string(), "{name}");
+        }
+    }
+    // Every field's default passes, and a checked configuration starts the same planner.
+    let checked = base().with_seed(3).check().unwrap();
+    assert_eq!(checked.config(), &base().with_seed(3));
+    assert_eq!(checked.clone().into_config(), base().with_seed(3));
+    let mut a = Planner::from_checked(checked);
+    let mut b = Planner::new(base().with_seed(3)).unwrap();
+    assert_eq!(drive(&mut a, 6), drive(&mut b, 6));
 }
 
 /// Observations of a wall of high vibration (7) along x = 0.5, a medium area (3.5) on the left
