@@ -62,7 +62,7 @@ use crate::gp::{FittedGp, Gp, QueryCache};
 use crate::input::{Covariance, GaussianInput, Inputs};
 use crate::kernel::ExpectedKernelGradient;
 use crate::learn::{LearnOptions, LearnReport};
-use crate::safety::{PathRisk, SafeObjective, SafetyMode, SafetyOptions};
+use crate::safety::SafetyOptions;
 use crate::unscented::{DEFAULT_UNSCENTED_K, SigmaOffsets};
 
 /// Which model and query the planner uses (the paper's BO, UBO and UIBO).
@@ -503,9 +503,6 @@ pub struct Planner<K> {
     scan: ScanCache,
 }
 
-/// Large enough that any violation dominates `h` during a forbidding refinement.
-const FORBID_WEIGHT: f64 = 1e4;
-
 impl<K: ExpectedKernelGradient> Planner<K> {
     /// Checks `config` ([`PlannerConfig::check`]) and starts with no observations.
     pub fn new(config: PlannerConfig<K>) -> Result<Self> {
@@ -685,8 +682,6 @@ impl<K: ExpectedKernelGradient> Planner<K> {
             options.local.max_evaluations =
                 options.local.max_evaluations.min(large.max_evaluations);
         }
-        let extra = vec![here.clone()];
-        let bounds = &self.config.bounds;
         let Some(safety) = &self.config.safety else {
             let best = self.maximize_cached(&acq, post, &here, &options)?;
             return Ok(Suggestion {
@@ -696,77 +691,19 @@ impl<K: ExpectedKernelGradient> Planner<K> {
                 safe: true,
             });
         };
-        let covs = match (self.config.method, estimate_cov) {
-            (Method::Uibo, Some(e)) => Some((e.clone(), self.config.query_covariance.clone())),
-            (Method::Uibo, None) => Some((
-                DMatrix::zeros(dim, dim),
-                self.config.query_covariance.clone(),
-            )),
-            _ => None,
-        };
-        let path = PathRisk::new(
+        // Under UIBO the path samples are Gaussian, blending the estimate's covariance (zero if
+        // not given) into the query distribution's (see the safety module).
+        let zero = DMatrix::zeros(dim, dim);
+        let path_covariances = (self.config.method == Method::Uibo)
+            .then(|| (estimate_cov.unwrap_or(&zero), &self.config.query_covariance));
+        safety.suggest(
+            &acq,
             post,
             &here,
-            safety.samples,
-            safety.beta,
-            covs.as_ref().map(|(a, b)| (a, b)),
-        )?;
-        let weight = match safety.mode {
-            SafetyMode::Forbid => FORBID_WEIGHT,
-            SafetyMode::Penalty { weight } => weight,
-        };
-        let scan = scan_points(bounds, &extra, &options)?;
-        let risks = path.risks(&scan)?;
-        let safe_mask: Vec<bool> = risks.iter().map(|&r| r <= safety.threshold).collect();
-        if weight == 0.0 {
-            let values = acq.values(&scan)?;
-            let best = refine_from_scan(&acq, bounds, &scan, &values, None, &options)?;
-            let risk = path.risks(&DMatrix::from_row_slice(1, dim, &best.x))?[0];
-            return Ok(Suggestion {
-                target: best.x,
-                value: best.value,
-                risk: Some(risk),
-                safe: risk <= safety.threshold,
-            });
-        }
-        let safe_obj = SafeObjective::new(&acq, &path, safety.threshold, weight)?;
-        if safety.mode == SafetyMode::Forbid && !safe_mask.iter().any(|&s| s) {
-            // Nothing is safe: the least risky candidate, flagged.
-            let j = (0..risks.len())
-                .min_by(|&a, &b| risks[a].total_cmp(&risks[b]).then(a.cmp(&b)))
-                .unwrap_or(0);
-            let target: Vec<f64> = scan.row(j).iter().copied().collect();
-            return Ok(Suggestion {
-                value: acq.value(&target)?,
-                target,
-                risk: Some(risks[j]),
-                safe: false,
-            });
-        }
-        let values = safe_obj.values(&scan)?;
-        let eligible = (safety.mode == SafetyMode::Forbid).then_some(safe_mask.as_slice());
-        let best = refine_from_scan(&safe_obj, bounds, &scan, &values, eligible, &options)?;
-        let risk = path.risks(&DMatrix::from_row_slice(1, dim, &best.x))?[0];
-        if safety.mode == SafetyMode::Forbid && risk > safety.threshold {
-            // The refinement slid past the threshold: fall back to the best safe candidate.
-            let j = (0..values.len())
-                .filter(|&j| safe_mask[j])
-                .max_by(|&a, &b| values[a].total_cmp(&values[b]).then(b.cmp(&a)))
-                .unwrap_or(0);
-            let target: Vec<f64> = scan.row(j).iter().copied().collect();
-            return Ok(Suggestion {
-                value: acq.value(&target)?,
-                target,
-                risk: Some(risks[j]),
-                safe: true,
-            });
-        }
-        Ok(Suggestion {
-            value: acq.value(&best.x)?,
-            target: best.x,
-            risk: Some(risk),
-            safe: risk <= safety.threshold,
-        })
+            path_covariances,
+            &self.config.bounds,
+            &options,
+        )
     }
 
     /// EI's incumbent: the lowest posterior mean, under the method's query model, at the means

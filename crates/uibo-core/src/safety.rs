@@ -15,14 +15,25 @@
 //! `ρ(x) = (w / S) Σ_t max(0, u_t(x) - τ)²` from an objective, which the planner uses to score
 //! targets (`SafetyMode::Penalty`) or, with a large weight and a final feasibility check, to
 //! forbid unsafe ones (`SafetyMode::Forbid`).
+//!
+//! The planner's choice of a target under these rules is made here too (it hands over its
+//! acquisition, posterior and scan settings): with `SafetyMode::Penalty { weight: 0 }` the plain
+//! acquisition optimum, its risk reported; otherwise the penalised optimum, and under `Forbid`
+//! the best safe candidate if the refinement slid past the threshold, or the least risky
+//! candidate, flagged unsafe, when no candidate is safe.
 
 use nalgebra::DMatrix;
 
+use crate::acq_optim::{AcqOptimOptions, refine_from_scan, scan_points};
 use crate::acquisition::Objective;
 use crate::error::{Error, Result, check_dim, check_finite, check_positive};
 use crate::gp::FittedGp;
 use crate::input::{CovRef, Covariance, InputRef, Inputs};
 use crate::kernel::ExpectedKernelGradient;
+use crate::planner::Suggestion;
+
+/// Large enough that any violation dominates `h` during a forbidding refinement.
+const FORBID_WEIGHT: f64 = 1e4;
 
 /// What the planner does with an unsafe target.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -92,6 +103,85 @@ impl SafetyOptions {
             }
         }
         Ok(())
+    }
+
+    /// The planner's target under these (checked) settings: the maximiser of `acquisition`
+    /// over `bounds` (scanned with `options`, the current estimate `here` included) as
+    /// penalised or constrained by the risk of the straight path from `here` on `posterior`
+    /// (see the [module docs](self)). `path_covariances` is `Some((Σ_e, Σ_x))` when path
+    /// samples are Gaussian (UIBO), `None` for points.
+    pub(crate) fn suggest<K: ExpectedKernelGradient>(
+        &self,
+        acquisition: &dyn Objective,
+        posterior: &FittedGp<K>,
+        here: &[f64],
+        path_covariances: Option<(&DMatrix<f64>, &DMatrix<f64>)>,
+        bounds: &[(f64, f64)],
+        options: &AcqOptimOptions,
+    ) -> Result<Suggestion> {
+        let dim = here.len();
+        let acq = acquisition;
+        let value_at = |x: &[f64]| -> Result<f64> {
+            Ok(acq.values(&DMatrix::from_row_slice(1, x.len(), x))?[0])
+        };
+        let extra = vec![here.to_vec()];
+        let path = PathRisk::new(posterior, here, self.samples, self.beta, path_covariances)?;
+        let weight = match self.mode {
+            SafetyMode::Forbid => FORBID_WEIGHT,
+            SafetyMode::Penalty { weight } => weight,
+        };
+        let scan = scan_points(bounds, &extra, options)?;
+        let risks = path.risks(&scan)?;
+        let safe_mask: Vec<bool> = risks.iter().map(|&r| r <= self.threshold).collect();
+        if weight == 0.0 {
+            let values = acq.values(&scan)?;
+            let best = refine_from_scan(acq, bounds, &scan, &values, None, options)?;
+            let risk = path.risks(&DMatrix::from_row_slice(1, dim, &best.x))?[0];
+            return Ok(Suggestion {
+                target: best.x,
+                value: best.value,
+                risk: Some(risk),
+                safe: risk <= self.threshold,
+            });
+        }
+        let safe_obj = SafeObjective::new(acq, &path, self.threshold, weight)?;
+        if self.mode == SafetyMode::Forbid && !safe_mask.iter().any(|&s| s) {
+            // Nothing is safe: the least risky candidate, flagged.
+            let j = (0..risks.len())
+                .min_by(|&a, &b| risks[a].total_cmp(&risks[b]).then(a.cmp(&b)))
+                .unwrap_or(0);
+            let target: Vec<f64> = scan.row(j).iter().copied().collect();
+            return Ok(Suggestion {
+                value: value_at(&target)?,
+                target,
+                risk: Some(risks[j]),
+                safe: false,
+            });
+        }
+        let values = safe_obj.values(&scan)?;
+        let eligible = (self.mode == SafetyMode::Forbid).then_some(safe_mask.as_slice());
+        let best = refine_from_scan(&safe_obj, bounds, &scan, &values, eligible, options)?;
+        let risk = path.risks(&DMatrix::from_row_slice(1, dim, &best.x))?[0];
+        if self.mode == SafetyMode::Forbid && risk > self.threshold {
+            // The refinement slid past the threshold: fall back to the best safe candidate.
+            let j = (0..values.len())
+                .filter(|&j| safe_mask[j])
+                .max_by(|&a, &b| values[a].total_cmp(&values[b]).then(b.cmp(&a)))
+                .unwrap_or(0);
+            let target: Vec<f64> = scan.row(j).iter().copied().collect();
+            return Ok(Suggestion {
+                value: value_at(&target)?,
+                target,
+                risk: Some(risks[j]),
+                safe: true,
+            });
+        }
+        Ok(Suggestion {
+            value: value_at(&best.x)?,
+            target: best.x,
+            risk: Some(risk),
+            safe: risk <= self.threshold,
+        })
     }
 }
 
