@@ -43,7 +43,7 @@
 //! | [`learn`] | [`learn::LearnReport`] |
 //! | [`acquisition`] | point acquisitions, query models, [`acquisition::Acquisition`], the normal distribution |
 //! | [`acq_optim`] | the candidate scan and the refinement ([`acq_optim::maximize`]) |
-//! | [`planner`] | [`planner::Method`], [`planner::AcquisitionKind`], [`planner::RelearnPolicy`] and the other settings |
+//! | [`planner`] | [`planner::Method`], [`planner::AcquisitionKind`], [`planner::RelearnPolicy`], [`planner::LargePosterior`], the checked settings ([`planner::CheckedPlannerConfig`]) |
 //! | [`safety`] | [`safety::SafetyMode`], path risk |
 //! | [`unscented`] | sigma points |
 //!
