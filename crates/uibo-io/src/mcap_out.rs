@@ -229,7 +229,7 @@ impl<W: Write + Seek> std::fmt::Debug for TrialMcap<W> {
 
 impl TrialMcap<AtomicFile> {
     /// Opens `path` atomically (it appears when [`finish`](Self::finish) succeeds, complete,
-    /// or not at all) and starts the file as [`TrialMcap::new`] does.
+    /// or not at all) and starts the file as [`TrialMcap::start`] does.
     pub fn create(
         path: &Path,
         meta: &RunMeta<'_>,
@@ -259,24 +259,13 @@ impl TrialMcap<AtomicFile> {
 }
 
 impl<W: Write + Seek> TrialMcap<W> {
-    /// Starts an MCAP stream in `sink` and writes metadata record `uibo.run` (version, method,
-    /// trial, seed), attachment `config.toml`, and `/terrain/true` (foxglove.Grid, FLOAT32 field
-    /// `vibration` at the centres of `grid × grid` cells over the domain) at t = 0.
+    /// Starts an MCAP stream in `sink` (named `label` in errors, e.g. the file it becomes) and
+    /// writes metadata record `uibo.run` (version, method, trial, seed), attachment
+    /// `config.toml`, and `/terrain/true` (foxglove.Grid, FLOAT32 field `vibration` at the
+    /// centres of `grid × grid` cells over the domain) at t = 0.
     ///
     /// Errors if the domain or terrain is not 2-D, `grid` is not in `1..=4096`, or the sink
     /// cannot be written.
-    pub fn new(
-        sink: W,
-        meta: &RunMeta<'_>,
-        terrain: &dyn Terrain,
-        domain: &Domain,
-        grid: usize,
-    ) -> Result<Self> {
-        Self::start(sink, "the MCAP stream".into(), meta, terrain, domain, grid)
-    }
-
-    /// As [`new`](Self::new), with `label` naming the sink in errors (e.g. the file it
-    /// becomes).
     pub fn start(
         sink: W,
         label: String,
