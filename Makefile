@@ -20,7 +20,8 @@ docs:
 	RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps
 
 # Builds the `uibo` package (maturin, abi3) into the current Python, checks the repository's
-# stubs (python/uibo/_uibo.pyi) against the built module with stubtest, then runs its tests. A dev
+# stubs (python/uibo/_uibo.pyi) against the built module with stubtest and the package's own
+# annotations with mypy, then runs its tests. A dev
 # build reuses the dependencies rust-test compiled (the test profile inherits dev's opt-level 3
 # for dependencies), so it takes about a minute; `pip install .` without MATURIN_PEP517_ARGS
 # builds the release wheel. (Cargo's `test` profile cannot be used: it yields a test harness,
@@ -29,5 +30,6 @@ python-test:
 	MATURIN_PEP517_ARGS="--profile dev" python3 -m pip install --quiet --no-build-isolation \
 		--no-deps --force-reinstall --root-user-action=ignore .
 	MYPYPATH=python python3 -m mypy.stubtest uibo._uibo
-	cargo build -q -p uibo-cli
+	python3 -m mypy python/uibo
+	cargo build -q -p uibo-cli -p uibo-io --bin uibo --example write_sample_mcap
 	python3 -m pytest -q -rs python/tests

@@ -11,6 +11,7 @@ import ipaddress
 import os
 import shutil
 import subprocess
+import types
 from pathlib import Path
 
 import numpy as np
@@ -200,6 +201,11 @@ def test_bad_sweeps_fail_before_any_task_with_the_key_named(tmp_path):
         distributed.run_sweep(out=tmp_path / "c", grid={"trials": ["many"]})
     with pytest.raises(uibo.ConfigError, match="trials"):
         distributed.run_sweep(out=tmp_path / "d", trials=0)
+    # any Mapping is a configuration (the annotation says so), not only a dict
+    with pytest.raises(uibo.ConfigError, match="execution_sd"):
+        distributed.run_sweep(
+            types.MappingProxyType({"noise": {"execution_sd": 0.1}}), out=tmp_path / "m"
+        )
     with pytest.raises(uibo.InvalidInputError, match="format"):
         distributed.run_sweep(out=tmp_path / "e", formats=["parquet"])
     (tmp_path / "file").write_text("not a folder")

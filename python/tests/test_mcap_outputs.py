@@ -1,6 +1,6 @@
 """MCAP files as tools nobody here wrote read them (docs/outputs.md, "MCAP with Foxglove schemas").
 
-A short trial is written by the Rust side (`cargo run -p uibo-io --example write_sample_mcap`),
+A short trial is written by the Rust side (the example `write_sample_mcap` of `uibo-io`),
 read back by the official `mcap` Python reader with CRC validation, and every `foxglove.*`
 message is validated against Foxglove's published JSON schemas from the npm package
 `@foxglove/schemas` (installed once under `target/foxglove-schemas/`).
@@ -55,11 +55,23 @@ def sample_mcap(tmp_path_factory) -> Path:
     if shutil.which("cargo") is None:
         pytest.fail("cargo is needed to write the sample MCAP file (or set UIBO_SAMPLE_MCAP)")
     out = tmp_path_factory.mktemp("mcap") / "sample.mcap"
+    # Built together with the uibo binary (as `make python-test` does, so this is a no-op
+    # there): `cargo run -p uibo-io` alone would resolve other dependency features and rebuild
+    # the numerical crates a second time.
     subprocess.run(
-        ["cargo", "run", "-q", "-p", "uibo-io", "--example", "write_sample_mcap", "--", str(out)],
+        ["cargo", "build", "-q", "-p", "uibo-cli", "-p", "uibo-io", "--bin", "uibo",
+         "--example", "write_sample_mcap"],
         cwd=REPO,
         check=True,
         timeout=1800,
+    )
+    metadata = subprocess.run(
+        ["cargo", "metadata", "--format-version", "1", "--no-deps"],
+        cwd=REPO, check=True, capture_output=True, text=True, timeout=600,
+    )
+    example = Path(json.loads(metadata.stdout)["target_directory"]) / "debug" / "examples"
+    subprocess.run(
+        [str(example / "write_sample_mcap"), str(out)], cwd=REPO, check=True, timeout=600
     )
     return out
 

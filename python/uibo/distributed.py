@@ -138,6 +138,8 @@ def run_sweep(
         given), ready for ``pandas.DataFrame``.
     """
     out = Path(out)
+    if isinstance(config, Mapping) and not isinstance(config, dict):
+        config = dict(config)  # the native side reads a dict
     points = grid_points(grid)
     formats = list(formats)
     # Resolve and validate every configuration before any work starts.

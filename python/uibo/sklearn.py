@@ -11,13 +11,16 @@ Input covariances are data, not features: pass ``X_cov`` (``(n, d)`` variances o
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
 try:
-    from sklearn.base import BaseEstimator, RegressorMixin
-    from sklearn.utils.validation import check_is_fitted, column_or_1d
+    from sklearn.base import BaseEstimator, RegressorMixin  # type: ignore[import-untyped]
+    from sklearn.utils.validation import (  # type: ignore[import-untyped]
+        check_is_fitted,
+        column_or_1d,
+    )
 except ImportError as err:  # pragma: no cover - exercised only without scikit-learn
     raise ImportError(
         "uibo.sklearn needs scikit-learn: pip install scikit-learn (or uibo[sklearn])"
@@ -79,8 +82,8 @@ class UncertainGaussianProcessRegressor(RegressorMixin, BaseEstimator):
         signal_std: float = 1.0,
         noise_std: float = 0.1,
         mean: float = 0.0,
-        diagonal: str = "same-input",
-        optimizer: str | None = None,
+        diagonal: Literal["same-input", "embedding"] = "same-input",
+        optimizer: Literal["lbfgs", "l-bfgs", "l-bfgs-b", "cobyla"] | None = None,
         n_restarts_optimizer: int = 0,
         random_state: int = 0,
     ) -> None:
