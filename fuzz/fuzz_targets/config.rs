@@ -10,18 +10,16 @@ fuzz_target!(|data: &[u8]| {
     if let Some(line) = text.lines().next() {
         let base = config_io::parse(config_io::DEFAULT_CONFIG, "default").unwrap();
         if let Err(e) = config_io::apply_set(&base, line) {
-            assert!(format!("{e:#}").contains("--set"));
+            assert!(e.chain().contains("--set"));
         }
     }
     match config_io::parse(&text, "fuzz.toml") {
         Ok(config) => {
-            let _ = config.validate();
             let _ = config.domain();
-            let _ = config.method_specs();
             let _ = config.localisation_model();
-            let _ = config.observation_mode();
             let _ = config_io::to_toml(&config);
+            let _ = config.check();
         }
-        Err(e) => assert!(format!("{e:#}").contains("fuzz.toml")),
+        Err(e) => assert!(e.chain().contains("fuzz.toml")),
     }
 });

@@ -9,6 +9,6 @@ use uibo_io::inspect::inspect_bytes;
 fuzz_target!(|data: &[u8]| {
     let mut out = Vec::new();
     if let Err(e) = inspect_bytes(data, Path::new("fuzz.mcap"), &mut out) {
-        assert!(format!("{e:#}").contains("fuzz.mcap"));
+        assert!(e.chain().contains("fuzz.mcap"));
     }
 });

@@ -15,6 +15,6 @@ fuzz_target!(|data: &[u8]| {
             assert!(!values.is_empty());
             assert!(points.iter().chain(&values).all(|v| v.is_finite()));
         }
-        Err(e) => assert!(format!("{e:#}").contains("fuzz.csv")),
+        Err(e) => assert!(e.chain().contains("fuzz.csv")),
     }
 });

@@ -2,7 +2,11 @@
 (with Rust's message), never a PanicException (which derives from BaseException, so it would
 escape pytest.raises(ValueError) and fail the test)."""
 
+import errno
 import pickle
+import re
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -368,12 +372,17 @@ def test_bad_experiment_arguments_raise_config_or_value_errors(tmp_path):
         uibo.run_experiment({"trials": "many"})
     with pytest.raises(uibo.ConfigError):
         uibo.run_experiment({"noise": {"execution_std": -1.0}}, trials=1, iterations=1)
-    with pytest.raises(uibo.ConfigError, match="reading config"):
+    # A configuration file that cannot be read is an OSError subclass naming the file, as
+    # open() raises (not a ConfigError: the configuration was never seen).
+    with pytest.raises(FileNotFoundError, match="reading config") as missing:
         uibo.run_experiment(tmp_path / "missing.toml")
-    with pytest.raises(uibo.ConfigError):
+    assert missing.value.filename == str(tmp_path / "missing.toml")
+    assert missing.value.errno == errno.ENOENT
+    with pytest.raises(FileNotFoundError):
         uibo.run_experiment("missing.toml")
-    with pytest.raises(uibo.ConfigError, match="is a directory"):
+    with pytest.raises(IsADirectoryError, match="is a directory") as directory:
         uibo.run_experiment(tmp_path)
+    assert directory.value.filename == str(tmp_path)
     with pytest.raises(uibo.ConfigError, match=r"trials = .*≤ 1000000"):
         uibo.run_experiment(trials=10**12)
     with pytest.raises(uibo.ConfigError):
@@ -384,3 +393,54 @@ def test_bad_experiment_arguments_raise_config_or_value_errors(tmp_path):
         uibo.run_experiment(trials=-1)
     with pytest.raises(uibo.InvalidInputError):
         uibo.run_experiment(trials=1, iterations=1, jobs=0)
+
+
+def test_unknown_names_in_a_configuration_list_the_accepted_ones():
+    with pytest.raises(uibo.ConfigError, match="learned") as bad:
+        uibo.run_experiment("[planner]\nhyperparameters = \"learned\"\n", trials=1, iterations=1)
+    assert "fixed" in str(bad.value) and "learnt" in str(bad.value)
+    with pytest.raises(uibo.ConfigError, match="gps-denied"):
+        uibo.run_experiment({"localisation": {"kind": "gps"}}, trials=1, iterations=1)
+    with pytest.raises(uibo.ConfigError, match=r"methods\[1\].*uibo-pi"):
+        uibo.run_experiment(methods=["bo-es", "uibo-pi"], trials=1, iterations=1)
+
+
+_FULL_DISK = r"""
+import resource, signal, sys
+from uibo import _uibo
+toml = _uibo.sweep_config(trials=1, iterations=2, methods=["uibo-ducb"])
+part, mcap = _uibo.run_job(toml, "uibo-ducb", 0, False, True)
+folder = _uibo._RunFolder(sys.argv[1], toml, ["csv", "mcap"])
+# From here on no file may grow past 1 kB: the MCAP bytes cannot be written (EFBIG, as a full
+# disk gives ENOSPC), and the error must say so, naming the file.
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+resource.setrlimit(resource.RLIMIT_FSIZE, (1024, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
+assert len(mcap) > 1024, len(mcap)
+try:
+    folder.store("uibo-ducb", 0, False, part, mcap)
+except OSError as e:
+    print(type(e).__name__, e.errno, e.filename, "|", e)
+else:
+    print("stored")
+"""
+
+
+def test_a_write_the_file_system_refuses_is_an_oserror_with_the_errno_and_the_file(tmp_path):
+    # The driver of a Ray sweep stores each task's MCAP bytes and part; a file system that
+    # refuses the write (here a file-size limit in a child process) must surface as OSError,
+    # not as a bare UiboError.
+    out = tmp_path / "run"
+    done = subprocess.run(
+        [sys.executable, "-c", _FULL_DISK, str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=True,
+    )
+    line = done.stdout.strip().splitlines()[-1]
+    name, code, filename, message = re.match(r"(\w+) (\S+) (\S+) \| (.*)", line).groups()
+    assert name == "OSError" and int(code) == errno.EFBIG, line
+    assert "trial-0.mcap" in filename, line
+    assert filename in message, line
+    leftovers = [p for p in out.rglob("*") if ".tmp-" in p.name]
+    assert not leftovers, leftovers

@@ -47,7 +47,11 @@ fn progress_bar(quiet: bool) -> Option<indicatif::ProgressBar> {
 
 fn run(args: &cli::RunArgs) -> anyhow::Result<()> {
     let config = uibo_io::config::resolve(&args.overrides())?;
-    let (trials, iterations, methods) = (config.trials, config.iterations, config.methods.len());
+    let (trials, iterations, methods) = (
+        config.config().trials,
+        config.config().iterations,
+        config.methods().len(),
+    );
     let bar = progress_bar(args.quiet);
     let report = uibo_io::run::run(config, &args.options(), &|done, total| {
         if let Some(bar) = &bar {
@@ -111,9 +115,10 @@ fn dispatch(command: Command) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::Inspect { file } => {
-            uibo_io::inspect::inspect(&file, &mut std::io::stdout().lock())
-        }
+        Command::Inspect { file } => Ok(uibo_io::inspect::inspect(
+            &file,
+            &mut std::io::stdout().lock(),
+        )?),
         Command::Replay(args) => {
             let quiet = args.quiet;
             let report = uibo_io::replay::replay(&args.options(), &mut |line| {

@@ -22,9 +22,9 @@ use std::sync::OnceLock;
 use anyhow::{Context, Result, anyhow, bail};
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use uibo_sim::{ExperimentConfig, Terrain};
+use uibo_sim::{Experiment, Terrain};
 
-use uibo_io::atomic::{write_atomic, write_text};
+use uibo_io::atomic::{write_atomic_io, write_text};
 use uibo_io::config as config_io;
 use uibo_io::results::{Iterations, read_iterations};
 
@@ -120,8 +120,11 @@ pub fn plot_trial(dir: &Path, png: bool, trial: usize) -> Result<Vec<PathBuf>> {
     if !dir.is_dir() {
         bail!("results folder {} does not exist", dir.display());
     }
-    let config = config_io::load(&dir.join("config.toml"))?;
-    let domain = config.domain()?;
+    let config_path = dir.join("config.toml");
+    let config = config_io::load(&config_path)?
+        .check()
+        .with_context(|| format!("{}: invalid configuration", config_path.display()))?;
+    let domain = config.domain();
     let data = read_iterations(&dir.join("iterations.csv"), domain.dim())?;
     register_font()?;
     let figures = dir.join("figures");
@@ -207,8 +210,8 @@ struct TruePath {
     points: Vec<(f64, f64)>,
 }
 
-fn paths_figure(config: &ExperimentConfig, data: &Iterations, trial: usize) -> Result<PathsFigure> {
-    let domain = config.domain()?;
+fn paths_figure(config: &Experiment, data: &Iterations, trial: usize) -> Result<PathsFigure> {
+    let domain = config.domain();
     let (x, y) = match domain.bounds()[..] {
         [x, y] => (x, y),
         _ => bail!("the paths figure needs a 2-D domain"),
@@ -506,7 +509,7 @@ fn write_svg(
         let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
         draw(root).with_context(|| format!("drawing {}", path.display()))?;
     }
-    write_text(path, &text)
+    Ok(write_text(path, &text)?)
 }
 
 fn write_png(
@@ -535,7 +538,7 @@ fn write_png(
             .finish()
             .with_context(|| format!("encoding {}", path.display()))?;
     }
-    write_atomic(path, |w| w.write_all(&bytes).context("writing"))
+    Ok(write_atomic_io(path, |w| w.write_all(&bytes))?)
 }
 
 #[cfg(test)]
@@ -565,7 +568,7 @@ mod tests {
     /// A folder with the default config and a hand-written `iterations.csv`.
     fn hand_folder(csv: &str) -> tempfile::TempDir {
         let tmp = tempfile::tempdir().unwrap();
-        let config = config_io::to_toml(&ExperimentConfig::default()).unwrap();
+        let config = config_io::to_toml(&uibo_sim::ExperimentConfig::default()).unwrap();
         fs::write(tmp.path().join("config.toml"), config).unwrap();
         fs::write(tmp.path().join("iterations.csv"), csv).unwrap();
         tmp

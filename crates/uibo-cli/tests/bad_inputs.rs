@@ -314,13 +314,13 @@ fn replay_bad_bags_settings_and_validation_files_name_what_is_wrong() {
     validation(
         "v3.csv",
         b"x,y,vibration\n0,0,1\n0,nan,1\n",
-        &["v3.csv: row 3: y is not finite"],
+        &["v3.csv line 3: y is not finite"],
     );
-    validation("v4.csv", b"x,y,vibration\n0,0,1\n0,0\n", &["v4.csv: row 3"]);
+    validation("v4.csv", b"x,y,vibration\n0,0,1\n0,0\n", &["v4.csv line 3"]);
     validation(
         "v5.csv",
         b"x,y,vibration\n0,0,rough\n",
-        &["v5.csv: row 2: vibration \"rough\" is not a number"],
+        &["v5.csv line 2: vibration \"rough\" is not a number"],
     );
     validation("v6.csv", b"", &["v6.csv", "no column \"x\""]);
     validation("v7.csv", &[0xff, 0xfe, b',', b'\n'], &["v7.csv"]);

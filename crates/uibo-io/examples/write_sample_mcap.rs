@@ -21,23 +21,25 @@ fn main() -> Result<()> {
         iterations: 5,
         ..Default::default()
     };
+    let config_toml = toml::to_string(&config).context("serialising the configuration")?;
+    let experiment = config.check()?;
     let method = "uibo-ducb";
     let spec = MethodSpec::parse(method)?;
-    let domain = config.domain()?;
-    let terrain = trial::terrain(&config, 0)?;
-    let start = trial::start(&config, 0)?;
-    let config_toml = toml::to_string(&config).context("serialising the configuration")?;
+    let domain = experiment.domain();
+    let terrain = trial::terrain(&experiment, 0)?;
+    let start = trial::start(&experiment, 0)?;
     let meta = RunMeta {
         version: env!("CARGO_PKG_VERSION"),
         method,
         trial: 0,
-        seed: config.seed,
+        seed: experiment.config().seed,
         config_toml: &config_toml,
     };
     let path = std::path::Path::new(out);
-    let mut writer = TrialMcap::create(path, &meta, &terrain, &domain, config.metrics.grid)?;
-    run_trial_observed(&config, spec, 0, &terrain, &domain, &start, &mut |view| {
-        writer.iteration(view).map_err(|e| format!("{e:#}").into())
+    let grid = experiment.config().metrics.grid;
+    let mut writer = TrialMcap::create(path, &meta, &terrain, domain, grid)?;
+    run_trial_observed(&experiment, spec, 0, &terrain, &start, &mut |view| {
+        writer.iteration(view).map_err(|e| e.chain().into())
     })?;
     writer.finish()?;
     Ok(())

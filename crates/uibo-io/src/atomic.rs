@@ -7,7 +7,7 @@ use std::fs::{self, File};
 use std::io::{self, BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
+use crate::error::{Context, Error, Result};
 
 /// The temporary name a file is written under before it is renamed into place:
 /// `.<name>.tmp-<pid>` beside it. Results folders clear leftovers of this form when they are
@@ -34,8 +34,7 @@ impl AtomicFile {
     /// Creates the temporary of `path` (truncating a leftover of the same process).
     pub fn create(path: &Path) -> Result<Self> {
         let tmp = temporary_path(path);
-        let file =
-            File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
+        let file = File::create(&tmp).io_context("cannot create", &tmp)?;
         Ok(AtomicFile {
             path: path.to_path_buf(),
             tmp,
@@ -67,17 +66,13 @@ impl AtomicFile {
         let file = w
             .into_inner()
             .map_err(|e| e.into_error())
-            .with_context(|| format!("cannot flush {}", self.tmp.display()))?;
-        file.sync_all()
-            .with_context(|| format!("cannot sync {}", self.tmp.display()))?;
+            .io_context("cannot flush", &self.tmp)?;
+        file.sync_all().io_context("cannot sync", &self.tmp)?;
         drop(file);
-        fs::rename(&self.tmp, &self.path).with_context(|| {
-            format!(
-                "cannot rename {} to {}",
-                self.tmp.display(),
-                self.path.display()
-            )
-        })?;
+        fs::rename(&self.tmp, &self.path).io_context(
+            &format!("cannot rename {} to", self.tmp.display()),
+            &self.path,
+        )?;
         // renamed: nothing left for Drop to clean up
         self.tmp = PathBuf::new();
         Ok(())
@@ -109,27 +104,42 @@ impl Drop for AtomicFile {
     }
 }
 
-/// Writes a file atomically with `write` filling it.
+/// Writes a file atomically with `write` filling it (an I/O error of `write` is reported as
+/// `writing PATH`).
 pub fn write_atomic(path: &Path, write: impl FnOnce(&mut dyn Write) -> Result<()>) -> Result<()> {
     let mut file = AtomicFile::create(path)?;
     write(&mut file)?;
     file.commit()
 }
 
-/// Writes `text` to `path` atomically.
-pub fn write_text(path: &Path, text: &str) -> Result<()> {
-    write_atomic(path, |w| w.write_all(text.as_bytes()).context("writing"))
+/// As [`write_atomic`] for a `write` whose only errors are I/O errors.
+pub fn write_atomic_io(
+    path: &Path,
+    write: impl FnOnce(&mut dyn Write) -> io::Result<()>,
+) -> Result<()> {
+    write_atomic(path, |w| write(w).io_context("writing", path))
 }
 
-/// Links `from` to `to` (or copies it where links are impossible), atomically.
+/// Writes `text` to `path` atomically.
+pub fn write_text(path: &Path, text: &str) -> Result<()> {
+    write_atomic_io(path, |w| w.write_all(text.as_bytes()))
+}
+
+/// Links `from` to `to` (or copies it where links are impossible: the copy is fsynced before
+/// it is renamed into place), atomically.
 pub fn link_or_copy(from: &Path, to: &Path) -> Result<()> {
     let tmp = temporary_path(to);
     let _ = fs::remove_file(&tmp);
     if fs::hard_link(from, &tmp).is_err() {
-        fs::copy(from, &tmp)
-            .with_context(|| format!("copying {} to {}", from.display(), tmp.display()))?;
+        let copied = fs::copy(from, &tmp)
+            .and_then(|_| File::open(&tmp))
+            .and_then(|f| f.sync_all());
+        if let Err(e) = copied {
+            let _ = fs::remove_file(&tmp);
+            return Err(Error::io(format!("copying {} to", from.display()), &tmp, e));
+        }
     }
-    fs::rename(&tmp, to).with_context(|| format!("renaming {} to {}", tmp.display(), to.display()))
+    fs::rename(&tmp, to).io_context(&format!("renaming {} to", tmp.display()), to)
 }
 
 #[cfg(test)]

@@ -2,8 +2,8 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
-use uibo_sim::ExperimentConfig;
+use crate::error::{Context, Error, Result};
+use uibo_sim::{Experiment, ExperimentConfig, MethodSpec};
 
 /// The embedded default: `experiments/paper-sim.toml`.
 pub const DEFAULT_CONFIG: &str = include_str!("../../../experiments/paper-sim.toml");
@@ -11,18 +11,22 @@ pub const DEFAULT_CONFIG: &str = include_str!("../../../experiments/paper-sim.to
 /// Parses a TOML configuration. Unknown keys and wrong types are rejected by serde with the
 /// key, line and column; `origin` names the source in the message.
 pub fn parse(text: &str, origin: &str) -> Result<ExperimentConfig> {
-    let config: ExperimentConfig =
-        toml::from_str(text).map_err(|e| anyhow::anyhow!("{origin}: {e}"))?;
-    Ok(config)
+    toml::from_str(text).map_err(|e: toml::de::Error| Error::Config {
+        origin: origin.to_owned(),
+        key: None,
+        message: e.to_string(),
+    })
 }
 
 /// Reads a configuration file.
 pub fn load(path: &Path) -> Result<ExperimentConfig> {
     if path.is_dir() {
-        bail!("{} is a directory, expected a TOML file", path.display());
+        return Err(Error::IsADirectory {
+            path: path.to_path_buf(),
+            expected: "a TOML file",
+        });
     }
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("reading config {}", path.display()))?;
+    let text = std::fs::read_to_string(path).io_context("reading config", path)?;
     parse(&text, &path.display().to_string())
 }
 
@@ -34,31 +38,45 @@ pub fn set_value(
     key: &str,
     value: toml::Value,
 ) -> Result<ExperimentConfig> {
-    let mut tree = toml::Value::try_from(config).context("serialising the configuration")?;
+    let bad = |message: String| Error::Config {
+        origin: format!("setting {key}"),
+        key: Some(key.to_owned()),
+        message,
+    };
+    let mut tree = toml::Value::try_from(config)
+        .map_err(|e| bad(format!("cannot serialise the configuration ({e})")))?;
     let segments: Vec<&str> = key.split('.').collect();
     if segments.iter().any(|s| s.is_empty()) {
-        bail!("configuration key {key:?} is not a dotted key such as noise.localisation_std");
+        return Err(bad(format!(
+            "configuration key {key:?} is not a dotted key such as noise.localisation_std"
+        )));
     }
-    let (last, parents) = segments.split_last().context("empty configuration key")?;
+    let Some((last, parents)) = segments.split_last() else {
+        return Err(bad("empty configuration key".into()));
+    };
     let mut node = &mut tree;
     for (depth, segment) in parents.iter().enumerate() {
         let path = segments[..=depth].join(".");
         node = match node {
             toml::Value::Table(map) => map
                 .get_mut(*segment)
-                .with_context(|| format!("unknown configuration key {path:?}"))?,
-            _ => bail!("configuration key {path:?} is a value, not a section"),
+                .ok_or_else(|| bad(format!("unknown configuration key {path:?}")))?,
+            _ => {
+                return Err(bad(format!(
+                    "configuration key {path:?} is a value, not a section"
+                )));
+            }
         };
     }
     let toml::Value::Table(map) = node else {
-        bail!(
+        return Err(bad(format!(
             "configuration key {:?} is a value, not a section",
             parents.join(".")
-        );
+        )));
     };
     map.insert((*last).to_owned(), value);
     tree.try_into()
-        .map_err(|e: toml::de::Error| anyhow::anyhow!("setting {key}: {}", e.message()))
+        .map_err(|e: toml::de::Error| bad(e.message().to_owned()))
 }
 
 /// As [`set_value`] with a JSON value (from Python); `null` is refused.
@@ -67,17 +85,24 @@ pub fn set_json_value(
     key: &str,
     value: serde_json::Value,
 ) -> Result<ExperimentConfig> {
-    let value = toml::Value::try_from(&value)
-        .map_err(|e| anyhow::anyhow!("setting {key}: {value} is not a TOML value ({e})"))?;
+    let value = toml::Value::try_from(&value).map_err(|e| Error::Config {
+        origin: format!("setting {key}"),
+        key: Some(key.to_owned()),
+        message: format!("{value} is not a TOML value ({e})"),
+    })?;
     set_value(config, key, value)
 }
 
 /// Applies one `--set KEY=VALUE` flag; the value is read as TOML, or as a string when it is
 /// not TOML.
 pub fn apply_set(config: &ExperimentConfig, assignment: &str) -> Result<ExperimentConfig> {
-    let (key, text) = assignment
-        .split_once('=')
-        .with_context(|| format!("--set {assignment:?}: expected KEY=VALUE"))?;
+    let Some((key, text)) = assignment.split_once('=') else {
+        return Err(Error::Config {
+            origin: format!("--set {assignment:?}"),
+            key: None,
+            message: "expected KEY=VALUE".into(),
+        });
+    };
     let (key, text) = (key.trim(), text.trim());
     let value = match toml::from_str::<toml::Table>(&format!("v = {text}")) {
         Ok(mut table) => table
@@ -85,7 +110,7 @@ pub fn apply_set(config: &ExperimentConfig, assignment: &str) -> Result<Experime
             .unwrap_or_else(|| toml::Value::String(text.to_owned())),
         Err(_) => toml::Value::String(text.to_owned()),
     };
-    set_value(config, key, value).with_context(|| format!("--set {assignment}"))
+    set_value(config, key, value).map_err(|e| e.context(format!("--set {assignment}")))
 }
 
 /// Where a run's configuration comes from and what is changed on top of it, in order of
@@ -106,8 +131,8 @@ pub struct Overrides {
     pub methods: Option<Vec<String>>,
 }
 
-/// Defaults < file < `--set` < the other overrides; validated.
-pub fn resolve(args: &Overrides) -> Result<ExperimentConfig> {
+/// Defaults < file < `--set` < the other overrides, checked once into an [`Experiment`].
+pub fn resolve(args: &Overrides) -> Result<Experiment> {
     let mut config = match &args.config {
         Some(path) => load(path)?,
         None => parse(DEFAULT_CONFIG, "embedded paper-sim.toml")?,
@@ -124,16 +149,32 @@ pub fn resolve(args: &Overrides) -> Result<ExperimentConfig> {
     if let Some(s) = args.seed {
         config.seed = s;
     }
-    if let Some(m) = &args.methods {
-        config.methods = m.clone();
+    if let Some(names) = &args.methods {
+        config.methods = names
+            .iter()
+            .enumerate()
+            .map(|(i, name)| {
+                name.parse::<MethodSpec>().map_err(|e| Error::Config {
+                    origin: "--methods".into(),
+                    key: Some(format!("methods[{i}]")),
+                    message: format!("methods[{i}] = {name:?}: {e}"),
+                })
+            })
+            .collect::<Result<_>>()?;
     }
-    config.validate().context("invalid configuration")?;
-    Ok(config)
+    config.check().map_err(|source| Error::InvalidConfig {
+        context: "invalid configuration".into(),
+        source,
+    })
 }
 
 /// The fully resolved configuration as TOML (enough to reproduce the run bit for bit).
 pub fn to_toml(config: &ExperimentConfig) -> Result<String> {
-    let body = toml::to_string(config).context("serialising the configuration")?;
+    let body = toml::to_string(config).map_err(|e| Error::Config {
+        origin: "the resolved configuration".into(),
+        key: None,
+        message: format!("cannot serialise it ({e})"),
+    })?;
     Ok(format!(
         "# resolved configuration written by uibo {}\n{body}",
         env!("CARGO_PKG_VERSION")
@@ -221,7 +262,7 @@ mod tests {
             ("noise", "KEY=VALUE"),
             ("noise..x=1", "dotted"),
         ] {
-            let err = format!("{:#}", apply_set(&c, bad).unwrap_err());
+            let err = apply_set(&c, bad).unwrap_err().chain();
             assert!(err.contains(named), "{bad}: {err}");
         }
     }

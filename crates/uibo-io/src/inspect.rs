@@ -8,8 +8,8 @@ use std::collections::BTreeMap;
 use std::io::{Read, Write};
 use std::path::Path;
 
-use crate::mcap_check::CheckedRecords;
-use anyhow::{Context, Result, bail};
+use crate::error::{Context as _, Error};
+use crate::mcap_check::{CheckedRecords, RecordError};
 use mcap::records::{ChunkHeader, Record};
 
 /// One channel as the file declares it, with what was counted.
@@ -39,22 +39,28 @@ struct Report {
 ///
 /// Errors, naming the file, if it cannot be read or is not a complete, valid MCAP file
 /// (truncated, bad magic, chunk CRC mismatch, a message on an undeclared channel).
-pub fn inspect(path: &Path, out: &mut dyn Write) -> Result<()> {
+pub fn inspect(path: &Path, out: &mut dyn Write) -> crate::Result<()> {
     if path.is_dir() {
-        bail!("{} is a directory, expected an MCAP file", path.display());
+        return Err(Error::IsADirectory {
+            path: path.to_path_buf(),
+            expected: "an MCAP file",
+        });
     }
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let bytes = std::fs::read(path).io_context("cannot read", path)?;
     inspect_bytes(&bytes, path, out)
 }
 
 /// [`inspect`] on the bytes of an MCAP file already in memory; `path` only names it in the
 /// report and in errors.
-pub fn inspect_bytes(bytes: &[u8], path: &Path, out: &mut dyn Write) -> Result<()> {
-    let report =
-        scan(bytes).with_context(|| format!("{} is not a valid MCAP file", path.display()))?;
-    print(&report, path, out)
-        .with_context(|| format!("cannot print the report on {}", path.display()))
+pub fn inspect_bytes(bytes: &[u8], path: &Path, out: &mut dyn Write) -> crate::Result<()> {
+    let report = scan(bytes).map_err(|e| Error::InvalidMcap {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    print(&report, path, out).io_context("cannot print the report on", path)
 }
+
+type Result<T, E = RecordError> = std::result::Result<T, E>;
 
 fn scan(bytes: &[u8]) -> Result<Report> {
     let mut report = Report::default();
@@ -69,7 +75,12 @@ fn scan(bytes: &[u8]) -> Result<Report> {
                         r @ (Record::Schema { .. }
                         | Record::Channel(_)
                         | Record::Message { .. }) => report.add(r)?,
-                        other => bail!("a chunk holds a record of opcode {:#04x}", other.opcode()),
+                        other => {
+                            return Err(RecordError::Field(format!(
+                                "a chunk holds a record of opcode {:#04x}",
+                                other.opcode()
+                            )));
+                        }
                     }
                 }
             }
@@ -78,7 +89,9 @@ fn scan(bytes: &[u8]) -> Result<Report> {
         }
     }
     if !footer {
-        bail!("the file ends without a footer (was it finished?)");
+        return Err(RecordError::Field(
+            "the file ends without a footer (was it finished?)".to_string(),
+        ));
     }
     Ok(report)
 }
@@ -96,33 +109,37 @@ fn decompress_chunk(header: &ChunkHeader, data: &[u8]) -> Result<Vec<u8>> {
         "" => out.extend_from_slice(data),
         "zstd" => {
             zstd::stream::read::Decoder::new(data)
-                .context("cannot start a zstd decoder")?
-                .take(limit)
-                .read_to_end(&mut out)
-                .context("a zstd chunk does not decompress")?;
+                .and_then(|d| d.take(limit).read_to_end(&mut out))
+                .map_err(|e| {
+                    RecordError::Field(format!("a zstd chunk does not decompress: {e}"))
+                })?;
         }
         "lz4" => {
             lz4::Decoder::new(data)
-                .context("cannot start an lz4 decoder")?
-                .take(limit)
-                .read_to_end(&mut out)
-                .context("an lz4 chunk does not decompress")?;
+                .and_then(|d| d.take(limit).read_to_end(&mut out))
+                .map_err(|e| {
+                    RecordError::Field(format!("an lz4 chunk does not decompress: {e}"))
+                })?;
         }
-        other => bail!("a chunk uses unsupported compression {other:?}"),
+        other => {
+            return Err(RecordError::Field(format!(
+                "a chunk uses unsupported compression {other:?}"
+            )));
+        }
     }
     if out.len() as u64 != declared {
-        bail!(
+        return Err(RecordError::Field(format!(
             "a chunk declares {declared} bytes uncompressed but holds {}",
             out.len()
-        );
+        )));
     }
     if header.uncompressed_crc != 0 {
         let calculated = crc32fast::hash(&out);
         if calculated != header.uncompressed_crc {
-            bail!(
+            return Err(RecordError::Field(format!(
                 "chunk CRC mismatch: saved {:#010x}, calculated {calculated:#010x}",
                 header.uncompressed_crc
-            );
+            )));
         }
     }
     Ok(out)
@@ -142,12 +159,10 @@ impl Report {
             }
             Record::Channel(c) => {
                 if c.schema_id != 0 && !self.schemas.contains_key(&c.schema_id) {
-                    bail!(
+                    return Err(RecordError::Field(format!(
                         "channel {} ({}) refers to schema {} before it is defined",
-                        c.id,
-                        c.topic,
-                        c.schema_id
-                    );
+                        c.id, c.topic, c.schema_id
+                    )));
                 }
                 self.channels.entry(c.id).or_insert(ChannelInfo {
                     topic: c.topic,
@@ -158,11 +173,10 @@ impl Report {
             }
             Record::Message { header, .. } => {
                 let Some(channel) = self.channels.get_mut(&header.channel_id) else {
-                    bail!(
+                    return Err(RecordError::Field(format!(
                         "message {} is on channel {}, which is not declared",
-                        header.sequence,
-                        header.channel_id
-                    );
+                        header.sequence, header.channel_id
+                    )));
                 };
                 channel.messages += 1;
                 let t = header.log_time;
@@ -271,8 +285,10 @@ mod tests {
             trials: 1,
             iterations: 2,
             ..Default::default()
-        };
-        let domain = config.domain().unwrap();
+        }
+        .check()
+        .unwrap();
+        let domain = config.domain().clone();
         let terrain = trial::terrain(&config, 0).unwrap();
         let start = trial::start(&config, 0).unwrap();
         let path = dir.join("sample.mcap");
@@ -289,9 +305,8 @@ mod tests {
             MethodSpec::parse("bo-ducb").unwrap(),
             0,
             &terrain,
-            &domain,
             &start,
-            &mut |view| out.iteration(view).map_err(|e| format!("{e:#}").into()),
+            &mut |view| out.iteration(view).map_err(|e| e.chain().into()),
         )
         .unwrap();
         out.finish().unwrap();
@@ -347,7 +362,7 @@ mod tests {
                 Err(_) => panic!("inspect panicked on {} bytes", case.len()),
                 Ok(Ok(())) => assert!(!must_fail, "{} bytes read as a valid file", case.len()),
                 Ok(Err(e)) => {
-                    let message = format!("{e:#}");
+                    let message = e.chain();
                     assert!(message.contains("broken.mcap"), "{message}");
                 }
             }
@@ -371,6 +386,6 @@ mod tests {
             check(&b, false);
         }
         let missing = inspect(&dir.path().join("missing.mcap"), &mut Vec::new()).unwrap_err();
-        assert!(format!("{missing:#}").contains("missing.mcap"));
+        assert!(missing.chain().contains("missing.mcap"));
     }
 }

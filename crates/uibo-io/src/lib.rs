@@ -5,10 +5,12 @@
 //! ([`replay`], [`simulate_bag`]) and [`inspect`].
 //!
 //! No command-line types and no printing: every entry point takes an options struct of its own
-//! and reports progress through a callback.
+//! and reports progress through a callback. Every error is an [`Error`], which says what it
+//! concerns (path, key, topic and sequence) and keeps its cause as its source.
 
 pub mod atomic;
 pub mod config;
+pub mod error;
 pub mod inspect;
 pub mod mcap_check;
 pub mod mcap_out;
@@ -17,3 +19,5 @@ pub mod results;
 pub mod ros2;
 pub mod run;
 pub mod simulate_bag;
+
+pub use error::{Error, Result};

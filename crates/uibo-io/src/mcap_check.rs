@@ -12,7 +12,22 @@
 use std::io::Read;
 use std::sync::Arc;
 
-use anyhow::{Result, anyhow};
+/// Why a record could not be read.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RecordError {
+    /// A length field does not fit its record ([`check_record`]'s message).
+    #[error("{0}")]
+    Field(String),
+    /// The mcap library refused the record or the stream.
+    #[error(transparent)]
+    Mcap(#[from] mcap::McapError),
+    /// The source could not be read.
+    #[error(transparent)]
+    Io(#[from] std::io::Error),
+}
+
+type Result<T, E = RecordError> = std::result::Result<T, E>;
 use mcap::records::Record;
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
@@ -198,7 +213,7 @@ pub fn check_record(opcode: u8, body: &[u8]) -> Result<(), String> {
 
 /// Checks, then parses one record.
 fn parse_checked(opcode: u8, data: &[u8]) -> Result<Record<'static>> {
-    check_record(opcode, data).map_err(|m| anyhow!(m))?;
+    check_record(opcode, data).map_err(RecordError::Field)?;
     Ok(mcap::parse_record(opcode, data)?.into_owned())
 }
 

@@ -26,7 +26,7 @@
 use std::io::{Seek, Write};
 use std::path::Path;
 
-use anyhow::{Context, Result, ensure};
+use crate::error::{Error, Result, ResultExt as _};
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, Compression, WriteOptions, Writer};
 use nalgebra::DMatrix;
@@ -103,15 +103,17 @@ pub const MAX_MAP_CELLS: usize = 4096;
 
 impl MapGrid {
     pub(crate) fn new(domain: &Domain, n: usize) -> Result<Self> {
-        ensure!(
-            domain.dim() == 2,
-            "MCAP output draws 2-D maps, but the domain has {} dimensions",
-            domain.dim()
-        );
-        ensure!(
-            (1..=MAX_MAP_CELLS).contains(&n),
-            "the MCAP map needs 1 to {MAX_MAP_CELLS} cells per side, got {n}"
-        );
+        if domain.dim() != 2 {
+            return Err(Error::invalid(format!(
+                "MCAP output draws 2-D maps, but the domain has {} dimensions",
+                domain.dim()
+            )));
+        }
+        if !((1..=MAX_MAP_CELLS).contains(&n)) {
+            return Err(Error::invalid(format!(
+                "the MCAP map needs 1 to {MAX_MAP_CELLS} cells per side, got {n}"
+            )));
+        }
         let (lower, upper) = (domain.lower(), domain.upper());
         let corner = [lower[0], lower[1]];
         let cell = [
@@ -139,11 +141,12 @@ impl MapGrid {
     pub(crate) fn message(&self, stamp: u64, fields: &[(&str, &[f64])]) -> Result<Value> {
         let cells = self.n * self.n;
         for (name, values) in fields {
-            ensure!(
-                values.len() == cells,
-                "field {name} has {} values for {cells} cells",
-                values.len()
-            );
+            if values.len() != cells {
+                return Err(Error::invalid(format!(
+                    "field {name} has {} values for {cells} cells",
+                    values.len()
+                )));
+            }
         }
         let cell_stride = 4 * fields.len();
         let mut data = Vec::with_capacity(cells * cell_stride);
@@ -254,7 +257,7 @@ impl TrialMcap<AtomicFile> {
         let label = self.label.clone();
         self.finish_into()?
             .commit()
-            .with_context(|| format!("cannot finish {label}"))
+            .map_err(|e| e.context(format!("cannot finish {label}")))
     }
 }
 
@@ -275,44 +278,56 @@ impl<W: Write + Seek> TrialMcap<W> {
         grid: usize,
     ) -> Result<Self> {
         let grid = MapGrid::new(domain, grid)?;
-        ensure!(
-            terrain.dim() == 2,
-            "MCAP output draws 2-D maps, but the terrain has {} dimensions",
-            terrain.dim()
-        );
+        if terrain.dim() != 2 {
+            return Err(Error::invalid(format!(
+                "MCAP output draws 2-D maps, but the terrain has {} dimensions",
+                terrain.dim()
+            )));
+        }
         let options = WriteOptions::new()
             .compression(Some(Compression::Zstd))
             .compression_threads(0)
             .profile("")
             .library(format!("uibo {}", meta.version));
-        let mut writer = options
-            .create(sink)
-            .with_context(|| format!("cannot start MCAP file {label}"))?;
+        let mcap_error = |source| Error::Mcap {
+            context: format!("cannot start MCAP file {label}"),
+            source,
+        };
+        let mut writer = options.create(sink).map_err(mcap_error)?;
         let mut channel_ids = [0u16; CHANNELS.len()];
         for (slot, (topic, schema)) in channel_ids.iter_mut().zip(CHANNELS) {
-            let text = serde_json::to_vec(&schema_of(schema))?;
-            let schema_id = writer.add_schema(schema, "jsonschema", &text)?;
-            *slot = writer.add_channel(schema_id, topic, "json", &Default::default())?;
+            let text = serde_json::to_vec(&schema_of(schema))
+                .map_err(|e| Error::invalid(format!("cannot encode the schema {schema}: {e}")))?;
+            let schema_id = writer
+                .add_schema(schema, "jsonschema", &text)
+                .map_err(mcap_error)?;
+            *slot = writer
+                .add_channel(schema_id, topic, "json", &Default::default())
+                .map_err(mcap_error)?;
         }
-        writer.write_metadata(&Metadata {
-            name: "uibo.run".into(),
-            metadata: [
-                ("version", meta.version.to_string()),
-                ("method", meta.method.to_string()),
-                ("trial", meta.trial.to_string()),
-                ("seed", meta.seed.to_string()),
-            ]
-            .into_iter()
-            .map(|(k, v)| (k.to_string(), v))
-            .collect(),
-        })?;
-        writer.attach(&Attachment {
-            log_time: 0,
-            create_time: 0,
-            name: "config.toml".into(),
-            media_type: "application/toml".into(),
-            data: meta.config_toml.as_bytes().into(),
-        })?;
+        writer
+            .write_metadata(&Metadata {
+                name: "uibo.run".into(),
+                metadata: [
+                    ("version", meta.version.to_string()),
+                    ("method", meta.method.to_string()),
+                    ("trial", meta.trial.to_string()),
+                    ("seed", meta.seed.to_string()),
+                ]
+                .into_iter()
+                .map(|(k, v)| (k.to_string(), v))
+                .collect(),
+            })
+            .map_err(mcap_error)?;
+        writer
+            .attach(&Attachment {
+                log_time: 0,
+                create_time: 0,
+                name: "config.toml".into(),
+                media_type: "application/toml".into(),
+                data: meta.config_toml.as_bytes().into(),
+            })
+            .map_err(mcap_error)?;
         let mut out = TrialMcap {
             label,
             writer,
@@ -347,12 +362,14 @@ impl<W: Write + Seek> TrialMcap<W> {
         let scale = self.grid.scale();
 
         if let Some(posterior) = view.planner.posterior() {
-            let queries = Inputs::from_points(&self.grid.points)?;
-            let prediction = posterior.predict(&queries)?;
+            let context = || format!("the posterior map of iteration {}", record.iteration);
+            let queries = Inputs::from_points(&self.grid.points).with_context(context)?;
+            let prediction = posterior.predict(&queries).with_context(context)?;
             let std: Vec<f64> = prediction.latent_std().iter().copied().collect();
             let acquisition = view
                 .planner
-                .acquisition_values(&record.estimate_in_world, &self.grid.points)?;
+                .acquisition_values(&record.estimate_in_world, &self.grid.points)
+                .with_context(context)?;
             let message = self.grid.message(
                 stamp,
                 &[
@@ -481,9 +498,10 @@ impl<W: Write + Seek> TrialMcap<W> {
     /// Finishes the stream: calls the MCAP writer's `finish()` explicitly and checks its result
     /// (its drop would discard errors), and hands back the sink.
     pub fn finish_into(mut self) -> Result<W> {
-        self.writer
-            .finish()
-            .with_context(|| format!("cannot finish MCAP file {}", self.label))?;
+        self.writer.finish().map_err(|source| Error::Mcap {
+            context: format!("cannot finish MCAP file {}", self.label),
+            source,
+        })?;
         Ok(self.writer.into_inner())
     }
 
@@ -495,17 +513,23 @@ impl<W: Write + Seek> TrialMcap<W> {
         } else {
             iteration as f64
         };
-        ensure!(
-            seconds < 1.8e10,
-            "iteration {iteration}: simulated time {seconds} s does not fit in u64 nanoseconds"
-        );
+        if seconds >= 1.8e10 {
+            return Err(Error::invalid(format!(
+                "iteration {iteration}: simulated time {seconds} s does not fit in u64 nanoseconds"
+            )));
+        }
         let ns = ((seconds * 1e9).round() as u64).max(self.last_time);
         self.last_time = ns;
         Ok(ns)
     }
 
     fn write(&mut self, channel: usize, log_time: u64, message: &Value) -> Result<()> {
-        let data = serde_json::to_vec(message)?;
+        let data = serde_json::to_vec(message).map_err(|e| {
+            Error::invalid(format!(
+                "cannot encode a {} message: {e}",
+                CHANNELS[channel].0
+            ))
+        })?;
         let sequence = self.sequences[channel];
         self.sequences[channel] = sequence.wrapping_add(1);
         self.writer
@@ -518,21 +542,24 @@ impl<W: Write + Seek> TrialMcap<W> {
                 },
                 &data,
             )
-            .with_context(|| format!("cannot write {} to {}", CHANNELS[channel].0, self.label))
+            .map_err(|source| Error::Mcap {
+                context: format!("cannot write {} to {}", CHANNELS[channel].0, self.label),
+                source,
+            })
     }
 }
 
 /// The first two coordinates of a finite position.
 fn xy(v: &[f64], what: &str) -> Result<[f64; 2]> {
-    ensure!(
-        v.len() >= 2,
-        "the {what} has {} coordinates, MCAP output needs 2",
-        v.len()
-    );
-    ensure!(
-        v[0].is_finite() && v[1].is_finite(),
-        "the {what} {v:?} is not finite"
-    );
+    if v.len() < 2 {
+        return Err(Error::invalid(format!(
+            "the {what} has {} coordinates, MCAP output needs 2",
+            v.len()
+        )));
+    }
+    if !(v[0].is_finite() && v[1].is_finite()) {
+        return Err(Error::invalid(format!("the {what} {v:?} is not finite")));
+    }
     Ok([v[0], v[1]])
 }
 
@@ -1008,9 +1035,11 @@ mod tests {
             trials: 1,
             iterations,
             ..Default::default()
-        };
+        }
+        .check()
+        .unwrap();
         let spec = MethodSpec::parse("uibo-ducb").unwrap();
-        let domain = config.domain().unwrap();
+        let domain = config.domain().clone();
         let terrain = trial::terrain(&config, 0).unwrap();
         let start = trial::start(&config, 0).unwrap();
         let path = dir.join("trial.mcap");
@@ -1018,12 +1047,12 @@ mod tests {
             version: "0.1.0-test",
             method: "uibo-ducb",
             trial: 0,
-            seed: config.seed,
+            seed: config.config().seed,
             config_toml: "iterations = 3\n",
         };
         let mut out = TrialMcap::create(&path, &meta, &terrain, &domain, grid).unwrap();
-        let result = run_trial_observed(&config, spec, 0, &terrain, &domain, &start, &mut |view| {
-            out.iteration(view).map_err(|e| format!("{e:#}").into())
+        let result = run_trial_observed(&config, spec, 0, &terrain, &start, &mut |view| {
+            out.iteration(view).map_err(|e| e.chain().into())
         })
         .unwrap();
         out.finish().unwrap();
@@ -1199,7 +1228,7 @@ mod tests {
     #[test]
     fn log_time_falls_back_to_one_second_per_iteration_without_simulated_time() {
         let dir = tempfile::tempdir().unwrap();
-        let config = ExperimentConfig::default();
+        let config = ExperimentConfig::default().check().unwrap();
         let terrain = trial::terrain(&config, 0).unwrap();
         let meta = RunMeta {
             version: "0",

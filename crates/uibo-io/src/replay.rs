@@ -28,7 +28,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail, ensure};
+use crate::error::{Context as _, Error, Result, ResultExt as _, csv_error};
 use mcap::records::MessageHeader;
 use mcap::{Compression, WriteOptions};
 use nalgebra::DMatrix;
@@ -263,11 +263,12 @@ pub fn read_field_data(args: &ReplayOptions) -> Result<FieldData> {
         PoseType::Odometry => MessageKind::Odometry,
         PoseType::PoseWithCovariance => MessageKind::PoseWithCovarianceStamped,
     };
-    ensure!(
-        args.imu_topic != args.pose_topic,
-        "--imu-topic and --pose-topic are both {}",
-        args.imu_topic
-    );
+    if args.imu_topic == args.pose_topic {
+        return Err(Error::invalid(format!(
+            "--imu-topic and --pose-topic are both {}",
+            args.imu_topic
+        )));
+    }
     let topics: BTreeMap<String, MessageKind> = [
         (args.imu_topic.clone(), MessageKind::Imu),
         (args.pose_topic.clone(), pose_kind),
@@ -377,13 +378,16 @@ pub fn fit_models(
     learn_max: usize,
     restarts: usize,
 ) -> Result<[FittedModel; 2]> {
-    ensure!(
-        observations.len() >= 2,
-        "only {} vibration estimates were paired with poses; need at least 2 (check the topics, \
+    if observations.len() < 2 {
+        return Err(Error::invalid(format!(
+            "only {} vibration estimates were paired with poses; need at least 2 (check the topics, \
          the speed band and the vibration settings)",
-        observations.len()
-    );
-    ensure!(learn_max >= 2, "--learn-max must be at least 2");
+            observations.len()
+        )));
+    }
+    if learn_max < 2 {
+        return Err(Error::invalid("--learn-max must be at least 2"));
+    }
     let n = observations.len();
     let means = DMatrix::from_fn(n, 2, |i, q| {
         let p = observations[i].pose;
@@ -402,8 +406,9 @@ pub fn fit_models(
     let sub_means = DMatrix::from_fn(subset.len(), 2, |i, q| means[(subset[i], q)]);
     let sub_covs: Vec<DMatrix<f64>> = subset.iter().map(|&i| covs[i].clone()).collect();
     let sub_targets: Vec<f64> = subset.iter().map(|&i| targets[i]).collect();
-    let sub_uncertain = Inputs::from_covariances(&sub_means, &sub_covs)?;
-    let sub_standard = Inputs::from_points(&sub_means)?;
+    let sub_uncertain =
+        Inputs::from_covariances(&sub_means, &sub_covs).context("observation covariances")?;
+    let sub_standard = Inputs::from_points(&sub_means).context("observation means")?;
 
     let extent = (0..2)
         .map(|q| {
@@ -414,17 +419,21 @@ pub fn fit_models(
         .max(1e-3);
     let (mean, std) = uibo_sim::metrics::mean_std(&targets);
     let signal = std.max(1e-3);
-    let kernel = SquaredExponential::isotropic(2, 0.2 * extent, signal)?;
-    let prior = GpParams::new(kernel, 0.5 * signal)
-        .with_mean(mean)
-        .with_mean_policy(MeanPolicy::Optimal)
-        .check()?;
-    let options = LearnOptions::for_gp(&prior)
-        .with_learner(Learner::Cobyla)
-        .with_restarts(restarts, 0)
-        .bound(&prior, "lengthscale", 1e-3 * extent, 10.0 * extent)?
-        .bound(&prior, "signal_std", 1e-3 * signal, 1e2 * signal)?
-        .bound(&prior, "noise_std", 1e-4 * signal, 1e2 * signal)?;
+    let prior_of = || -> uibo_core::Result<_> {
+        let kernel = SquaredExponential::isotropic(2, 0.2 * extent, signal)?;
+        let prior = GpParams::new(kernel, 0.5 * signal)
+            .with_mean(mean)
+            .with_mean_policy(MeanPolicy::Optimal)
+            .check()?;
+        let options = LearnOptions::for_gp(&prior)
+            .with_learner(Learner::Cobyla)
+            .with_restarts(restarts, 0)
+            .bound(&prior, "lengthscale", 1e-3 * extent, 10.0 * extent)?
+            .bound(&prior, "signal_std", 1e-3 * signal, 1e2 * signal)?
+            .bound(&prior, "noise_std", 1e-4 * signal, 1e2 * signal)?;
+        Ok((prior, options))
+    };
+    let (prior, options) = prior_of().context("the GP prior of the field data")?;
     let mut out = Vec::with_capacity(2);
     for (name, sub_inputs, inputs) in [
         ("uncertain", &sub_uncertain, &uncertain),
@@ -447,7 +456,7 @@ pub fn fit_models(
     let uncertain_model = out.pop();
     match (uncertain_model, standard_model) {
         (Some(u), Some(s)) => Ok([u, s]),
-        _ => bail!("internal: models missing"),
+        _ => Err(Error::invalid("internal: models missing")),
     }
 }
 
@@ -466,13 +475,12 @@ pub struct ValidationRow {
 /// ignored): the points as an `n × 2` matrix and the measured values.
 pub fn read_validation(path: &Path) -> Result<(DMatrix<f64>, Vec<f64>)> {
     if path.is_dir() {
-        bail!(
+        return Err(Error::invalid(format!(
             "validation file {} is a directory, expected a CSV file",
             path.display()
-        );
+        )));
     }
-    let file = fs::File::open(path)
-        .with_context(|| format!("cannot read validation file {}", path.display()))?;
+    let file = fs::File::open(path).io_context("cannot read validation file", path)?;
     read_validation_from(file, path)
 }
 
@@ -486,41 +494,41 @@ pub fn read_validation_from(
         .from_reader(source);
     let headers = reader
         .headers()
-        .with_context(|| format!("{}: cannot read the header row", path.display()))?
+        .map_err(|e| csv_error("cannot read the header row of", path, e))?
         .clone();
     let column = |name: &str| {
         headers
             .iter()
             .position(|h| h == name)
-            .with_context(|| format!("{}: no column {name:?}", path.display()))
+            .ok_or_else(|| Error::malformed(path, Some(1), format!("no column {name:?}")))
     };
     let (cx, cy, cv) = (column("x")?, column("y")?, column("vibration")?);
     let mut xy = Vec::new();
     let mut values = Vec::new();
     for (row, record) in reader.records().enumerate() {
-        let record = record.with_context(|| format!("{}: row {}", path.display(), row + 2))?;
+        let record = record.map_err(|e| csv_error("reading", path, e))?;
+        let line = Some(row as u64 + 2);
         let field = |c: usize, name: &str| -> Result<f64> {
             let text = record.get(c).unwrap_or("");
-            let v: f64 = text.parse().with_context(|| {
-                format!(
-                    "{}: row {}: {name} {text:?} is not a number",
-                    path.display(),
-                    row + 2
-                )
+            let v: f64 = text.parse().map_err(|_| {
+                Error::malformed(path, line, format!("{name} {text:?} is not a number"))
             })?;
-            ensure!(
-                v.is_finite(),
-                "{}: row {}: {name} is not finite",
-                path.display(),
-                row + 2
-            );
+            if !v.is_finite() {
+                return Err(Error::malformed(
+                    path,
+                    line,
+                    format!("{name} is not finite"),
+                ));
+            }
             Ok(v)
         };
         xy.push(field(cx, "x")?);
         xy.push(field(cy, "y")?);
         values.push(field(cv, "vibration")?);
     }
-    ensure!(!values.is_empty(), "{}: no validation rows", path.display());
+    if values.is_empty() {
+        return Err(Error::malformed(path, None, "no validation rows"));
+    }
     Ok((DMatrix::from_row_slice(values.len(), 2, &xy), values))
 }
 
@@ -530,11 +538,13 @@ pub fn validate(
     points: &DMatrix<f64>,
     truth: &[f64],
 ) -> Result<Vec<ValidationRow>> {
-    let queries = Inputs::from_points(points)?;
+    let queries = Inputs::from_points(points).context("the validation points")?;
     models
         .iter()
         .map(|m| {
-            let prediction = m.fitted.predict(&queries)?;
+            let prediction = m.fitted.predict(&queries).with_context(|| {
+                format!("predicting the validation points with the {} GP", m.name)
+            })?;
             let predicted = prediction.mean.as_slice();
             Ok(ValidationRow {
                 model: m.name.to_string(),
@@ -579,18 +589,22 @@ pub struct ReplayReport {
 pub fn replay(args: &ReplayOptions, log: &mut dyn FnMut(&str)) -> Result<ReplayReport> {
     // Settings and the validation file are checked first: a bad one is an error before
     // minutes of reading and fitting.
-    ensure!(args.learn_max >= 2, "--learn-max must be at least 2");
-    ensure!(
-        args.restarts <= MAX_RESTARTS,
-        "--restarts must be at most {MAX_RESTARTS}, got {}",
-        args.restarts
-    );
-    ensure!(
-        (2..=crate::mcap_out::MAX_MAP_CELLS).contains(&args.grid),
-        "--grid needs 2 to {} cells per side, got {}",
-        crate::mcap_out::MAX_MAP_CELLS,
-        args.grid
-    );
+    if args.learn_max < 2 {
+        return Err(Error::invalid("--learn-max must be at least 2"));
+    }
+    if args.restarts > MAX_RESTARTS {
+        return Err(Error::invalid(format!(
+            "--restarts must be at most {MAX_RESTARTS}, got {}",
+            args.restarts
+        )));
+    }
+    if !((2..=crate::mcap_out::MAX_MAP_CELLS).contains(&args.grid)) {
+        return Err(Error::invalid(format!(
+            "--grid needs 2 to {} cells per side, got {}",
+            crate::mcap_out::MAX_MAP_CELLS,
+            args.grid
+        )));
+    }
     let validation_set = args
         .validation
         .as_deref()
@@ -628,8 +642,7 @@ pub fn replay(args: &ReplayOptions, log: &mut dyn FnMut(&str)) -> Result<ReplayR
         ));
     }
     log(&format!("learning and fitting: {fit_seconds:.1} s"));
-    fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    fs::create_dir_all(&args.out).io_context("cannot create", &args.out)?;
     write_observations(&args.out.join("observations.csv"), &data.observations)?;
     let grid = map_grid(&data.observations, args.grid)?;
     let map = predict_map(&models, &grid)?;
@@ -694,10 +707,13 @@ struct MapValues {
 }
 
 fn predict_map(models: &[FittedModel], grid: &MapGrid) -> Result<MapValues> {
-    let queries = Inputs::from_points(&grid.points)?;
+    let queries = Inputs::from_points(&grid.points).context("the map grid")?;
     let mut columns = Vec::new();
     for m in models {
-        let prediction = m.fitted.predict(&queries)?;
+        let prediction = m
+            .fitted
+            .predict(&queries)
+            .with_context(|| format!("predicting the map with the {} GP", m.name))?;
         columns.push((
             format!("{}_mean", m.name),
             prediction.mean.as_slice().to_vec(),
@@ -740,6 +756,11 @@ fn write_map_mcap(path: &Path, grid: &MapGrid, map: &MapValues, data: &FieldData
         .last()
         .map(|o| (o.t.max(0.0) * 1e9) as u64)
         .unwrap_or(0);
+    let mcap = |source| Error::Mcap {
+        context: "the MCAP writer".into(),
+        source,
+    };
+    let json = |e: serde_json::Error| Error::invalid(format!("cannot encode a message: {e}"));
     let result = (|| -> Result<()> {
         let file = AtomicFile::create(path)?;
         let mut writer = WriteOptions::new()
@@ -747,11 +768,16 @@ fn write_map_mcap(path: &Path, grid: &MapGrid, map: &MapValues, data: &FieldData
             .compression_threads(0)
             .profile("")
             .library(format!("uibo {}", env!("CARGO_PKG_VERSION")))
-            .create(file)?;
+            .create(file)
+            .map_err(mcap)?;
         let mut channel = |topic: &str, schema: &str| -> Result<u16> {
-            let text = serde_json::to_vec(&mcap_out::schema_of(schema))?;
-            let id = writer.add_schema(schema, "jsonschema", &text)?;
-            Ok(writer.add_channel(id, topic, "json", &BTreeMap::new())?)
+            let text = serde_json::to_vec(&mcap_out::schema_of(schema)).map_err(json)?;
+            let id = writer
+                .add_schema(schema, "jsonschema", &text)
+                .map_err(mcap)?;
+            writer
+                .add_channel(id, topic, "json", &BTreeMap::new())
+                .map_err(mcap)
         };
         let map_channel = channel("/map", GRID)?;
         let cloud_channel = channel("/observations", CLOUD)?;
@@ -808,17 +834,19 @@ fn write_map_mcap(path: &Path, grid: &MapGrid, map: &MapValues, data: &FieldData
             (cloud_channel, cloud),
             (path_channel, path_message),
         ] {
-            writer.write_to_known_channel(
-                &MessageHeader {
-                    channel_id: id,
-                    sequence: 0,
-                    log_time: stamp,
-                    publish_time: stamp,
-                },
-                &serde_json::to_vec(&message)?,
-            )?;
+            writer
+                .write_to_known_channel(
+                    &MessageHeader {
+                        channel_id: id,
+                        sequence: 0,
+                        log_time: stamp,
+                        publish_time: stamp,
+                    },
+                    &serde_json::to_vec(&message).map_err(json)?,
+                )
+                .map_err(mcap)?;
         }
-        writer.finish()?;
+        writer.finish().map_err(mcap)?;
         writer.into_inner().commit()
     })();
     result.with_context(|| format!("cannot write {}", path.display()))
@@ -949,14 +977,15 @@ mod tests {
         })
         .unwrap_err();
         assert!(
-            format!("{err:#}").contains("only 0 vibration estimates"),
+            err.chain().contains("only 0 vibration estimates"),
             "{err:#}"
         );
         let mut a = args(&bag, &out);
         a.pose_type = PoseType::Odometry;
         let err = replay(&a).unwrap_err();
         assert!(
-            format!("{err:#}").contains("geometry_msgs/msg/PoseWithCovarianceStamped"),
+            err.chain()
+                .contains("geometry_msgs/msg/PoseWithCovarianceStamped"),
             "{err:#}"
         );
     }

@@ -6,7 +6,7 @@ use std::fmt;
 use std::path::Path;
 use std::str::FromStr;
 
-use anyhow::{Context, Result, anyhow, bail};
+use crate::error::{Error, Result, csv_error};
 use uibo_sim::SummaryRow;
 
 /// What `uibo run` writes besides `config.toml`.
@@ -99,41 +99,44 @@ pub const SUMMARY_HEADER: [&str; 12] = [
 /// Reads `DIR/summary.csv`.
 pub fn read_summary(dir: &Path) -> Result<Vec<SummaryRow>> {
     if dir.is_file() {
-        anyhow::bail!("{} is a file, expected a results folder", dir.display());
+        return Err(Error::invalid(format!(
+            "{} is a file, expected a results folder",
+            dir.display()
+        )));
     }
     let path = dir.join("summary.csv");
-    let mut reader =
-        csv::Reader::from_path(&path).with_context(|| format!("opening {}", path.display()))?;
+    let mut reader = csv::Reader::from_path(&path).map_err(|e| csv_error("opening", &path, e))?;
     let header: Vec<String> = reader
         .headers()
-        .with_context(|| format!("reading {}", path.display()))?
+        .map_err(|e| csv_error("reading", &path, e))?
         .iter()
         .map(String::from)
         .collect();
     if header != SUMMARY_HEADER {
-        bail!(
-            "{}: unexpected header {:?}; expected {:?}",
-            path.display(),
-            header,
-            SUMMARY_HEADER
-        );
+        return Err(Error::malformed(
+            &path,
+            Some(1),
+            format!("unexpected header {header:?}; expected {SUMMARY_HEADER:?}"),
+        ));
     }
     let mut rows = Vec::new();
     for (i, rec) in reader.records().enumerate() {
-        let line = i + 2;
-        let rec = rec.with_context(|| format!("{} line {line}", path.display()))?;
+        let line = i as u64 + 2;
+        let rec = rec.map_err(|e| csv_error("reading", &path, e))?;
         let f = |k: usize| -> Result<f64> {
-            rec.get(k).unwrap_or("").parse::<f64>().with_context(|| {
-                format!(
-                    "{} line {line}, column {}: not a number",
-                    path.display(),
-                    SUMMARY_HEADER[k]
+            rec.get(k).unwrap_or("").parse::<f64>().map_err(|_| {
+                Error::malformed(
+                    &path,
+                    Some(line),
+                    format!("column {}: not a number", SUMMARY_HEADER[k]),
                 )
             })
         };
-        let trials = rec.get(1).unwrap_or("").parse::<usize>().with_context(|| {
-            format!("{} line {line}, column trials: not a count", path.display())
-        })?;
+        let trials = rec
+            .get(1)
+            .unwrap_or("")
+            .parse::<usize>()
+            .map_err(|_| Error::malformed(&path, Some(line), "column trials: not a count"))?;
         rows.push(SummaryRow {
             method: rec.get(0).unwrap_or("").to_string(),
             trials,
@@ -173,58 +176,58 @@ pub fn read_iterations(path: &Path, dim: usize) -> Result<Iterations> {
     let mut reader = csv::ReaderBuilder::new()
         .has_headers(true)
         .from_path(path)
-        .with_context(|| {
-            format!(
-                "opening {} (was the run made with --format csv?)",
-                path.display()
-            )
-        })?;
+        .map_err(|e| csv_error("opening (was the run made with --format csv?)", path, e))?;
     let expected = iterations_header(dim);
     let header: Vec<String> = reader
         .headers()
-        .with_context(|| format!("{} line 1: reading the header", path.display()))?
+        .map_err(|e| csv_error("reading the header of", path, e))?
         .iter()
         .map(String::from)
         .collect();
     if header != expected {
-        bail!(
-            "{} line 1: unexpected header {:?}; expected {:?}",
-            path.display(),
-            header.join(","),
-            expected.join(",")
-        );
+        return Err(Error::malformed(
+            path,
+            Some(1),
+            format!(
+                "unexpected header {:?}; expected {:?}",
+                header.join(","),
+                expected.join(",")
+            ),
+        ));
     }
     let col = |name: &str| expected.iter().position(|h| h == name).unwrap_or(0);
     let true_start = 3 + dim;
     let vibration_col = col("vibration");
     let mut out = Iterations::default();
     for (i, rec) in reader.records().enumerate() {
-        let line = i + 2;
-        let rec = rec.with_context(|| format!("{} line {line}", path.display()))?;
+        let line = i as u64 + 2;
+        let rec = rec.map_err(|e| csv_error("reading", path, e))?;
         let field = |k: usize| rec.get(k).unwrap_or("");
         let number = |k: usize| -> Result<f64> {
             field(k).trim().parse::<f64>().map_err(|_| {
-                anyhow!(
-                    "{} line {line}, column {}: {:?} is not a number",
-                    path.display(),
-                    expected[k],
-                    field(k)
+                Error::malformed(
+                    path,
+                    Some(line),
+                    format!("column {}: {:?} is not a number", expected[k], field(k)),
                 )
             })
         };
         let count = |k: usize| -> Result<usize> {
             field(k).trim().parse::<usize>().map_err(|_| {
-                anyhow!(
-                    "{} line {line}, column {}: {:?} is not a non-negative integer",
-                    path.display(),
-                    expected[k],
-                    field(k)
+                Error::malformed(
+                    path,
+                    Some(line),
+                    format!(
+                        "column {}: {:?} is not a non-negative integer",
+                        expected[k],
+                        field(k)
+                    ),
                 )
             })
         };
         let method = field(0).to_string();
         if method.is_empty() {
-            bail!("{} line {line}, column method: empty", path.display());
+            return Err(Error::malformed(path, Some(line), "column method: empty"));
         }
         let trial = count(1)?;
         let iteration = count(2)?;
@@ -241,11 +244,14 @@ pub fn read_iterations(path: &Path, dim: usize) -> Result<Iterations> {
         };
         let rows = out.runs.entry((m, trial)).or_default();
         if iteration != rows.len() {
-            bail!(
-                "{} line {line}: {method} trial {trial} iteration {iteration}, expected iteration {}",
-                path.display(),
-                rows.len()
-            );
+            return Err(Error::malformed(
+                path,
+                Some(line),
+                format!(
+                    "{method} trial {trial} iteration {iteration}, expected iteration {}",
+                    rows.len()
+                ),
+            ));
         }
         rows.push(IterationRow {
             true_in_world,
@@ -253,7 +259,7 @@ pub fn read_iterations(path: &Path, dim: usize) -> Result<Iterations> {
         });
     }
     if out.runs.is_empty() {
-        bail!("{}: no rows after the header", path.display());
+        return Err(Error::malformed(path, None, "no rows after the header"));
     }
     Ok(out)
 }

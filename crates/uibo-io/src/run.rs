@@ -19,13 +19,13 @@ use std::str::FromStr;
 use std::sync::Mutex;
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
+use crate::error::{Context as _, Error, Result, csv_error};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use uibo_sim::experiment::{REFERENCE_METHOD, SummaryRow, TrialMetrics, summarise};
-use uibo_sim::{ExperimentConfig, MethodSpec, TrialResult};
+use uibo_sim::experiment::{Job, Summariser, SummaryRow, TrialMetrics, jobs};
+use uibo_sim::{Experiment, TrialResult};
 
-use crate::atomic::{link_or_copy, write_atomic, write_text};
+use crate::atomic::{link_or_copy, write_atomic, write_atomic_io, write_text};
 use crate::config;
 use crate::mcap_out::{RunMeta, TrialMcap};
 use crate::results::{Format, SUMMARY_HEADER, iterations_header, num};
@@ -59,18 +59,6 @@ impl TrialPart {
             rows,
         }
     }
-}
-
-/// One (method, trial) run of an experiment.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Job {
-    /// The method.
-    pub spec: MethodSpec,
-    /// The trial (its terrain, start and noise streams).
-    pub trial: usize,
-    /// The reference (bo-es) run when it is not among the configured methods: needed for the
-    /// relative vibration, but written to no MCAP file and no CSV row.
-    pub hidden: bool,
 }
 
 /// The `K`-th of `N` disjoint, contiguous slices of an experiment's trials (`--shard K/N`,
@@ -125,28 +113,6 @@ struct ShardFile {
     shard: Shard,
 }
 
-/// Every run of `config` for the trials in `trials`, in output order: the configured methods
-/// in order, each over the trials, then the hidden reference runs.
-pub fn jobs(config: &ExperimentConfig, trials: Range<usize>) -> Result<Vec<Job>> {
-    let mut jobs = Vec::new();
-    for spec in config.method_specs()? {
-        jobs.extend(trials.clone().map(|trial| Job {
-            spec,
-            trial,
-            hidden: false,
-        }));
-    }
-    if !config.methods.iter().any(|m| m == REFERENCE_METHOD) {
-        let spec = MethodSpec::parse(REFERENCE_METHOD)?;
-        jobs.extend(trials.map(|trial| Job {
-            spec,
-            trial,
-            hidden: true,
-        }));
-    }
-    Ok(jobs)
-}
-
 fn part_path(dir: &Path, method: &str, trial: usize) -> PathBuf {
     dir.join(".parts")
         .join(method)
@@ -183,24 +149,22 @@ fn remove_temporaries(dir: &Path) {
 /// Runs one job. With `mcap = Some(path)` (ignored for hidden jobs) the trial is also written
 /// to that MCAP file, atomically: it appears complete or not at all.
 pub fn execute(
-    config: &ExperimentConfig,
+    experiment: &Experiment,
     config_toml: &str,
     job: &Job,
     mcap: Option<&Path>,
 ) -> Result<TrialPart> {
     match mcap.filter(|_| !job.hidden) {
         Some(path) => {
-            let file = crate::atomic::AtomicFile::create(path)
-                .with_context(|| format!("creating {}", path.display()))?;
+            let file = crate::atomic::AtomicFile::create(path)?;
             let label = path.display().to_string();
-            let (part, file) = execute_into(config, config_toml, job, Some((file, label)))?;
+            let (part, file) = execute_into(experiment, config_toml, job, Some((file, label)))?;
             if let Some(file) = file {
-                file.commit()
-                    .with_context(|| format!("writing {}", path.display()))?;
+                file.commit()?;
             }
             Ok(part)
         }
-        None => Ok(execute_into::<std::io::Cursor<Vec<u8>>>(config, config_toml, job, None)?.0),
+        None => Ok(execute_into::<std::io::Cursor<Vec<u8>>>(experiment, config_toml, job, None)?.0),
     }
 }
 
@@ -208,16 +172,21 @@ pub fn execute(
 /// label)` (the label names it in errors), which is handed back finished: a file, or an
 /// in-memory buffer whose bytes are exactly those [`execute`] writes.
 pub fn execute_into<W: Write + Seek>(
-    config: &ExperimentConfig,
+    experiment: &Experiment,
     config_toml: &str,
     job: &Job,
     sink: Option<(W, String)>,
 ) -> Result<(TrialPart, Option<W>)> {
+    let config = experiment.config();
     let name = job.spec.name();
-    let domain = config.domain()?;
-    let terrain = uibo_sim::trial::terrain(config, job.trial)?;
-    let start = uibo_sim::trial::start(config, job.trial)?;
+    let domain = experiment.domain();
     let context = || format!("{name} trial {}", job.trial);
+    let sim = |source| Error::Sim {
+        context: context(),
+        source,
+    };
+    let terrain = uibo_sim::trial::terrain(experiment, job.trial).map_err(sim)?;
+    let start = uibo_sim::trial::start(experiment, job.trial).map_err(sim)?;
     let (result, sink) = match sink.filter(|_| !job.hidden) {
         Some((sink, label)) => {
             let meta = RunMeta {
@@ -228,22 +197,34 @@ pub fn execute_into<W: Write + Seek>(
                 config_toml,
             };
             let mut writer =
-                TrialMcap::start(sink, label, &meta, &terrain, &domain, config.metrics.grid)?;
-            let result = uibo_sim::run_trial_observed(
-                config,
+                TrialMcap::start(sink, label, &meta, &terrain, domain, config.metrics.grid)?;
+            // The writer's error is kept whole here; the simulation only learns that its
+            // observer failed.
+            let mut failure: Option<Error> = None;
+            let outcome = uibo_sim::run_trial_observed(
+                experiment,
                 job.spec,
                 job.trial,
                 &terrain,
-                &domain,
                 &start,
-                &mut |view| writer.iteration(view).map_err(|e| format!("{e:#}").into()),
-            )
-            .with_context(context)?;
+                &mut |view| {
+                    writer.iteration(view).map_err(|e| {
+                        let message = e.chain();
+                        failure = Some(e);
+                        message.into()
+                    })
+                },
+            );
+            let result = match (outcome, failure) {
+                (Ok(result), _) => result,
+                (Err(_), Some(e)) => return Err(e.context(context())),
+                (Err(e), None) => return Err(sim(e)),
+            };
             (result, Some(writer.finish_into()?))
         }
         None => (
-            uibo_sim::trial::run_trial_on(config, job.spec, job.trial, &terrain, &domain, &start)
-                .with_context(context)?,
+            uibo_sim::trial::run_trial_on(experiment, job.spec, job.trial, &terrain, &start)
+                .map_err(sim)?,
             None,
         ),
     };
@@ -255,7 +236,7 @@ pub fn execute_into<W: Write + Seek>(
 #[derive(Debug)]
 pub struct RunFolder {
     dir: PathBuf,
-    config: ExperimentConfig,
+    experiment: Experiment,
     config_toml: String,
     jobs: Vec<Job>,
     csv: bool,
@@ -264,33 +245,34 @@ pub struct RunFolder {
 }
 
 impl RunFolder {
-    /// Prepares `dir` for a run of `config` (creating it, writing `config.toml`, and
+    /// Prepares `dir` for a run of `experiment` (creating it, writing `config.toml`, and
     /// `shard.toml` for a shard). Without `resume` earlier parts are discarded; with it the
     /// folder must hold the same configuration (and shard).
     pub fn prepare(
         dir: &Path,
-        config: ExperimentConfig,
+        experiment: Experiment,
         formats: &[Format],
         resume: bool,
         shard: Option<Shard>,
     ) -> Result<Self> {
-        config.validate().context("invalid configuration")?;
-        let config_toml = config::to_toml(&config)?;
+        let config_toml = config::to_toml(experiment.config())?;
         if dir.exists() && !dir.is_dir() {
-            bail!("output {} exists and is not a directory", dir.display());
+            return Err(Error::invalid(format!(
+                "output {} exists and is not a directory",
+                dir.display()
+            )));
         }
-        fs::create_dir_all(dir)
-            .with_context(|| format!("creating output folder {}", dir.display()))?;
+        fs::create_dir_all(dir).io_context("creating output folder", dir)?;
         let config_path = dir.join("config.toml");
         let shard_path = dir.join("shard.toml");
         if resume {
             if let Ok(previous) = fs::read_to_string(&config_path)
                 && previous != config_toml
             {
-                bail!(
+                return Err(Error::invalid(format!(
                     "--resume: {} holds a different configuration; run without --resume or pick another --out",
                     config_path.display()
-                );
+                )));
             }
             let previous = fs::read_to_string(&shard_path)
                 .ok()
@@ -300,45 +282,48 @@ impl RunFolder {
                 let name = |s: Option<Shard>| {
                     s.map_or("an unsharded run".into(), |s| format!("shard {s}"))
                 };
-                bail!(
+                return Err(Error::invalid(format!(
                     "--resume: {} holds {}, not {}",
                     dir.display(),
                     name(previous),
                     name(shard)
-                );
+                )));
             }
         } else {
             let _ = fs::remove_dir_all(dir.join(".parts"));
         }
         remove_temporaries(dir);
         let trials = match shard {
-            Some(s) => s.trials(config.trials),
-            None => 0..config.trials,
+            Some(s) => s.trials(experiment.config().trials),
+            None => 0..experiment.config().trials,
         };
-        let jobs = jobs(&config, trials)?;
+        let jobs = jobs(&experiment, trials);
         let mcap = formats.contains(&Format::Mcap);
         for job in &jobs {
             let name = job.spec.name();
             fs::create_dir_all(dir.join(".parts").join(&name))
-                .with_context(|| format!("creating {}", dir.join(".parts").display()))?;
+                .io_context("creating", &dir.join(".parts"))?;
             if mcap && !job.hidden {
                 fs::create_dir_all(dir.join("mcap").join(&name))
-                    .with_context(|| format!("creating {}", dir.join("mcap").display()))?;
+                    .io_context("creating", &dir.join("mcap"))?;
             }
         }
         write_text(&config_path, &config_toml)?;
         match shard {
-            Some(s) => write_text(&shard_path, &toml::to_string(&ShardFile { shard: s })?)?,
+            Some(s) => {
+                let text = toml::to_string(&ShardFile { shard: s })
+                    .map_err(|e| Error::invalid(format!("cannot serialise shard {s}: {e}")))?;
+                write_text(&shard_path, &text)?;
+            }
             None => {
                 if shard_path.exists() {
-                    fs::remove_file(&shard_path)
-                        .with_context(|| format!("removing {}", shard_path.display()))?;
+                    fs::remove_file(&shard_path).io_context("removing", &shard_path)?;
                 }
             }
         }
         Ok(RunFolder {
             dir: dir.to_path_buf(),
-            config,
+            experiment,
             config_toml,
             jobs,
             csv: formats.contains(&Format::Csv),
@@ -352,9 +337,9 @@ impl RunFolder {
         &self.dir
     }
 
-    /// The resolved configuration.
-    pub fn config(&self) -> &ExperimentConfig {
-        &self.config
+    /// The resolved, checked configuration.
+    pub fn experiment(&self) -> &Experiment {
+        &self.experiment
     }
 
     /// The resolved configuration as written to `config.toml`.
@@ -387,7 +372,7 @@ impl RunFolder {
     /// Runs `job` (writing its MCAP file) and stores its part.
     pub fn run_job(&self, job: &Job) -> Result<()> {
         let mcap = self.mcap_file(job);
-        let part = execute(&self.config, &self.config_toml, job, mcap.as_deref())?;
+        let part = execute(&self.experiment, &self.config_toml, job, mcap.as_deref())?;
         self.store(job, &part, None)
     }
 
@@ -396,19 +381,22 @@ impl RunFolder {
     pub fn store(&self, job: &Job, part: &TrialPart, mcap: Option<&[u8]>) -> Result<()> {
         let name = job.spec.name();
         if part.metrics.method != name || part.metrics.trial != job.trial {
-            bail!(
+            return Err(Error::invalid(format!(
                 "a part of {} trial {} was given for {name} trial {}",
-                part.metrics.method,
-                part.metrics.trial,
-                job.trial
-            );
+                part.metrics.method, part.metrics.trial, job.trial
+            )));
         }
         if let (Some(bytes), Some(path)) = (mcap, self.mcap_file(job)) {
-            write_atomic(&path, |w| w.write_all(bytes).context("writing"))?;
+            write_atomic_io(&path, |w| w.write_all(bytes))?;
         }
         write_text(
             &part_path(&self.dir, &name, job.trial),
-            &serde_json::to_string(part)?,
+            &serde_json::to_string(part).map_err(|e| {
+                Error::invalid(format!(
+                    "cannot serialise the part of {name} trial {}: {e}",
+                    job.trial
+                ))
+            })?,
         )
     }
 
@@ -419,77 +407,68 @@ impl RunFolder {
         let load = |job: &Job| read_part(&part_path(&self.dir, &job.spec.name(), job.trial));
         let summary = write_results(
             &self.dir,
-            &self.config,
+            &self.experiment,
             &self.jobs,
             &load,
             self.csv && self.shard.is_none(),
         )?;
         if self.shard.is_none() {
             fs::remove_dir_all(self.dir.join(".parts"))
-                .with_context(|| format!("removing {}", self.dir.join(".parts").display()))?;
+                .io_context("removing", &self.dir.join(".parts"))?;
         }
         Ok(summary)
     }
 }
 
 fn read_part(path: &Path) -> Result<TrialPart> {
-    let text = fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+    let text = fs::read_to_string(path).io_context("reading", path)?;
+    serde_json::from_str(&text)
+        .map_err(|e| Error::malformed(path, Some(e.line() as u64), format!("not a part: {e}")))
 }
 
 fn read_shard_file(text: &str, path: &Path) -> Result<Shard> {
     let file: ShardFile =
-        toml::from_str(text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    Shard::new(file.shard.index, file.shard.count)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+        toml::from_str(text).map_err(|e| Error::malformed(path, None, e.to_string()))?;
+    Shard::new(file.shard.index, file.shard.count).map_err(|e| Error::malformed(path, None, e))
 }
 
 /// The summary of the jobs' parts, each read by `load` in job order; with `csv`, also
 /// `iterations.csv` (streamed: one part in memory at a time) and `summary.csv` in `dir`.
 fn write_results(
     dir: &Path,
-    config: &ExperimentConfig,
+    experiment: &Experiment,
     jobs: &[Job],
     load: &dyn Fn(&Job) -> Result<TrialPart>,
     csv: bool,
 ) -> Result<Vec<SummaryRow>> {
-    let methods = config.method_specs()?;
-    let mut reference = vec![f64::NAN; config.trials];
-    let mut metrics: Vec<TrialMetrics> = Vec::new();
+    let mut summariser = Summariser::new(experiment);
+    let iterations = dir.join("iterations.csv");
     let mut consume = |mut rows: Option<&mut csv::Writer<&mut dyn Write>>| -> Result<()> {
         for job in jobs {
             let part = load(job)?;
-            if job.spec.name() == REFERENCE_METHOD
-                && let Some(slot) = reference.get_mut(job.trial)
+            if !job.hidden
+                && let Some(writer) = rows.as_deref_mut()
             {
-                *slot = part.metrics.mean_vibration;
+                write_rows(writer, &part).map_err(|e| csv_error("writing", &iterations, e))?;
             }
-            if !job.hidden {
-                if let Some(writer) = rows.as_deref_mut() {
-                    write_rows(writer, &part)?;
-                }
-                metrics.push(part.metrics);
-            }
+            summariser.add(job, part.metrics);
         }
         Ok(())
     };
     if csv {
-        let dim = config.domain()?.dim();
-        write_atomic(&dir.join("iterations.csv"), |w| {
+        let dim = experiment.domain().dim();
+        write_atomic(&iterations, |w| {
             let mut writer = csv::Writer::from_writer(w);
-            writer.write_record(iterations_header(dim))?;
+            writer
+                .write_record(iterations_header(dim))
+                .map_err(|e| csv_error("writing", &iterations, e))?;
             consume(Some(&mut writer))?;
-            writer.flush()?;
-            Ok(())
+            writer.flush().io_context("writing", &iterations)
         })?;
     } else {
         consume(None)?;
     }
-    let rel: Vec<f64> = metrics
-        .iter()
-        .map(|m| m.mean_vibration / reference.get(m.trial).copied().unwrap_or(f64::NAN))
-        .collect();
-    let summary = summarise(&methods, &metrics, &rel);
+    let summary = summariser.finish().rows;
     if csv {
         write_summary(&dir.join("summary.csv"), &summary)?;
     }
@@ -524,18 +503,18 @@ pub struct RunReport {
     pub seconds: f64,
 }
 
-/// Runs every job of `config` into `options.out` in parallel and combines the results (see the
+/// Runs every job of `experiment` into `options.out` in parallel and combines the results (see the
 /// [module docs](self)). `progress(done, total)` is called once before the first job (with the
 /// jobs a resumed folder already holds) and after each finished job, from any thread.
 pub fn run(
-    config: ExperimentConfig,
+    experiment: Experiment,
     options: &RunOptions,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<RunReport> {
     let started = Instant::now();
     let folder = RunFolder::prepare(
         &options.out,
-        config,
+        experiment,
         &options.formats,
         options.resume,
         options.shard,
@@ -554,13 +533,13 @@ pub fn run(
             .unwrap_or(1)
     });
     if threads == 0 {
-        bail!("--jobs must be ≥ 1");
+        return Err(Error::invalid("--jobs must be ≥ 1"));
     }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
-        .context("starting the thread pool")?;
-    let first_error: Mutex<Option<anyhow::Error>> = Mutex::new(None);
+        .map_err(|e| Error::invalid(format!("cannot start {threads} threads: {e}")))?;
+    let first_error: Mutex<Option<Error>> = Mutex::new(None);
     pool.install(|| {
         todo.par_iter().for_each(|job| {
             if first_error.lock().map(|e| e.is_some()).unwrap_or(true) {
@@ -609,67 +588,69 @@ pub struct MergeReport {
 /// `summary.csv` and the MCAP files the shards wrote). The shard folders are left as they are.
 pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<MergeReport> {
     if dirs.is_empty() {
-        bail!("merge needs at least one shard folder");
+        return Err(Error::invalid("merge needs at least one shard folder"));
     }
     let out_canonical = fs::canonicalize(out).ok();
     let mut config_toml: Option<(String, &Path)> = None;
     let mut shards: Vec<(Shard, &Path)> = Vec::new();
     for dir in dirs {
         if !dir.is_dir() {
-            bail!("{} is not a folder", dir.display());
+            return Err(Error::invalid(format!("{} is not a folder", dir.display())));
         }
         if out_canonical.is_some() && fs::canonicalize(dir).ok() == out_canonical {
-            bail!(
+            return Err(Error::invalid(format!(
                 "--out {} is one of the shard folders; pick a new folder",
                 out.display()
-            );
+            )));
         }
         let config_path = dir.join("config.toml");
-        let text = fs::read_to_string(&config_path)
-            .with_context(|| format!("reading {}", config_path.display()))?;
+        let text = fs::read_to_string(&config_path).io_context("reading", &config_path)?;
         match &config_toml {
             None => config_toml = Some((text, dir)),
-            Some((first, first_dir)) if *first != text => bail!(
-                "{} and {} hold different configurations: shards of one run share config.toml",
-                first_dir.display(),
-                config_path.display()
-            ),
+            Some((first, first_dir)) if *first != text => {
+                return Err(Error::invalid(format!(
+                    "{} and {} hold different configurations: shards of one run share config.toml",
+                    first_dir.display(),
+                    config_path.display()
+                )));
+            }
             Some(_) => {}
         }
         let shard_path = dir.join("shard.toml");
-        let text = fs::read_to_string(&shard_path).with_context(|| {
-            format!(
-                "reading {} (is {} a shard folder?)",
-                shard_path.display(),
-                dir.display()
-            )
-        })?;
+        let text = fs::read_to_string(&shard_path).io_context(
+            &format!("reading (is {} a shard folder?)", dir.display()),
+            &shard_path,
+        )?;
         shards.push((read_shard_file(&text, &shard_path)?, dir));
     }
     let Some((config_toml, first_dir)) = config_toml else {
-        bail!("merge needs at least one shard folder");
+        return Err(Error::invalid("merge needs at least one shard folder"));
     };
-    let config = config::parse(
-        &config_toml,
-        &first_dir.join("config.toml").display().to_string(),
-    )?;
+    let config_origin = first_dir.join("config.toml").display().to_string();
+    let experiment = config::parse(&config_toml, &config_origin)?
+        .check()
+        .map_err(|source| Error::InvalidConfig {
+            context: format!("{config_origin}: invalid configuration"),
+            source,
+        })?;
+    let trials = experiment.config().trials;
     let count = shards[0].0.count;
     let mut owner: Vec<Option<&Path>> = vec![None; count];
     for (s, dir) in &shards {
         if s.count != count {
-            bail!(
+            return Err(Error::invalid(format!(
                 "{} is shard {s} but {} is shard {}: all shards must share N",
                 dir.display(),
                 shards[0].1.display(),
                 shards[0].0
-            );
+            )));
         }
         if let Some(other) = owner[s.index - 1] {
-            bail!(
+            return Err(Error::invalid(format!(
                 "shard {s} is given twice: {} and {}",
                 other.display(),
                 dir.display()
-            );
+            )));
         }
         owner[s.index - 1] = Some(dir);
     }
@@ -678,32 +659,36 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<MergeReport> {
         .map(|k| format!("{k}/{count}"))
         .collect();
     if !missing.is_empty() {
-        bail!("missing shard folders for shard {}", missing.join(", "));
+        return Err(Error::invalid(format!(
+            "missing shard folders for shard {}",
+            missing.join(", ")
+        )));
     }
     let shard_of = |trial: usize| -> Option<&Path> {
         (1..=count).find_map(|k| {
             Shard { index: k, count }
-                .trials(config.trials)
+                .trials(trials)
                 .contains(&trial)
                 .then(|| owner[k - 1])
                 .flatten()
         })
     };
-    let all_jobs = jobs(&config, 0..config.trials)?;
+    let all_jobs = jobs(&experiment, 0..trials);
     // Every part must exist before anything is written; they are read (one at a time) while
     // iterations.csv is written.
     let mut mcaps: Vec<(PathBuf, PathBuf)> = Vec::new();
     for job in &all_jobs {
         let name = job.spec.name();
-        let dir = shard_of(job.trial).context("a trial belongs to no shard")?;
+        let dir = shard_of(job.trial)
+            .ok_or_else(|| Error::invalid(format!("trial {} belongs to no shard", job.trial)))?;
         let path = part_path(dir, &name, job.trial);
         if !path.is_file() {
-            bail!(
+            return Err(Error::invalid(format!(
                 "{} lacks {name} trial {} ({}): did that shard finish?",
                 dir.display(),
                 job.trial,
                 path.display()
-            );
+            )));
         }
         let mcap = mcap_path(dir, &name, job.trial);
         if !job.hidden && mcap.is_file() {
@@ -711,21 +696,25 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<MergeReport> {
         }
     }
     let load = |job: &Job| -> Result<TrialPart> {
-        let dir = shard_of(job.trial).context("a trial belongs to no shard")?;
+        let dir = shard_of(job.trial)
+            .ok_or_else(|| Error::invalid(format!("trial {} belongs to no shard", job.trial)))?;
         read_part(&part_path(dir, &job.spec.name(), job.trial))
     };
     if out.exists() && !out.is_dir() {
-        bail!("output {} exists and is not a directory", out.display());
+        return Err(Error::invalid(format!(
+            "output {} exists and is not a directory",
+            out.display()
+        )));
     }
-    fs::create_dir_all(out).with_context(|| format!("creating output folder {}", out.display()))?;
+    fs::create_dir_all(out).io_context("creating output folder", out)?;
     for (from, to) in &mcaps {
         if let Some(parent) = to.parent() {
-            fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+            fs::create_dir_all(parent).io_context("creating", parent)?;
         }
         link_or_copy(from, to)?;
     }
     write_text(&out.join("config.toml"), &config_toml)?;
-    let summary = write_results(out, &config, &all_jobs, &load, true)?;
+    let summary = write_results(out, &experiment, &all_jobs, &load, true)?;
     Ok(MergeReport {
         summary,
         shards: count,
@@ -734,7 +723,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<MergeReport> {
     })
 }
 
-fn write_rows(writer: &mut csv::Writer<&mut dyn Write>, part: &TrialPart) -> Result<()> {
+fn write_rows(writer: &mut csv::Writer<&mut dyn Write>, part: &TrialPart) -> csv::Result<()> {
     for row in &part.rows {
         let mut rec = vec![
             part.metrics.method.clone(),
@@ -750,7 +739,8 @@ fn write_rows(writer: &mut csv::Writer<&mut dyn Write>, part: &TrialPart) -> Res
 fn write_summary(path: &Path, summary: &[SummaryRow]) -> Result<()> {
     write_atomic(path, |w| {
         let mut csv = csv::Writer::from_writer(w);
-        csv.write_record(SUMMARY_HEADER)?;
+        let bad = |e| csv_error("writing", path, e);
+        csv.write_record(SUMMARY_HEADER).map_err(bad)?;
         for r in summary {
             let mut rec = vec![r.method.clone(), r.trials.to_string()];
             for (m, s) in [
@@ -763,10 +753,9 @@ fn write_summary(path: &Path, summary: &[SummaryRow]) -> Result<()> {
                 rec.push(num(m));
                 rec.push(num(s));
             }
-            csv.write_record(&rec)?;
+            csv.write_record(&rec).map_err(bad)?;
         }
-        csv.flush()?;
-        Ok(())
+        csv.flush().io_context("writing", path)
     })
 }
 

@@ -20,9 +20,9 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, ensure};
+use crate::error::{Error, Result, ResultExt as _};
 use uibo_sim::field_robot::FieldRobot;
-use uibo_sim::{ExperimentConfig, Terrain};
+use uibo_sim::{Experiment, Terrain};
 
 use crate::atomic::write_text;
 use crate::results::num;
@@ -97,26 +97,32 @@ impl SimulateBagOptions {
     }
 }
 
-/// Resolves the configuration: the file given, or the embedded field-bag one; validated.
-pub fn config(args: &SimulateBagOptions) -> Result<ExperimentConfig> {
+/// Resolves the configuration: the file given, or the embedded field-bag one; checked.
+pub fn config(args: &SimulateBagOptions) -> Result<Experiment> {
     let config = match &args.config {
         Some(path) => crate::config::load(path)?,
         None => crate::config::parse(DEFAULT_FIELD_CONFIG, "embedded field-bag.toml")?,
     };
-    config.validate().context("invalid configuration")?;
-    ensure!(
-        config.domain.lower.len() == 2,
-        "simulate-bag needs a 2-D domain, got {} dimensions",
-        config.domain.lower.len()
-    );
-    Ok(config)
+    let experiment = config.check().map_err(|source| Error::InvalidConfig {
+        context: "invalid configuration".into(),
+        source,
+    })?;
+    if experiment.domain().dim() != 2 {
+        return Err(Error::invalid(format!(
+            "simulate-bag needs a 2-D domain, got {} dimensions",
+            experiment.domain().dim()
+        )));
+    }
+    Ok(experiment)
 }
 
 /// Writes the bag (and the validation CSV) of [`SimulateBagOptions`]; see the [module docs](self).
 pub fn simulate_bag(args: &SimulateBagOptions) -> Result<SimulatedBag> {
-    ensure!(args.lanes >= 1, "--lanes must be at least 1");
+    if args.lanes < 1 {
+        return Err(Error::invalid("--lanes must be at least 1"));
+    }
     let config = config(args)?;
-    let domain = config.domain()?;
+    let domain = config.domain();
     let lower = [domain.lower()[0], domain.lower()[1]];
     let upper = [domain.upper()[0], domain.upper()[1]];
     let robot = FieldRobot::new(
@@ -125,7 +131,8 @@ pub fn simulate_bag(args: &SimulateBagOptions) -> Result<SimulatedBag> {
         args.lanes,
         args.single_pass,
         ODOMETRY_HZ,
-    )?;
+    )
+    .context("the simulated field robot")?;
     let terrain = robot.terrain().clone();
     let (imu_messages, duration, length, speed) = (
         robot.imu_count(),

@@ -156,14 +156,13 @@ const CONFIGS: [&str; 3] = [
 fn check_config(text: &str) {
     match config_io::parse(text, "fuzz.toml") {
         Ok(c) => {
-            let _ = c.validate();
             let _ = c.domain();
-            let _ = c.method_specs();
             let _ = c.localisation_model();
             let _ = config_io::to_toml(&c);
+            let _ = c.check();
         }
         Err(e) => {
-            let message = format!("{e:#}");
+            let message = e.chain();
             assert!(message.contains("fuzz.toml"), "{message}");
         }
     }
@@ -317,7 +316,7 @@ proptest! {
         let base = config_io::parse(config_io::DEFAULT_CONFIG, "default").unwrap();
         let assignment = format!("{key}{separator}{value}");
         if let Err(e) = config_io::apply_set(&base, &assignment) {
-            let message = format!("{e:#}");
+            let message = e.chain();
             prop_assert!(message.contains("--set"), "{}", message);
         }
     }
@@ -651,7 +650,7 @@ fn check_bag(bytes: &[u8]) {
     }
     let mut out = Vec::new();
     if let Err(e) = inspect_bytes(bytes, path, &mut out) {
-        let message = format!("{e:#}");
+        let message = e.chain();
         assert!(message.contains("fuzz.mcap"), "{message}");
     }
 }
@@ -716,7 +715,7 @@ fn check_validation(bytes: &[u8]) {
             assert!(points.iter().chain(&values).all(|v| v.is_finite()));
         }
         Err(e) => {
-            let message = format!("{e:#}");
+            let message = e.chain();
             assert!(message.contains("fuzz.csv"), "{message}");
         }
     }
@@ -777,14 +776,14 @@ fn write_and_read_table_files(bytes: &[u8]) {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("summary.csv"), bytes).unwrap();
     if let Err(e) = uibo_io::results::read_summary(dir.path()) {
-        let message = format!("{e:#}");
+        let message = e.chain();
         assert!(message.contains("summary.csv"), "{message}");
     }
     let path = dir.path().join("iterations.csv");
     std::fs::write(&path, bytes).unwrap();
     for dim in [1, 2] {
         if let Err(e) = uibo_io::results::read_iterations(&path, dim) {
-            let message = format!("{e:#}");
+            let message = e.chain();
             assert!(message.contains("iterations.csv"), "{message}");
         }
     }

@@ -74,7 +74,7 @@ fn read_both(bytes: &[u8]) -> (String, String) {
         .write_all(bytes)
         .unwrap();
     let from_file = read_bag(&path, &topics(), OnBadMessage::Skip, |_| Ok(())).unwrap_err();
-    (format!("{in_memory:#}"), format!("{from_file:#}"))
+    (in_memory.chain(), from_file.chain())
 }
 
 /// Found by `fuzz_parsers::bag_arbitrary_bytes_between_the_magics` (SIGABRT): a top-level

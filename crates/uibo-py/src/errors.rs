@@ -128,9 +128,9 @@ pub(crate) enum Error {
     NotFitted(String),
     /// A Python exception raised while converting (passed through unchanged).
     Python(PyErr),
-    /// From the results-folder writer of `uibo-cli`: an `OSError` when the cause is I/O, else
-    /// the class of its `uibo-sim` cause, else `UiboError`.
-    Run(anyhow::Error),
+    /// From `uibo-io` (configuration files, results folders, MCAP): an `OSError` subclass with
+    /// the path as `filename` when the file system failed, else the class its variant maps to.
+    Io(uibo_io::Error),
 }
 
 /// `Result` with [`Error`].
@@ -191,6 +191,49 @@ fn sim_kind(e: &uibo_sim::Error) -> Kind {
     }
 }
 
+impl From<uibo_io::Error> for Error {
+    fn from(e: uibo_io::Error) -> Self {
+        Error::Io(e)
+    }
+}
+
+/// The class of a `uibo-io` error, chosen by its variant; `None` for an `OSError`.
+fn io_kind(e: &uibo_io::Error) -> Option<Kind> {
+    use uibo_io::Error as E;
+    if e.io_error().is_some() || matches!(e.root(), E::IsADirectory { .. }) {
+        return None;
+    }
+    Some(match e.root() {
+        E::Config { .. } => Kind::Config,
+        E::InvalidConfig { source, .. } => match sim_kind(source) {
+            Kind::Base => Kind::Config,
+            kind => kind,
+        },
+        E::Sim { source, .. } => sim_kind(source),
+        E::Core { source, .. } => core_kind(source),
+        E::Malformed { .. } | E::InvalidMcap { .. } | E::Message { .. } | E::Invalid { .. } => {
+            Kind::InvalidInput
+        }
+        // `uibo_io::Error` is non-exhaustive: a variant added later is still a UiboError.
+        _ => Kind::Base,
+    })
+}
+
+/// The `OSError` of a failed file-system operation: `OSError(errno, message, filename)`, which
+/// Python turns into the subclass of the errno (`FileNotFoundError`, `PermissionError`, …).
+fn os_error(e: &uibo_io::Error) -> PyErr {
+    let message = e.chain();
+    let filename = e.path().map(|p| p.to_string_lossy().into_owned());
+    if let uibo_io::Error::IsADirectory { .. } = e.root() {
+        // EISDIR (21 on Linux, macOS and the BSDs)
+        return pyo3::exceptions::PyIsADirectoryError::new_err((21, message, filename));
+    }
+    match e.io_error().and_then(|io| io.raw_os_error()) {
+        Some(errno) => pyo3::exceptions::PyOSError::new_err((errno, message, filename)),
+        None => pyo3::exceptions::PyOSError::new_err(message),
+    }
+}
+
 impl From<Error> for PyErr {
     fn from(e: Error) -> PyErr {
         let (kind, message) = match e {
@@ -201,17 +244,10 @@ impl From<Error> for PyErr {
             Error::Value(m) => (Kind::InvalidInput, m),
             Error::Config(m) => (Kind::Config, m),
             Error::NotFitted(m) => (Kind::NotFitted, m),
-            Error::Run(err) => {
-                let message = format!("{err:#}");
-                if err.chain().any(|c| c.is::<std::io::Error>()) {
-                    return pyo3::exceptions::PyOSError::new_err(message);
-                }
-                let kind = err
-                    .chain()
-                    .find_map(|c| c.downcast_ref::<uibo_sim::Error>())
-                    .map_or(Kind::Base, sim_kind);
-                (kind, message)
-            }
+            Error::Io(err) => match io_kind(&err) {
+                Some(kind) => (kind, err.chain()),
+                None => return os_error(&err),
+            },
         };
         Python::attach(|py| match exceptions(py) {
             Ok(x) => {

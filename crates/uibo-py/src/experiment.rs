@@ -9,7 +9,7 @@ use std::path::Path;
 use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
-use uibo_sim::{ExperimentConfig, ExperimentResult};
+use uibo_sim::{Experiment, ExperimentConfig, ExperimentResult, MethodSpec};
 
 use crate::errors::{Error, Result, extract_count, extract_usize};
 
@@ -24,11 +24,11 @@ fn axes(dim: usize) -> Vec<String> {
 }
 
 fn parse_toml(text: &str, origin: &str) -> Result<ExperimentConfig> {
-    uibo_io::config::parse(text, origin).map_err(|e| Error::Config(format!("{e:#}")))
+    uibo_io::config::parse(text, origin).map_err(Error::Io)
 }
 
 fn load(path: &Path) -> Result<ExperimentConfig> {
-    uibo_io::config::load(path).map_err(|e| Error::Config(format!("{e:#}")))
+    uibo_io::config::load(path).map_err(Error::Io)
 }
 
 /// `None` (the paper's protocol), a dict, a TOML string, or a path (`str` or `os.PathLike`).
@@ -68,14 +68,14 @@ pub(crate) fn resolve_config(
 }
 
 /// The keyword overrides of `run_experiment` and `run_sweep` (`None` leaves a value as it is),
-/// then validation.
+/// then the one check into an [`Experiment`].
 pub(crate) fn apply_overrides(
-    config: &mut ExperimentConfig,
+    mut config: ExperimentConfig,
     trials: Option<&Bound<'_, PyAny>>,
     iterations: Option<&Bound<'_, PyAny>>,
     seed: Option<&Bound<'_, PyAny>>,
     methods: Option<Vec<String>>,
-) -> Result<()> {
+) -> Result<Experiment> {
     if let Some(t) = trials.filter(|o| !o.is_none()) {
         config.trials = extract_usize(t, "trials")?;
     }
@@ -85,11 +85,17 @@ pub(crate) fn apply_overrides(
     if let Some(s) = seed.filter(|o| !o.is_none()) {
         config.seed = extract_count(s, "seed")?;
     }
-    if let Some(m) = methods {
-        config.methods = m;
+    if let Some(names) = methods {
+        config.methods = names
+            .iter()
+            .enumerate()
+            .map(|(i, name)| {
+                name.parse::<MethodSpec>()
+                    .map_err(|e| Error::Config(format!("methods[{i}]: {e}")))
+            })
+            .collect::<Result<_>>()?;
     }
-    config.validate()?;
-    Ok(())
+    Ok(config.check()?)
 }
 
 /// Runs every (method, trial) of an experiment with the GIL released. Returns a dict with
@@ -106,8 +112,8 @@ pub(crate) fn run_experiment<'py>(
     jobs: Option<&Bound<'py, PyAny>>,
     methods: Option<Vec<String>>,
 ) -> Result<Bound<'py, PyDict>> {
-    let mut config = resolve_config(py, config)?;
-    apply_overrides(&mut config, trials, iterations, seed, methods)?;
+    let config = resolve_config(py, config)?;
+    let experiment = apply_overrides(config, trials, iterations, seed, methods)?;
     let jobs = match jobs.filter(|o| !o.is_none()) {
         Some(j) => match extract_usize(j, "jobs")? {
             0 => return Err(Error::Value("jobs must be ≥ 1".into())),
@@ -119,14 +125,13 @@ pub(crate) fn run_experiment<'py>(
         .num_threads(jobs)
         .build()
         .map_err(|e| Error::Value(format!("cannot start {jobs} worker threads: {e}")))?;
-    let result = py.detach(|| pool.install(|| uibo_sim::run_experiment(&config, &|| {})))?;
-    let dim = config.domain.lower.len();
+    let result = py.detach(|| pool.install(|| uibo_sim::run_experiment(&experiment, &|| {})))?;
+    let dim = experiment.domain().dim();
     let out = PyDict::new(py);
     out.set_item("iterations", iteration_columns(py, &result, dim)?)?;
     out.set_item("summary", summary_columns(py, &result.summary)?)?;
     out.set_item("trials", trial_columns(py, &result)?)?;
-    let resolved =
-        uibo_io::config::to_toml(&config).map_err(|e| Error::Config(format!("{e:#}")))?;
+    let resolved = uibo_io::config::to_toml(experiment.config()).map_err(Error::Io)?;
     out.set_item("config", resolved)?;
     Ok(out)
 }

@@ -7,8 +7,9 @@ use std::path::PathBuf;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 use uibo_io::results::Format;
-use uibo_io::run::{Job, RunFolder, TrialPart};
+use uibo_io::run::{RunFolder, TrialPart};
 use uibo_sim::MethodSpec;
+use uibo_sim::experiment::Job;
 
 use crate::errors::{Error, Result};
 use crate::experiment::{apply_overrides, resolve_config, summary_columns};
@@ -21,7 +22,7 @@ fn formats(names: &[String]) -> Result<Vec<Format>> {
 }
 
 fn parse_toml(text: &str) -> Result<uibo_sim::ExperimentConfig> {
-    uibo_io::config::parse(text, "config").map_err(|e| Error::Config(format!("{e:#}")))
+    uibo_io::config::parse(text, "config").map_err(Error::Io)
 }
 
 /// The resolved configuration as the TOML `uibo run` writes to `config.toml`. Precedence:
@@ -42,11 +43,10 @@ pub(crate) fn sweep_config(
     for (key, json) in &overrides {
         let value: serde_json::Value = serde_json::from_str(json)
             .map_err(|e| Error::Config(format!("grid value of {key}: {e}")))?;
-        config = uibo_io::config::set_json_value(&config, key, value)
-            .map_err(|e| Error::Config(format!("{e:#}")))?;
+        config = uibo_io::config::set_json_value(&config, key, value).map_err(Error::Io)?;
     }
-    apply_overrides(&mut config, trials, iterations, seed, methods)?;
-    uibo_io::config::to_toml(&config).map_err(|e| Error::Config(format!("{e:#}")))
+    let experiment = apply_overrides(config, trials, iterations, seed, methods)?;
+    uibo_io::config::to_toml(experiment.config()).map_err(Error::Io)
 }
 
 fn job(method: &str, trial: usize, hidden: bool) -> Result<Job> {
@@ -70,19 +70,23 @@ pub(crate) fn run_job<'py>(
     hidden: bool,
     mcap: bool,
 ) -> Result<(String, Option<Bound<'py, PyBytes>>)> {
-    let config = parse_toml(config_toml)?;
-    config.validate()?;
+    let experiment = parse_toml(config_toml)?.check()?;
     let job = job(method, trial, hidden)?;
     // The MCAP file is written into memory: no scratch file on the worker.
     let sink = (mcap && !hidden).then(|| {
         let label = format!("the MCAP stream of {method} trial {trial}");
         (std::io::Cursor::new(Vec::new()), label)
     });
-    let outcome: anyhow::Result<(String, Option<Vec<u8>>)> = py.detach(|| {
-        let (part, sink) = uibo_io::run::execute_into(&config, config_toml, &job, sink)?;
-        Ok((serde_json::to_string(&part)?, sink.map(|c| c.into_inner())))
+    let outcome: uibo_io::Result<(String, Option<Vec<u8>>)> = py.detach(|| {
+        let (part, sink) = uibo_io::run::execute_into(&experiment, config_toml, &job, sink)?;
+        let part = serde_json::to_string(&part).map_err(|e| {
+            uibo_io::Error::invalid(format!(
+                "cannot serialise the part of {method} trial {trial}: {e}"
+            ))
+        })?;
+        Ok((part, sink.map(|c| c.into_inner())))
     });
-    let (part, bytes) = outcome.map_err(Error::Run)?;
+    let (part, bytes) = outcome.map_err(Error::Io)?;
     Ok((part, bytes.map(|b| PyBytes::new(py, &b))))
 }
 
@@ -99,8 +103,9 @@ impl PyRunFolder {
     #[pyo3(signature = (out, config_toml, formats=vec!["csv".to_owned()], resume=false))]
     fn new(out: PathBuf, config_toml: &str, formats: Vec<String>, resume: bool) -> Result<Self> {
         let formats = self::formats(&formats)?;
-        let config = parse_toml(config_toml)?;
-        let inner = RunFolder::prepare(&out, config, &formats, resume, None).map_err(Error::Run)?;
+        let experiment = parse_toml(config_toml)?.check()?;
+        let inner =
+            RunFolder::prepare(&out, experiment, &formats, resume, None).map_err(Error::Io)?;
         Ok(PyRunFolder { inner })
     }
 
@@ -141,13 +146,13 @@ impl PyRunFolder {
         let part: TrialPart = serde_json::from_str(part)
             .map_err(|e| Error::Value(format!("part of {method} trial {trial}: {e}")))?;
         py.detach(|| self.inner.store(&job, &part, mcap.as_deref()))
-            .map_err(Error::Run)
+            .map_err(Error::Io)
     }
 
     /// Writes `iterations.csv` and `summary.csv` from the stored parts and returns the summary
     /// columns (as `run_experiment(...)["summary"]`).
     fn finish<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyDict>> {
-        let summary = py.detach(|| self.inner.finish()).map_err(Error::Run)?;
+        let summary = py.detach(|| self.inner.finish()).map_err(Error::Io)?;
         Ok(summary_columns(py, &summary)?)
     }
 }

@@ -16,9 +16,11 @@ fn main() {
     if let Some(t) = std::env::args().nth(1) {
         config.trials = t.parse().unwrap();
     }
+    let config = config.check().unwrap();
+    let trials = config.config().trials;
     let start = std::time::Instant::now();
     let spec = MethodSpec::parse("uibo-ducb").unwrap();
-    let results: Vec<_> = (0..config.trials)
+    let results: Vec<_> = (0..trials)
         .into_par_iter()
         .map(|t| ablation(&config, spec, t).unwrap())
         .collect();

@@ -16,8 +16,10 @@ fn main() {
     if let Some(i) = args.get(2) {
         config.iterations = i.parse().unwrap();
     }
+    let config = config.check().unwrap();
     let start = Instant::now();
     let result = run_experiment(&config, &|| {}).unwrap();
+    let config = config.config();
     let secs = start.elapsed().as_secs_f64();
     println!("| method | RMSE | WRMSE | distance | relative vibration | mean vibration |");
     println!("|---|---|---|---|---|---|");

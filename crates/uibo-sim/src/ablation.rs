@@ -6,7 +6,7 @@
 use nalgebra::DMatrix;
 use uibo_core::Inputs;
 
-use crate::config::ExperimentConfig;
+use crate::config::Experiment;
 use crate::error::Result;
 use crate::method::MethodSpec;
 use crate::trial::{self, evaluate};
@@ -27,14 +27,14 @@ pub struct AblationResult {
 /// Runs `method` (normally `uibo-ducb`) on `trial`, then fits the three models to the
 /// observations it collected and evaluates them on the metric grid.
 pub fn ablation(
-    config: &ExperimentConfig,
+    experiment: &Experiment,
     method: MethodSpec,
     trial: usize,
 ) -> Result<AblationResult> {
-    let result = trial::run_trial(config, method, trial)?;
-    let domain = config.domain()?;
-    let terrain = trial::terrain(config, trial)?;
-    let gp = trial::gp_params(config)?;
+    let result = trial::run_trial(experiment, method, trial)?;
+    let domain = experiment.domain();
+    let terrain = trial::terrain(experiment, trial)?;
+    let gp = trial::gp_params(experiment)?;
     let dim = domain.dim();
     let n = result.observations.len();
     let means = DMatrix::from_fn(n, dim, |i, q| result.observations[i].estimate_in_world[q]);
@@ -47,11 +47,11 @@ pub fn ablation(
         &z,
     )?;
     let standard = gp.fit(&Inputs::from_points(&means)?, &z)?;
-    let grid = config.metrics.grid;
+    let grid = experiment.config().metrics.grid;
     Ok(AblationResult {
-        per_observation: evaluate(&per_observation, &terrain, &domain, grid)?,
-        constant: evaluate(&constant, &terrain, &domain, grid)?,
-        standard: evaluate(&standard, &terrain, &domain, grid)?,
+        per_observation: evaluate(&per_observation, &terrain, domain, grid)?,
+        constant: evaluate(&constant, &terrain, domain, grid)?,
+        standard: evaluate(&standard, &terrain, domain, grid)?,
         observations: n,
     })
 }

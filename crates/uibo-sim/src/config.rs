@@ -2,13 +2,15 @@
 //! choice the paper leaves open is a value here, not a constant in code.
 //!
 //! The types derive serde with `deny_unknown_fields`, so a TOML or JSON reader rejects unknown
-//! keys and wrong types with the key and position; [`ExperimentConfig::validate`] then checks
-//! ranges and names with the dotted key in the error.
+//! keys, wrong types and unknown names (listing the accepted ones) with the key and position;
+//! [`ExperimentConfig::check`] then checks every range once, with the dotted key in the error,
+//! into the [`Experiment`] that the runners take (a configuration is data; an `Experiment` is a
+//! configuration known to be runnable).
 
 use serde::{Deserialize, Serialize};
 
 use crate::domain::Domain;
-use crate::error::{Result, invalid};
+use crate::error::{Error, Result, invalid};
 use crate::localisation::{LocalisationModel, Zone};
 use crate::method::MethodSpec;
 use crate::vibration::VibrationSettings;
@@ -23,8 +25,8 @@ pub struct ExperimentConfig {
     pub trials: usize,
     /// Planner iterations per trial (after the first observation at the start).
     pub iterations: usize,
-    /// Methods, e.g. `bo-ducb`, `uibo-es`.
-    pub methods: Vec<String>,
+    /// Methods, e.g. `bo-ducb`, `uibo-es` (written and read as their names).
+    pub methods: Vec<MethodSpec>,
     /// The search domain.
     pub domain: DomainConfig,
     /// The terrain generator.
@@ -47,16 +49,7 @@ impl Default for ExperimentConfig {
             seed: 0,
             trials: 30,
             iterations: 100,
-            methods: [
-                "bo-ducb",
-                "ubo-ducb",
-                "uibo-ducb",
-                "bo-es",
-                "ubo-es",
-                "uibo-es",
-            ]
-            .map(String::from)
-            .to_vec(),
+            methods: MethodSpec::PAPER.to_vec(),
             domain: DomainConfig::default(),
             terrain: TerrainConfig::default(),
             noise: NoiseConfig::default(),
@@ -91,8 +84,8 @@ impl Default for DomainConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TerrainConfig {
-    /// Only `"rkhs"` is built in.
-    pub kind: String,
+    /// The generator; only `rkhs` is built in.
+    pub kind: TerrainKind,
     /// SE lengthscale of the expansion.
     pub lengthscale: f64,
     /// SE signal std of the expansion.
@@ -106,7 +99,7 @@ pub struct TerrainConfig {
 impl Default for TerrainConfig {
     fn default() -> Self {
         TerrainConfig {
-            kind: "rkhs".into(),
+            kind: TerrainKind::Rkhs,
             lengthscale: 0.1,
             signal_std: 1.0,
             mean: 3.0,
@@ -144,8 +137,8 @@ impl Default for NoiseConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LocalisationConfig {
-    /// `"isotropic"` (std = `noise.localisation_std`) or `"gps-denied"`.
-    pub kind: String,
+    /// `isotropic` (std = `noise.localisation_std`) or `gps-denied`.
+    pub kind: LocalisationKind,
     /// Error std with a GPS fix (gps-denied).
     pub gps_std: f64,
     /// Variance added per unit distance inside a zone (gps-denied).
@@ -162,7 +155,7 @@ pub struct LocalisationConfig {
 impl Default for LocalisationConfig {
     fn default() -> Self {
         LocalisationConfig {
-            kind: "isotropic".into(),
+            kind: LocalisationKind::Isotropic,
             gps_std: 0.02,
             growth_per_metre: 0.01,
             step: 0.01,
@@ -190,8 +183,8 @@ pub struct PlannerConfig {
     pub kappa: f64,
     /// DUCB distance weight `γ`.
     pub gamma: f64,
-    /// `"fixed"` (the true terrain hyperparameters, as in the paper) or `"learnt"`.
-    pub hyperparameters: String,
+    /// `fixed` (the true terrain hyperparameters, as in the paper) or `learnt`.
+    pub hyperparameters: Hyperparameters,
     /// With learnt hyperparameters: relearn every this many observations.
     pub relearn_every: usize,
     /// GP lengthscale (`None`: the terrain's).
@@ -211,7 +204,7 @@ impl Default for PlannerConfig {
         PlannerConfig {
             kappa: 10.0,
             gamma: 1.0,
-            hyperparameters: "fixed".into(),
+            hyperparameters: Hyperparameters::Fixed,
             relearn_every: 10,
             lengthscale: None,
             signal_std: None,
@@ -226,8 +219,8 @@ impl Default for PlannerConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ObservationConfig {
-    /// `"arrival"` or `"path"`.
-    pub mode: String,
+    /// `arrival` or `path`.
+    pub mode: ObservationMode,
     /// Path mode: distance between observations.
     pub spacing: f64,
     /// Path mode: simulate the IMU and run the vibration estimator instead of observing `f`
@@ -244,7 +237,7 @@ pub struct ObservationConfig {
 impl Default for ObservationConfig {
     fn default() -> Self {
         ObservationConfig {
-            mode: "arrival".into(),
+            mode: ObservationMode::Arrival,
             spacing: 0.05,
             imu: false,
             speed: 0.5,
@@ -284,13 +277,87 @@ fn finite_pos(key: &str, v: f64) -> Result<()> {
     }
 }
 
-/// Whether observations are taken on arrival or along the path.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ObservationMode {
-    /// One observation at each target (the paper's simulation).
-    Arrival,
-    /// Observations every `spacing` along the path (the field robot).
-    Path,
+/// Defines a configuration enum written as a kebab-case name: serde (unknown names are errors
+/// listing the accepted ones), `FromStr`, `Display` and the list of names.
+macro_rules! named_enum {
+    ($(#[$meta:meta])* $name:ident { $($(#[$vmeta:meta])* $variant:ident = $text:literal,)+ }) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+        pub enum $name {
+            $($(#[$vmeta])* #[serde(rename = $text)] $variant,)+
+        }
+
+        impl $name {
+            /// Every accepted name, in declaration order.
+            pub const NAMES: &'static [&'static str] = &[$($text),+];
+
+            /// The name as written in a configuration.
+            pub fn name(self) -> &'static str {
+                match self {
+                    $($name::$variant => $text,)+
+                }
+            }
+        }
+
+        impl std::fmt::Display for $name {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(self.name())
+            }
+        }
+
+        impl std::str::FromStr for $name {
+            type Err = Error;
+
+            fn from_str(s: &str) -> Result<Self> {
+                match s {
+                    $($text => Ok($name::$variant),)+
+                    other => Err(Error::UnknownName {
+                        what: stringify!($name),
+                        name: other.to_owned(),
+                        expected: Self::NAMES,
+                    }),
+                }
+            }
+        }
+    };
+}
+
+named_enum! {
+    /// `terrain.kind`: the terrain generator.
+    TerrainKind {
+        /// The paper's random RKHS functions (docs/method.md §6.1).
+        Rkhs = "rkhs",
+    }
+}
+
+named_enum! {
+    /// `localisation.kind`: how localisation error behaves.
+    LocalisationKind {
+        /// A constant isotropic std, `noise.localisation_std` (the paper's simulation).
+        Isotropic = "isotropic",
+        /// GPS-denied zones in which the error grows with distance (docs/method.md §6.2).
+        GpsDenied = "gps-denied",
+    }
+}
+
+named_enum! {
+    /// `planner.hyperparameters`: where the GP's hyperparameters come from.
+    Hyperparameters {
+        /// The true terrain hyperparameters (the paper's protocol).
+        Fixed = "fixed",
+        /// Learnt by maximum likelihood every `planner.relearn_every` observations.
+        Learnt = "learnt",
+    }
+}
+
+named_enum! {
+    /// `observations.mode`: whether observations are taken on arrival or along the path.
+    ObservationMode {
+        /// One observation at each target (the paper's simulation).
+        Arrival = "arrival",
+        /// Observations every `spacing` along the path (the field robot).
+        Path = "path",
+    }
 }
 
 /// Most trials one configuration may hold.
@@ -305,8 +372,24 @@ pub const MAX_GRID: usize = 2_000;
 pub const MAX_WINDOW: usize = 10_000_000;
 
 impl ExperimentConfig {
-    /// Checks every value and name; errors name the dotted key.
+    /// Checks every value once and returns the runnable [`Experiment`]; errors name the dotted
+    /// key (e.g. `noise.execution_std`, `methods[2]`).
+    pub fn check(self) -> Result<Experiment> {
+        let (domain, localisation) = self.checked_parts()?;
+        Ok(Experiment {
+            config: self,
+            domain,
+            localisation,
+        })
+    }
+
+    /// As [`check`](Self::check) without keeping the result.
     pub fn validate(&self) -> Result<()> {
+        self.checked_parts().map(drop)
+    }
+
+    /// The checks of [`check`](Self::check), and the parts an [`Experiment`] keeps.
+    fn checked_parts(&self) -> Result<(Domain, LocalisationModel)> {
         if self.trials == 0 {
             return Err(invalid("trials", 0, "must be ≥ 1"));
         }
@@ -351,29 +434,15 @@ impl ExperimentConfig {
             return Err(invalid("methods", "[]", "needs at least one method"));
         }
         for (i, m) in self.methods.iter().enumerate() {
-            MethodSpec::parse(m).map_err(|_| {
-                invalid(
-                    &format!("methods[{i}]"),
-                    format!("{m:?}"),
-                    "expected <bo|ubo|uibo>-<ducb|es|ucb|ei>",
-                )
-            })?;
             if self.methods[..i].contains(m) {
                 return Err(invalid(
                     &format!("methods[{i}]"),
-                    format!("{m:?}"),
+                    format!("{:?}", m.name()),
                     "is listed twice",
                 ));
             }
         }
         let domain = self.domain()?;
-        if self.terrain.kind != "rkhs" {
-            return Err(invalid(
-                "terrain.kind",
-                format!("{:?}", self.terrain.kind),
-                "expected \"rkhs\"",
-            ));
-        }
         finite_pos("terrain.lengthscale", self.terrain.lengthscale)?;
         finite_pos("terrain.signal_std", self.terrain.signal_std)?;
         if !self.terrain.mean.is_finite() {
@@ -386,22 +455,13 @@ impl ExperimentConfig {
         finite_nonneg("noise.localisation_std", self.noise.localisation_std)?;
         finite_pos("noise.observation_std", self.noise.observation_std)?;
         finite_nonneg("noise.query_std", self.noise.query_std)?;
-        self.localisation_model()?.validate(domain.dim())?;
+        let localisation = self.localisation_model();
+        localisation.validate(domain.dim())?;
         if let Some(v) = self.localisation.constant_variance {
             finite_nonneg("localisation.constant_variance", v)?;
         }
         finite_nonneg("planner.kappa", self.planner.kappa)?;
         finite_nonneg("planner.gamma", self.planner.gamma)?;
-        match self.planner.hyperparameters.as_str() {
-            "fixed" | "learnt" => {}
-            other => {
-                return Err(invalid(
-                    "planner.hyperparameters",
-                    format!("{other:?}"),
-                    "expected \"fixed\" or \"learnt\"",
-                ));
-            }
-        }
         if self.planner.relearn_every == 0 {
             return Err(invalid("planner.relearn_every", 0, "must be ≥ 1"));
         }
@@ -428,7 +488,6 @@ impl ExperimentConfig {
                 "need finite k > -D",
             ));
         }
-        self.observation_mode()?;
         finite_pos("observations.spacing", self.observations.spacing)?;
         finite_pos("observations.speed", self.observations.speed)?;
         finite_pos("observations.imu_rate_hz", self.observations.imu_rate_hz)?;
@@ -438,7 +497,7 @@ impl ExperimentConfig {
         if self.metrics.grid < 2 {
             return Err(invalid("metrics.grid", self.metrics.grid, "must be ≥ 2"));
         }
-        Ok(())
+        Ok((domain, localisation))
     }
 
     /// The search domain.
@@ -446,18 +505,13 @@ impl ExperimentConfig {
         Domain::new(&self.domain.lower, &self.domain.upper)
     }
 
-    /// The parsed methods, in order.
-    pub fn method_specs(&self) -> Result<Vec<MethodSpec>> {
-        self.methods.iter().map(|m| MethodSpec::parse(m)).collect()
-    }
-
-    /// The localisation model.
-    pub fn localisation_model(&self) -> Result<LocalisationModel> {
-        match self.localisation.kind.as_str() {
-            "isotropic" => Ok(LocalisationModel::Isotropic {
+    /// The localisation model `localisation` describes.
+    pub fn localisation_model(&self) -> LocalisationModel {
+        match self.localisation.kind {
+            LocalisationKind::Isotropic => LocalisationModel::Isotropic {
                 std: self.noise.localisation_std,
-            }),
-            "gps-denied" => Ok(LocalisationModel::GpsDenied {
+            },
+            LocalisationKind::GpsDenied => LocalisationModel::GpsDenied {
                 gps_std: self.localisation.gps_std,
                 growth_per_metre: self.localisation.growth_per_metre,
                 step: self.localisation.step,
@@ -470,25 +524,7 @@ impl ExperimentConfig {
                         upper: z.upper.clone(),
                     })
                     .collect(),
-            }),
-            other => Err(invalid(
-                "localisation.kind",
-                format!("{other:?}"),
-                "expected \"isotropic\" or \"gps-denied\"",
-            )),
-        }
-    }
-
-    /// The observation mode.
-    pub fn observation_mode(&self) -> Result<ObservationMode> {
-        match self.observations.mode.as_str() {
-            "arrival" => Ok(ObservationMode::Arrival),
-            "path" => Ok(ObservationMode::Path),
-            other => Err(invalid(
-                "observations.mode",
-                format!("{other:?}"),
-                "expected \"arrival\" or \"path\"",
-            )),
+            },
         }
     }
 
@@ -498,5 +534,50 @@ impl ExperimentConfig {
             window: self.observations.window,
             ..VibrationSettings::default()
         }
+    }
+}
+
+/// A configuration checked once by [`ExperimentConfig::check`]: every value in range, the
+/// domain and localisation model built. The runners ([`crate::run_trial`],
+/// [`crate::run_experiment`]) take this, so nothing is validated twice or fails late.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Experiment {
+    config: ExperimentConfig,
+    domain: Domain,
+    localisation: LocalisationModel,
+}
+
+impl Experiment {
+    /// The configuration it was checked from.
+    pub fn config(&self) -> &ExperimentConfig {
+        &self.config
+    }
+
+    /// The search domain.
+    pub fn domain(&self) -> &Domain {
+        &self.domain
+    }
+
+    /// The methods, in configured order.
+    pub fn methods(&self) -> &[MethodSpec] {
+        &self.config.methods
+    }
+
+    /// The localisation model.
+    pub fn localisation_model(&self) -> &LocalisationModel {
+        &self.localisation
+    }
+
+    /// The configuration back, e.g. to change it and check again.
+    pub fn into_config(self) -> ExperimentConfig {
+        self.config
+    }
+}
+
+impl TryFrom<ExperimentConfig> for Experiment {
+    type Error = Error;
+
+    fn try_from(config: ExperimentConfig) -> Result<Self> {
+        config.check()
     }
 }

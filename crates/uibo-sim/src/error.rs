@@ -17,6 +17,16 @@ pub enum Error {
     /// A method name is not known.
     #[error("unknown method {0:?}; expected <bo|ubo|uibo>-<ducb|es|ucb|ei>")]
     UnknownMethod(String),
+    /// A name (of a terrain kind, localisation kind, observation mode, …) is not known.
+    #[error("unknown {what} {name:?}; expected one of {}", expected.join(", "))]
+    UnknownName {
+        /// What was named, e.g. `ObservationMode`.
+        what: &'static str,
+        /// The name given.
+        name: String,
+        /// Every accepted name.
+        expected: &'static [&'static str],
+    },
     /// A gridded terrain is malformed.
     #[error("invalid terrain grid: {0}")]
     InvalidGrid(String),

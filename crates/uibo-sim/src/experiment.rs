@@ -1,16 +1,15 @@
 //! A whole experiment: every (trial, method) pair, in parallel, with results that do not depend
 //! on the number of threads, and the paper's summary table.
 
+use std::ops::Range;
+
 use rayon::prelude::*;
 
-use crate::config::ExperimentConfig;
+use crate::config::Experiment;
 use crate::error::Result;
 use crate::method::MethodSpec;
 use crate::metrics::mean_std;
 use crate::trial::{TrialResult, run_trial};
-
-/// The reference method of the relative-vibration metric (Table 1).
-pub const REFERENCE_METHOD: &str = "bo-es";
 
 /// One row of the summary table (`summary.csv`): mean and sample std over trials.
 #[derive(Debug, Clone, PartialEq)]
@@ -61,7 +60,8 @@ impl From<&TrialResult> for TrialMetrics {
     }
 }
 
-/// All trial results of an experiment, ordered by method (as configured) then trial.
+/// All trial results of an experiment, ordered by method (as configured) then trial (hidden
+/// reference runs are not among them).
 #[derive(Debug, Clone)]
 pub struct ExperimentResult {
     /// Trial results.
@@ -74,54 +74,136 @@ pub struct ExperimentResult {
     pub summary: Vec<SummaryRow>,
 }
 
-/// The mean experienced vibration of the reference method in `trial`.
-pub fn reference_vibration(config: &ExperimentConfig, trial: usize) -> Result<f64> {
-    Ok(run_trial(config, MethodSpec::parse(REFERENCE_METHOD)?, trial)?.mean_vibration)
+/// One (method, trial) run of an experiment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Job {
+    /// The method.
+    pub spec: MethodSpec,
+    /// The trial (its terrain, start and noise streams).
+    pub trial: usize,
+    /// The reference (bo-es) run when it is not among the configured methods: needed for the
+    /// relative vibration, but part of no result table.
+    pub hidden: bool,
 }
 
-/// Runs every method on every trial in parallel (the current rayon pool decides how many
-/// threads; results are identical for any number). `progress` is called once per finished run.
+/// Every run of `experiment` for the trials in `trials`, in output order: the configured
+/// methods in order, each over the trials, then the hidden reference runs (when
+/// [`MethodSpec::REFERENCE`] is not configured). Every runner — [`run_experiment`], the results
+/// folders of `uibo-io`, a distributed sweep — runs exactly these.
+pub fn jobs(experiment: &Experiment, trials: Range<usize>) -> Vec<Job> {
+    let mut jobs = Vec::new();
+    for &spec in experiment.methods() {
+        jobs.extend(trials.clone().map(|trial| Job {
+            spec,
+            trial,
+            hidden: false,
+        }));
+    }
+    if !experiment.methods().contains(&MethodSpec::REFERENCE) {
+        jobs.extend(trials.map(|trial| Job {
+            spec: MethodSpec::REFERENCE,
+            trial,
+            hidden: true,
+        }));
+    }
+    jobs
+}
+
+/// Collects finished runs (in any order of arrival, as long as each job is added once) into
+/// the summary table: the reduction every runner shares.
+#[derive(Debug, Clone)]
+pub struct Summariser {
+    methods: Vec<MethodSpec>,
+    reference: Vec<f64>,
+    metrics: Vec<TrialMetrics>,
+}
+
+/// What a [`Summariser`] ends with.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Summary {
+    /// The metrics of every visible run, in the order they were added.
+    pub metrics: Vec<TrialMetrics>,
+    /// Relative vibration of each entry of `metrics`: its mean vibration over that of the
+    /// reference in the same trial (NaN if the reference of that trial was not added).
+    pub relative_vibration: Vec<f64>,
+    /// Mean experienced vibration of the reference per trial (NaN where not added).
+    pub reference_vibration: Vec<f64>,
+    /// One row per configured method: mean and sample std over its trials.
+    pub rows: Vec<SummaryRow>,
+}
+
+impl Summariser {
+    /// An empty summary of `experiment`.
+    pub fn new(experiment: &Experiment) -> Self {
+        Summariser {
+            methods: experiment.methods().to_vec(),
+            reference: vec![f64::NAN; experiment.config().trials],
+            metrics: Vec::new(),
+        }
+    }
+
+    /// Adds the metrics of a finished `job`. A reference run (hidden or not) records the trial's
+    /// reference vibration; a visible run joins the table.
+    pub fn add(&mut self, job: &Job, metrics: TrialMetrics) {
+        if job.spec == MethodSpec::REFERENCE
+            && let Some(slot) = self.reference.get_mut(job.trial)
+        {
+            *slot = metrics.mean_vibration;
+        }
+        if !job.hidden {
+            self.metrics.push(metrics);
+        }
+    }
+
+    /// The relative vibrations and the table.
+    pub fn finish(self) -> Summary {
+        let relative_vibration: Vec<f64> = self
+            .metrics
+            .iter()
+            .map(|m| m.mean_vibration / self.reference.get(m.trial).copied().unwrap_or(f64::NAN))
+            .collect();
+        let rows = summarise(&self.methods, &self.metrics, &relative_vibration);
+        Summary {
+            metrics: self.metrics,
+            relative_vibration,
+            reference_vibration: self.reference,
+            rows,
+        }
+    }
+}
+
+/// Runs every job of `experiment` ([`jobs`]) in parallel (the current rayon pool decides how
+/// many threads; results are identical for any number). `progress` is called once per finished
+/// run, hidden reference runs included.
 pub fn run_experiment(
-    config: &ExperimentConfig,
+    experiment: &Experiment,
     progress: &(dyn Fn() + Sync),
 ) -> Result<ExperimentResult> {
-    config.validate()?;
-    let methods = config.method_specs()?;
-    let jobs: Vec<(usize, usize)> = (0..methods.len())
-        .flat_map(|m| (0..config.trials).map(move |t| (m, t)))
-        .collect();
-    let trials: Vec<TrialResult> = jobs
+    let jobs = jobs(experiment, 0..experiment.config().trials);
+    let results: Vec<TrialResult> = jobs
         .par_iter()
-        .map(|&(m, t)| {
-            let r = run_trial(config, methods[m], t);
+        .map(|job| {
+            let r = run_trial(experiment, job.spec, job.trial);
             progress();
             r
         })
         .collect::<Result<_>>()?;
-    let has_reference = config.methods.iter().any(|m| m == REFERENCE_METHOD);
-    let reference_vibration: Vec<f64> = if has_reference {
-        trials
-            .iter()
-            .filter(|r| r.method == REFERENCE_METHOD)
-            .map(|r| r.mean_vibration)
-            .collect()
-    } else {
-        (0..config.trials)
-            .into_par_iter()
-            .map(|t| reference_vibration(config, t))
-            .collect::<Result<_>>()?
-    };
-    let relative_vibration: Vec<f64> = trials
+    let mut summariser = Summariser::new(experiment);
+    for (job, result) in jobs.iter().zip(&results) {
+        summariser.add(job, TrialMetrics::from(result));
+    }
+    let summary = summariser.finish();
+    let trials = jobs
         .iter()
-        .map(|r| r.mean_vibration / reference_vibration[r.trial])
+        .zip(results)
+        .filter(|(job, _)| !job.hidden)
+        .map(|(_, r)| r)
         .collect();
-    let metrics: Vec<TrialMetrics> = trials.iter().map(TrialMetrics::from).collect();
-    let summary = summarise(&methods, &metrics, &relative_vibration);
     Ok(ExperimentResult {
         trials,
-        relative_vibration,
-        reference_vibration,
-        summary,
+        relative_vibration: summary.relative_vibration,
+        reference_vibration: summary.reference_vibration,
+        summary: summary.rows,
     })
 }
 

@@ -10,7 +10,7 @@
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::config::ExperimentConfig;
+use crate::config::Experiment;
 use crate::error::{Result, invalid};
 use crate::localisation::Localiser;
 use crate::seeds::{self, Stream};
@@ -128,7 +128,7 @@ impl FieldRobot {
     /// (unless `single_pass`) along y, at `observations.speed`, with its IMU at
     /// `observations.imu_rate_hz` and odometry at `odometry_hz`.
     pub fn new(
-        config: &ExperimentConfig,
+        experiment: &Experiment,
         trial: usize,
         lanes: usize,
         single_pass: bool,
@@ -137,7 +137,8 @@ impl FieldRobot {
         if lanes == 0 {
             return Err(invalid("lanes", 0, "must be at least 1"));
         }
-        let domain = config.domain()?;
+        let config = experiment.config();
+        let domain = experiment.domain();
         if domain.dim() != 2 {
             return Err(invalid(
                 "domain",
@@ -145,7 +146,7 @@ impl FieldRobot {
                 "the field robot drives a 2-D domain",
             ));
         }
-        let terrain = crate::trial::terrain(config, trial)?;
+        let terrain = crate::trial::terrain(experiment, trial)?;
         let lower = [domain.lower()[0], domain.lower()[1]];
         let upper = [domain.upper()[0], domain.upper()[1]];
         let points = if single_pass {
@@ -162,7 +163,7 @@ impl FieldRobot {
         let speed = config.observations.speed;
         let imu_hz = config.observations.imu_rate_hz;
         let duration = length / speed;
-        let localiser = Localiser::new(config.localisation_model()?, 2, &points[0]);
+        let localiser = Localiser::new(experiment.localisation_model().clone(), 2, &points[0]);
         Ok(FieldRobot {
             terrain,
             previous: points[0],
@@ -265,8 +266,8 @@ mod tests {
 
     #[test]
     fn the_imu_feels_the_terrain_at_the_true_position_and_odometry_comes_at_its_rate() {
-        let config = ExperimentConfig::default();
-        let robot = FieldRobot::new(&config, 0, 2, true, 20.0).unwrap();
+        let config = crate::ExperimentConfig::default();
+        let robot = FieldRobot::new(&config.clone().check().unwrap(), 0, 2, true, 20.0).unwrap();
         let every = robot.odometry_every();
         let count = robot.imu_count();
         assert!(count > 1 && every >= 1);

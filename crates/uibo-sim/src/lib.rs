@@ -7,10 +7,10 @@
 //! paper's metrics. Depends on `uibo-core` only; no I/O.
 //!
 //! ```
-//! use uibo_sim::{ExperimentConfig, MethodSpec, run_trial};
+//! use uibo_sim::{ExperimentConfig, run_trial};
 //!
-//! let config = ExperimentConfig { iterations: 5, ..ExperimentConfig::default() };
-//! let result = run_trial(&config, MethodSpec::parse("uibo-ducb")?, 0)?;
+//! let experiment = ExperimentConfig { iterations: 5, ..ExperimentConfig::default() }.check()?;
+//! let result = run_trial(&experiment, "uibo-ducb".parse()?, 0)?;
 //! assert_eq!(result.iterations.len(), 6); // the start plus 5 planner iterations
 //! assert!(result.distance > 0.0 && result.rmse.is_finite());
 //! # Ok::<(), uibo_sim::Error>(())
@@ -30,7 +30,7 @@ pub mod terrain;
 pub mod trial;
 pub mod vibration;
 
-pub use config::ExperimentConfig;
+pub use config::{Experiment, ExperimentConfig};
 pub use domain::Domain;
 pub use error::{Error, Result};
 pub use experiment::{ExperimentResult, SummaryRow, run_experiment};

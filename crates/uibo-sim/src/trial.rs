@@ -14,7 +14,7 @@ use uibo_core::{
     FittedGp, GpParams, Inputs, LearnOptions, Planner, PlannerConfig, SquaredExponential,
 };
 
-use crate::config::{ExperimentConfig, ObservationMode};
+use crate::config::{Experiment, ExperimentConfig, Hyperparameters, ObservationMode};
 use crate::domain::Domain;
 use crate::error::Result;
 use crate::localisation::Localiser;
@@ -92,11 +92,12 @@ pub struct TrialResult {
 }
 
 /// The terrain of `trial` (common to every method).
-pub fn terrain(config: &ExperimentConfig, trial: usize) -> Result<RkhsTerrain> {
+pub fn terrain(experiment: &Experiment, trial: usize) -> Result<RkhsTerrain> {
+    let config = experiment.config();
     let t = &config.terrain;
     let mut rng = seeds::rng(config.seed, trial, Stream::Terrain);
     RkhsTerrain::sample(
-        &config.domain()?,
+        experiment.domain(),
         t.lengthscale,
         t.signal_std,
         t.mean,
@@ -106,17 +107,18 @@ pub fn terrain(config: &ExperimentConfig, trial: usize) -> Result<RkhsTerrain> {
 }
 
 /// The start position of `trial` (common to every method).
-pub fn start(config: &ExperimentConfig, trial: usize) -> Result<Vec<f64>> {
-    let domain = config.domain()?;
-    let mut rng = seeds::rng(config.seed, trial, Stream::Start);
+pub fn start(experiment: &Experiment, trial: usize) -> Result<Vec<f64>> {
+    let domain = experiment.domain();
+    let mut rng = seeds::rng(experiment.config().seed, trial, Stream::Start);
     let u: Vec<f64> = (0..domain.dim()).map(|_| rng.random::<f64>()).collect();
     Ok(domain.from_unit(&u))
 }
 
 /// The GP prior every method of the experiment shares (the true hyperparameters unless the
 /// planner section overrides them).
-pub fn gp_params(config: &ExperimentConfig) -> Result<uibo_core::Gp<SquaredExponential>> {
-    let dim = config.domain()?.dim();
+pub fn gp_params(experiment: &Experiment) -> Result<uibo_core::Gp<SquaredExponential>> {
+    let config = experiment.config();
+    let dim = experiment.domain().dim();
     let p = &config.planner;
     let kernel = SquaredExponential::isotropic(
         dim,
@@ -132,12 +134,13 @@ pub fn gp_params(config: &ExperimentConfig) -> Result<uibo_core::Gp<SquaredExpon
 
 /// The planner of `method` in `trial`.
 pub fn planner(
-    config: &ExperimentConfig,
+    experiment: &Experiment,
     method: MethodSpec,
     trial: usize,
 ) -> Result<Planner<SquaredExponential>> {
-    let domain = config.domain()?;
-    let gp = gp_params(config)?;
+    let config = experiment.config();
+    let domain = experiment.domain();
+    let gp = gp_params(experiment)?;
     let mut pc = PlannerConfig::new(gp.clone(), domain.bounds())
         .with_method(method.method)
         .with_acquisition(method.acquisition)
@@ -146,7 +149,7 @@ pub fn planner(
     pc.kappa = config.planner.kappa;
     pc.gamma = config.planner.gamma;
     pc.unscented_k = config.planner.unscented_k;
-    if config.planner.hyperparameters == "learnt" {
+    if config.planner.hyperparameters == Hyperparameters::Learnt {
         let options = LearnOptions::for_gp(&gp).with_restarts(2, 0);
         pc = pc.with_learning(options, RelearnPolicy::Every(config.planner.relearn_every));
     }
@@ -285,16 +288,10 @@ impl World<'_> {
 }
 
 /// Runs `method` on `trial` of the experiment.
-pub fn run_trial(
-    config: &ExperimentConfig,
-    method: MethodSpec,
-    trial: usize,
-) -> Result<TrialResult> {
-    config.validate()?;
-    let domain = config.domain()?;
-    let terrain = terrain(config, trial)?;
-    let start_in_world = start(config, trial)?;
-    run_trial_on(config, method, trial, &terrain, &domain, &start_in_world)
+pub fn run_trial(experiment: &Experiment, method: MethodSpec, trial: usize) -> Result<TrialResult> {
+    let terrain = terrain(experiment, trial)?;
+    let start_in_world = start(experiment, trial)?;
+    run_trial_on(experiment, method, trial, &terrain, &start_in_world)
 }
 
 /// What an observer sees at the end of each iteration (including iteration 0).
@@ -312,21 +309,19 @@ pub struct IterationView<'a> {
 pub type ObserverError = Box<dyn std::error::Error + Send + Sync>;
 
 /// Runs `method` on a given terrain and start (the building block of [`run_trial`]; bring your
-/// own [`Terrain`] here).
+/// own [`Terrain`] over the experiment's domain here).
 pub fn run_trial_on(
-    config: &ExperimentConfig,
+    experiment: &Experiment,
     method: MethodSpec,
     trial: usize,
     terrain: &dyn Terrain,
-    domain: &Domain,
     start_in_world: &[f64],
 ) -> Result<TrialResult> {
     run_trial_observed(
-        config,
+        experiment,
         method,
         trial,
         terrain,
-        domain,
         start_in_world,
         &mut |_| Ok(()),
     )
@@ -335,15 +330,16 @@ pub fn run_trial_on(
 /// As [`run_trial_on`], calling `observer` at the end of every iteration (for example to log the
 /// posterior while the trial runs). An observer error stops the trial.
 pub fn run_trial_observed(
-    config: &ExperimentConfig,
+    experiment: &Experiment,
     method: MethodSpec,
     trial: usize,
     terrain: &dyn Terrain,
-    domain: &Domain,
     start_in_world: &[f64],
     observer: &mut dyn FnMut(&IterationView<'_>) -> std::result::Result<(), ObserverError>,
 ) -> Result<TrialResult> {
-    let mode = config.observation_mode()?;
+    let config = experiment.config();
+    let domain = experiment.domain();
+    let mode = config.observations.mode;
     let imu = if mode == ObservationMode::Path && config.observations.imu {
         Some(VibrationEstimator::new(config.vibration_settings())?)
     } else {
@@ -353,8 +349,12 @@ pub fn run_trial_observed(
     let mut world = World {
         config,
         terrain,
-        localiser: Localiser::new(config.localisation_model()?, domain.dim(), start_in_world),
-        planner: planner(config, method, trial)?,
+        localiser: Localiser::new(
+            experiment.localisation_model().clone(),
+            domain.dim(),
+            start_in_world,
+        ),
+        planner: planner(experiment, method, trial)?,
         loc_rng: seeds::rng(config.seed, trial, Stream::Localisation),
         obs_rng: seeds::rng(config.seed, trial, Stream::Observation),
         imu,

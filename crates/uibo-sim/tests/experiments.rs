@@ -16,7 +16,9 @@ fn paper_sim_reproduces_the_shape_of_table_1() {
     let config = ExperimentConfig {
         trials: 8,
         ..ExperimentConfig::default()
-    };
+    }
+    .check()
+    .unwrap();
     let r = run_experiment(&config, &|| {}).unwrap();
     let (bo, ubo, uibo) = (
         row(&r, "bo-ducb"),
@@ -56,11 +58,13 @@ fn every_method_in_a_trial_sees_the_same_terrain_start_and_first_observation() {
     let config = ExperimentConfig {
         iterations: 3,
         ..ExperimentConfig::default()
-    };
+    }
+    .check()
+    .unwrap();
     let runs: Vec<_> = config
-        .methods
+        .methods()
         .iter()
-        .map(|m| run_trial(&config, MethodSpec::parse(m).unwrap(), 2).unwrap())
+        .map(|&m| run_trial(&config, m, 2).unwrap())
         .collect();
     for r in &runs[1..] {
         assert_eq!(r.start_in_world, runs[0].start_in_world);
@@ -77,7 +81,9 @@ fn results_do_not_depend_on_the_number_of_threads() {
         trials: 3,
         iterations: 15,
         ..ExperimentConfig::default()
-    };
+    }
+    .check()
+    .unwrap();
     let one = rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build()
@@ -99,6 +105,7 @@ fn per_observation_covariances_beat_a_constant_covariance_and_the_standard_gp_un
     // Same observations (uibo-ducb's closed-loop run, field mode) fitted three ways.
     let config: ExperimentConfig =
         toml::from_str(include_str!("../../../experiments/gps-degraded.toml")).unwrap();
+    let config = config.check().unwrap();
     let trials = 8;
     let spec = MethodSpec::parse("uibo-ducb").unwrap();
     let results: Vec<_> = (0..trials)
@@ -143,9 +150,16 @@ fn bad_configs_name_the_key() {
             .contains("noise.execution_std")
     );
     c.noise.execution_std = 0.1;
-    c.methods = vec!["uibo-magic".into()];
-    assert!(c.validate().unwrap_err().to_string().contains("methods[0]"));
-    c.methods = vec!["bo-es".into()];
+    // A method name is checked where it is read (names the key: uibo-io's config tests).
+    let unknown = toml::from_str::<ExperimentConfig>("methods = [\"uibo-magic\"]").unwrap_err();
+    assert!(
+        unknown
+            .to_string()
+            .contains("unknown method \"uibo-magic\"")
+    );
+    c.methods = vec!["bo-es".parse().unwrap(), "bo-es".parse().unwrap()];
+    assert!(c.validate().unwrap_err().to_string().contains("methods[1]"));
+    c.methods = vec!["bo-es".parse().unwrap()];
     c.domain.upper = vec![0.0, 1.0];
     assert!(c.validate().unwrap_err().to_string().contains("domain[0]"));
 }
@@ -167,8 +181,9 @@ fn field_mode_with_a_simulated_imu_posts_estimates_that_track_the_terrain() {
     config.noise.localisation_std = 0.5;
     config.noise.query_std = 1.0;
     config.metrics.grid = 20;
-    config.observations.mode = "path".into();
+    config.observations.mode = uibo_sim::config::ObservationMode::Path;
     config.observations.imu = true;
+    let config = config.check().unwrap();
     let r = run_trial(&config, MethodSpec::parse("uibo-ducb").unwrap(), 0).unwrap();
     let posted = &r.observations[1..]; // the first observation is the plain one at the start
     assert!(posted.len() >= 5, "{} estimates posted", posted.len());

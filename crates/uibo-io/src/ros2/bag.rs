@@ -17,7 +17,8 @@ use std::fs::File;
 use std::io::{BufReader, Read};
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
+use crate::error::{Context as _, Error, Result};
+use crate::mcap_check::RecordError;
 use mcap::records::MessageHeader;
 use mcap::sans_io::LinearReaderOptions;
 use mcap::{Compression, WriteOptions, Writer};
@@ -155,12 +156,16 @@ pub struct BagStats {
     pub ignored: u64,
 }
 
-fn decode(kind: MessageKind, data: &[u8]) -> Result<BagMessage> {
+fn decode(kind: MessageKind, data: &[u8]) -> std::result::Result<BagMessage, String> {
     let message = match kind {
-        MessageKind::Imu => BagMessage::Imu(Box::new(cdr::decode_imu(data)?)),
-        MessageKind::Odometry => BagMessage::Odometry(Box::new(cdr::decode_odometry(data)?)),
+        MessageKind::Imu => {
+            BagMessage::Imu(Box::new(cdr::decode_imu(data).map_err(|e| e.to_string())?))
+        }
+        MessageKind::Odometry => BagMessage::Odometry(Box::new(
+            cdr::decode_odometry(data).map_err(|e| e.to_string())?,
+        )),
         MessageKind::PoseWithCovarianceStamped => BagMessage::PoseWithCovarianceStamped(Box::new(
-            cdr::decode_pose_with_covariance_stamped(data)?,
+            cdr::decode_pose_with_covariance_stamped(data).map_err(|e| e.to_string())?,
         )),
     };
     check_finite(&message)?;
@@ -170,7 +175,7 @@ fn decode(kind: MessageKind, data: &[u8]) -> Result<BagMessage> {
 /// The fields the field pipeline reads must be finite: a NaN or inf there is a bad message
 /// (named by topic and sequence, or skipped with [`OnBadMessage::Skip`]), not a NaN that
 /// surfaces later in the GPs.
-fn check_finite(message: &BagMessage) -> Result<()> {
+fn check_finite(message: &BagMessage) -> std::result::Result<(), String> {
     fn pose(p: &cdr::PoseWithCovariance, fields: &mut Vec<(&'static str, f64)>) {
         let q = &p.pose.position;
         fields.extend([("pose.position.x", q.x), ("pose.position.y", q.y)]);
@@ -191,7 +196,7 @@ fn check_finite(message: &BagMessage) -> Result<()> {
         BagMessage::PoseWithCovarianceStamped(m) => pose(&m.pose, &mut fields),
     }
     match fields.iter().find(|(_, v)| !v.is_finite()) {
-        Some((name, v)) => bail!("{name} is {v}"),
+        Some((name, v)) => Err(format!("{name} is {v}")),
         None => Ok(()),
     }
 }
@@ -209,15 +214,15 @@ pub fn read_bag(
     handle: impl FnMut(BagEvent<'_>) -> Result<()>,
 ) -> Result<BagStats> {
     if path.is_dir() {
-        bail!(
-            "{} is a directory, expected an MCAP bag file",
-            path.display()
-        );
+        return Err(Error::IsADirectory {
+            path: path.to_path_buf(),
+            expected: "an MCAP bag file",
+        });
     }
-    let file = File::open(path).with_context(|| format!("cannot open bag {}", path.display()))?;
+    let file = File::open(path).io_context("cannot open bag", path)?;
     let size = file
         .metadata()
-        .with_context(|| format!("cannot read the size of bag {}", path.display()))?
+        .io_context("cannot read the size of bag", path)?
         .len();
     read_bag_from(
         BufReader::with_capacity(1 << 16, file),
@@ -255,8 +260,7 @@ pub fn read_bag_from(
     let mut checked: BTreeMap<u16, Option<MessageKind>> = BTreeMap::new();
     let mut seen = std::collections::BTreeSet::new();
     for message in reader {
-        let message =
-            message.with_context(|| format!("cannot read MCAP bag {}", path.display()))?;
+        let message = message.map_err(|e| bag_read_error(path, e))?;
         let channel = &message.channel;
         let kind = match checked.get(&channel.id) {
             Some(kind) => *kind,
@@ -265,7 +269,8 @@ pub fn read_bag_from(
                 let kind = match topics.get(&channel.topic) {
                     None => None,
                     Some(&kind) => {
-                        check_channel(channel, kind)?;
+                        check_channel(channel, kind)
+                            .map_err(|m| Error::malformed(path, None, m))?;
                         Some(kind)
                     }
                 };
@@ -289,14 +294,15 @@ pub fn read_bag_from(
             }
             Err(e) => match on_bad {
                 OnBadMessage::Error => {
-                    return Err(e).with_context(|| {
-                        format!(
-                            "topic {} sequence {} (log time {} ns) is not a valid {}",
-                            channel.topic,
-                            message.sequence,
+                    return Err(Error::Message {
+                        path: path.to_path_buf(),
+                        topic: channel.topic.clone(),
+                        sequence: message.sequence,
+                        message: format!(
+                            "(log time {} ns) is not a valid {}: {e}",
                             message.log_time,
                             kind.type_name()
-                        )
+                        ),
                     });
                 }
                 OnBadMessage::Skip => {
@@ -308,7 +314,7 @@ pub fn read_bag_from(
     for topic in topics.keys() {
         if !stats.decoded.contains_key(topic) && !stats.skipped.contains_key(topic) {
             let present: Vec<String> = seen.into_iter().collect();
-            bail!(
+            return Err(Error::invalid(format!(
                 "topic {topic} has no messages in bag {}; topics with messages: {}",
                 path.display(),
                 if present.is_empty() {
@@ -316,7 +322,7 @@ pub fn read_bag_from(
                 } else {
                     present.join(", ")
                 }
-            );
+            )));
         }
     }
     Ok(stats)
@@ -555,25 +561,40 @@ fn schema_name(channel: &mcap::Channel<'_>) -> String {
         .map_or_else(|| "no schema".to_string(), |s| s.name.clone())
 }
 
-fn check_channel(channel: &mcap::Channel<'_>, kind: MessageKind) -> Result<()> {
+fn check_channel(
+    channel: &mcap::Channel<'_>,
+    kind: MessageKind,
+) -> std::result::Result<(), String> {
     if channel.message_encoding != "cdr" {
-        bail!(
+        return Err(format!(
             "topic {} has message encoding {:?}, expected \"cdr\"",
-            channel.topic,
-            channel.message_encoding
-        );
+            channel.topic, channel.message_encoding
+        ));
     }
     if let Some(schema) = &channel.schema
         && schema.name != kind.type_name()
     {
-        bail!(
+        return Err(format!(
             "topic {} has type {}, expected {}",
             channel.topic,
             schema.name,
             kind.type_name()
-        );
+        ));
     }
     Ok(())
+}
+
+/// A failed read of the bag at `path`: [`Error::Io`] when the file system failed, else
+/// [`Error::Malformed`] (the framing guard reports bad framing as `InvalidData`).
+fn bag_read_error(path: &Path, error: RecordError) -> Error {
+    match error {
+        RecordError::Io(e) | RecordError::Mcap(mcap::McapError::Io(e))
+            if e.kind() != std::io::ErrorKind::InvalidData =>
+        {
+            Error::io("cannot read MCAP bag", path, e)
+        }
+        other => Error::malformed(path, None, format!("cannot read MCAP bag: {other}")),
+    }
 }
 
 /// Writes a ROS 2 bag in MCAP storage (profile `ros2`, zstd chunks, `ros2msg` schemas, `cdr`
@@ -603,7 +624,10 @@ impl BagWriter {
             .profile("ros2")
             .library(format!("uibo {}", env!("CARGO_PKG_VERSION")))
             .create(file)
-            .with_context(|| format!("cannot start MCAP file {}", path.display()))?;
+            .map_err(|source| Error::Mcap {
+                context: format!("cannot start MCAP file {}", path.display()),
+                source,
+            })?;
         Ok(BagWriter {
             path: path.to_path_buf(),
             writer,
@@ -613,12 +637,20 @@ impl BagWriter {
 
     /// Adds a topic of `kind` (with its `.msg` schema); returns its channel id.
     pub fn add_topic(&mut self, topic: &str, kind: MessageKind) -> Result<u16> {
-        let schema =
-            self.writer
-                .add_schema(kind.type_name(), "ros2msg", kind.definition().as_bytes())?;
+        let mcap_error = |source| Error::Mcap {
+            context: format!("cannot add topic {topic} to {}", self.path.display()),
+            source,
+        };
+        let schema = self
+            .writer
+            .add_schema(kind.type_name(), "ros2msg", kind.definition().as_bytes())
+            .map_err(mcap_error)?;
         let mut metadata = BTreeMap::new();
         metadata.insert("offered_qos_profiles".to_string(), String::new());
-        let id = self.writer.add_channel(schema, topic, "cdr", &metadata)?;
+        let id = self
+            .writer
+            .add_channel(schema, topic, "cdr", &metadata)
+            .map_err(mcap_error)?;
         self.sequences.insert(id, 0);
         Ok(id)
     }
@@ -635,7 +667,10 @@ impl BagWriter {
         };
         self.writer
             .write_to_known_channel(&header, data)
-            .with_context(|| format!("cannot write to {}", self.path.display()))
+            .map_err(|source| Error::Mcap {
+                context: format!("cannot write to {}", self.path.display()),
+                source,
+            })
     }
 
     /// Writes an IMU message (little endian) stamped at its header time.
@@ -658,13 +693,14 @@ impl BagWriter {
 
     /// Finishes the file (explicit `finish()`, flush, fsync and rename into place).
     pub fn finish(mut self) -> Result<()> {
-        self.writer
-            .finish()
-            .with_context(|| format!("cannot finish {}", self.path.display()))?;
+        self.writer.finish().map_err(|source| Error::Mcap {
+            context: format!("cannot finish {}", self.path.display()),
+            source,
+        })?;
         self.writer
             .into_inner()
             .commit()
-            .with_context(|| format!("cannot finish {}", self.path.display()))
+            .map_err(|e| e.context(format!("cannot finish {}", self.path.display())))
     }
 }
 
@@ -752,7 +788,7 @@ mod tests {
         let path = dir.path().join("b.mcap");
         write_small_bag(&path, Some(3));
         let err = read_bag(&path, &topics(), OnBadMessage::Error, |_| Ok(())).unwrap_err();
-        let text = format!("{err:#}");
+        let text = err.chain();
         // sequences start at 1, so the fourth IMU message is sequence 4
         assert!(text.contains("topic /imu sequence 4"), "{text}");
         assert!(text.contains("linear_acceleration_covariance"), "{text}");
@@ -782,7 +818,7 @@ mod tests {
             w.write_odometry(odom, &o).unwrap();
             w.finish().unwrap();
             let err = read_bag(&path, &topics(), OnBadMessage::Error, |_| Ok(())).unwrap_err();
-            let text = format!("{err:#}");
+            let text = err.chain();
             assert!(
                 text.contains("topic /imu sequence 3") && text.contains(field),
                 "{text}"
@@ -794,7 +830,7 @@ mod tests {
             let only_odom: BTreeMap<String, MessageKind> =
                 [("/odom".to_string(), MessageKind::Odometry)].into();
             let err = read_bag(&path, &only_odom, OnBadMessage::Error, |_| Ok(())).unwrap_err();
-            let text = format!("{err:#}");
+            let text = err.chain();
             assert!(
                 text.contains("topic /odom sequence 2") && text.contains("(yy) is NaN"),
                 "{text}"
