@@ -133,6 +133,16 @@ impl SafetyOptions {
         let scan = scan_points(bounds, &extra, options)?;
         let risks = path.risks(&scan)?;
         let safe_mask: Vec<bool> = risks.iter().map(|&r| r <= self.threshold).collect();
+        // A fallback target: scan row `j` as it is, with the plain acquisition value there.
+        let scanned = |j: usize, safe: bool| -> Result<Suggestion> {
+            let target: Vec<f64> = scan.row(j).iter().copied().collect();
+            Ok(Suggestion {
+                value: value_at(&target)?,
+                target,
+                risk: Some(risks[j]),
+                safe,
+            })
+        };
         if weight == 0.0 {
             let values = acq.values(&scan)?;
             let best = refine_from_scan(acq, bounds, &scan, &values, None, options)?;
@@ -150,13 +160,7 @@ impl SafetyOptions {
             let j = (0..risks.len())
                 .min_by(|&a, &b| risks[a].total_cmp(&risks[b]).then(a.cmp(&b)))
                 .unwrap_or(0);
-            let target: Vec<f64> = scan.row(j).iter().copied().collect();
-            return Ok(Suggestion {
-                value: value_at(&target)?,
-                target,
-                risk: Some(risks[j]),
-                safe: false,
-            });
+            return scanned(j, false);
         }
         let values = safe_obj.values(&scan)?;
         let eligible = (self.mode == SafetyMode::Forbid).then_some(safe_mask.as_slice());
@@ -168,13 +172,7 @@ impl SafetyOptions {
                 .filter(|&j| safe_mask[j])
                 .max_by(|&a, &b| values[a].total_cmp(&values[b]).then(b.cmp(&a)))
                 .unwrap_or(0);
-            let target: Vec<f64> = scan.row(j).iter().copied().collect();
-            return Ok(Suggestion {
-                value: value_at(&target)?,
-                target,
-                risk: Some(risks[j]),
-                safe: true,
-            });
+            return scanned(j, true);
         }
         Ok(Suggestion {
             value: value_at(&best.x)?,
