@@ -1,7 +1,7 @@
 # One local check command that equals CI: `make test`.
-.PHONY: test rust-test python-test lint docs
+.PHONY: test rust-test python-test lint docs package
 
-test: lint rust-test docs python-test
+test: lint rust-test docs python-test package
 
 lint:
 	cargo fmt --all -- --check
@@ -33,3 +33,11 @@ python-test:
 	python3 -m mypy python/uibo
 	cargo build -q -p uibo-cli -p uibo-io --bin uibo --example write_sample_mcap
 	python3 -m pytest -q -rs python/tests
+
+# What users install must build from its own contents: each crate meant for crates.io from its
+# package (scripts/check-packages.sh), and the Python sdist in a fresh virtual environment,
+# running the README's quick start, with `twine check` on the sdist and wheel
+# (scripts/check-python-dists.sh).
+package:
+	scripts/check-packages.sh
+	scripts/check-python-dists.sh

@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use crate::error::{Context, Error, Result};
 use uibo_sim::{Experiment, ExperimentConfig, MethodSpec};
 
-/// The embedded default: `experiments/paper-sim.toml`.
-pub const DEFAULT_CONFIG: &str = include_str!("../../../experiments/paper-sim.toml");
+/// The embedded default: `experiments/paper-sim.toml` ([`uibo_sim::presets::PAPER_SIM`]).
+pub const DEFAULT_CONFIG: &str = uibo_sim::presets::PAPER_SIM;
 
 /// Parses a TOML configuration. Unknown keys and wrong types are rejected by serde with the
 /// key, line and column; `origin` names the source in the message.
@@ -195,7 +195,7 @@ mod tests {
 
     #[test]
     fn the_gps_degraded_experiment_parses_and_validates() {
-        let text = include_str!("../../../experiments/gps-degraded.toml");
+        let text = uibo_sim::presets::GPS_DEGRADED;
         let c = parse(text, "gps-degraded").unwrap();
         c.validate().unwrap();
         assert_eq!(c.localisation.zones.len(), 2);

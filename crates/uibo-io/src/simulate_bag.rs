@@ -29,8 +29,9 @@ use crate::results::num;
 use crate::ros2::bag::{BagWriter, MessageKind};
 use crate::ros2::cdr::{Header, Imu, Odometry, Quaternion, Time, Vector3};
 
-/// The embedded default configuration (`experiments/field-bag.toml`).
-pub const DEFAULT_FIELD_CONFIG: &str = include_str!("../../../experiments/field-bag.toml");
+/// The embedded default configuration (`experiments/field-bag.toml`,
+/// [`uibo_sim::presets::FIELD_BAG`]).
+pub const DEFAULT_FIELD_CONFIG: &str = uibo_sim::presets::FIELD_BAG;
 
 /// Header stamp of the first message (ns).
 const START_NS: u64 = 1_700_000_000_000_000_000;

@@ -148,8 +148,8 @@ fn mutate(sample: &[u8], mutations: &[Mutation]) -> Vec<u8> {
 
 const CONFIGS: [&str; 3] = [
     config_io::DEFAULT_CONFIG,
-    include_str!("../../../experiments/gps-degraded.toml"),
-    include_str!("../../../experiments/field-bag.toml"),
+    uibo_sim::presets::GPS_DEGRADED,
+    uibo_sim::presets::FIELD_BAG,
 ];
 
 /// Parses as `fuzz.toml` and validates; a parse error must name the origin.

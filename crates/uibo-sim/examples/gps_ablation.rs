@@ -11,7 +11,7 @@ use uibo_sim::metrics::mean_std;
 use uibo_sim::{ExperimentConfig, MethodSpec};
 
 fn main() {
-    let text = include_str!("../../../experiments/gps-degraded.toml");
+    let text = uibo_sim::presets::GPS_DEGRADED;
     let mut config: ExperimentConfig = toml::from_str(text).unwrap();
     if let Some(t) = std::env::args().nth(1) {
         config.trials = t.parse().unwrap();

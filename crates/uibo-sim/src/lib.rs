@@ -25,6 +25,7 @@ pub mod field_robot;
 pub mod localisation;
 pub mod method;
 pub mod metrics;
+pub mod presets;
 pub mod seeds;
 pub mod terrain;
 pub mod trial;

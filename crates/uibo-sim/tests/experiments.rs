@@ -103,8 +103,7 @@ fn results_do_not_depend_on_the_number_of_threads() {
 #[test]
 fn per_observation_covariances_beat_a_constant_covariance_and_the_standard_gp_under_gps_denial() {
     // Same observations (uibo-ducb's closed-loop run, field mode) fitted three ways.
-    let config: ExperimentConfig =
-        toml::from_str(include_str!("../../../experiments/gps-degraded.toml")).unwrap();
+    let config: ExperimentConfig = toml::from_str(uibo_sim::presets::GPS_DEGRADED).unwrap();
     let config = config.check().unwrap();
     let trials = 8;
     let spec = MethodSpec::parse("uibo-ducb").unwrap();
