@@ -22,6 +22,10 @@ members=()
 patches=()
 for c in "${crates[@]}"; do
     tar xzf "target/package/$c-$version.crate" -C "$scratch"
+    for f in README.md LICENSE-MIT LICENSE-APACHE; do
+        [ -f "$scratch/$c-$version/$f" ] && [ ! -L "$scratch/$c-$version/$f" ] ||
+            { echo "$c package lacks $f" >&2; exit 1; }
+    done
     members+=("\"$c-$version\"")
     patches+=("$c = { path = \"$c-$version\" }")
 done

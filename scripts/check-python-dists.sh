@@ -15,7 +15,7 @@ root="$PWD"
 work=target/dist-check
 rm -rf "$work"
 mkdir -p "$work"
-maturin sdist -o "$work" > "$work/sdist.log" 2>&1 || { cat "$work/sdist.log"; exit 1; }
+python3 -m maturin sdist -o "$work" > "$work/sdist.log" 2>&1 || { cat "$work/sdist.log"; exit 1; }
 sdist="$(ls "$work"/uibo-*.tar.gz)"
 tar xzf "$sdist" -C "$work"
 src="$(ls -d "$work"/uibo-*/)"
