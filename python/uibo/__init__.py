@@ -14,6 +14,9 @@ and the paper's simulated experiments. numpy arrays in and out; the numerical wo
 ``uibo.sklearn.UncertainGaussianProcessRegressor`` wraps the GP as a scikit-learn estimator
 (scikit-learn is an optional dependency).
 
+:func:`read_results` reads a results folder of ``uibo run`` back (configuration, summary and
+iterations as pandas DataFrames or numpy columns).
+
 Errors derive from :class:`UiboError`; bad shapes and values raise :class:`InvalidInputError`
 (a :class:`ValueError`) and its subclasses :class:`ShapeError` and :class:`ConfigError`.
 """
@@ -32,6 +35,7 @@ from ._uibo import (
     run_experiment,
     sigma_points,
 )
+from .results import Results, read_results
 
 __all__ = [
     "ConfigError",
@@ -40,10 +44,12 @@ __all__ = [
     "NotFittedError",
     "NumericalError",
     "Planner",
+    "Results",
     "ShapeError",
     "UiboError",
     "__version__",
     "expected_se_kernel",
+    "read_results",
     "run_experiment",
     "sigma_points",
 ]
