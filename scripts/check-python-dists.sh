@@ -5,10 +5,12 @@
 #
 # Usage: scripts/check-python-dists.sh
 #
-# The build is a dev-profile build whose compiled dependencies are reused from target/ (the
-# sdist is unpacked under target/ and its sources touched, so the uibo crates are compiled from
-# the sdist's files while faer, nalgebra, ... are not compiled again). The release build a user
-# gets from `pip install uibo-<version>.tar.gz` is measured in the README instead.
+# The build is a dev-profile build whose compiled dependencies (faer, nalgebra, ...) are reused
+# from target/. Cargo gives the sdist's uibo crates the same artifact names as the checkout's
+# (paths inside a workspace do not enter them), so their dev artifacts are removed before the
+# build (it must compile the sdist's files) and after it (the checkout's next build must not
+# take the sdist's). The release build a user gets from `pip install uibo-<version>.tar.gz` is
+# measured in the README instead.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root="$PWD"
@@ -19,8 +21,11 @@ python3 -m maturin sdist -o "$work" > "$work/sdist.log" 2>&1 || { cat "$work/sdi
 sdist="$(ls "$work"/uibo-*.tar.gz)"
 tar xzf "$sdist" -C "$work"
 src="$(ls -d "$work"/uibo-*/)"
-# every file of the sdist is newer than what target/ holds: the uibo crates rebuild from it
-find "$src" -type f -exec touch {} +
+forget_uibo_artifacts() {
+    cargo clean --quiet --profile dev -p uibo-core -p uibo-sim -p uibo-io -p uibo-py
+}
+forget_uibo_artifacts
+trap forget_uibo_artifacts EXIT
 python3 -m venv "$work/venv"
 py="$work/venv/bin/python"
 "$py" -m pip install --quiet --disable-pip-version-check numpy "maturin>=1.9,<2" twine

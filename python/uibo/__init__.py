@@ -17,6 +17,9 @@ and the paper's simulated experiments. numpy arrays in and out; the numerical wo
 :func:`read_results` reads a results folder of ``uibo run`` back (configuration, summary and
 iterations as pandas DataFrames or numpy columns).
 
+:func:`set_num_threads` / :func:`get_num_threads` set the threads of uibo's parallel work (also
+through ``threadpoolctl.threadpool_limits``, user API ``"uibo"``); results do not depend on them.
+
 Errors derive from :class:`UiboError`; bad shapes and values raise :class:`InvalidInputError`
 (a :class:`ValueError`) and its subclasses :class:`ShapeError` and :class:`ConfigError`.
 """
@@ -32,7 +35,9 @@ from ._uibo import (
     UiboError,
     __version__,
     expected_se_kernel,
+    get_num_threads,
     run_experiment,
+    set_num_threads,
     sigma_points,
 )
 from .results import Results, read_results
@@ -49,7 +54,42 @@ __all__ = [
     "UiboError",
     "__version__",
     "expected_se_kernel",
+    "get_num_threads",
     "read_results",
     "run_experiment",
+    "set_num_threads",
     "sigma_points",
 ]
+
+
+def _register_with_threadpoolctl() -> None:
+    """Lets ``threadpoolctl.threadpool_limits`` limit uibo's threads like BLAS's (user API
+    ``"uibo"``); nothing happens without threadpoolctl."""
+    try:
+        import threadpoolctl  # type: ignore[import-untyped, import-not-found, unused-ignore]
+    except ImportError:
+        return
+    register = getattr(threadpoolctl, "register", None)
+    if register is None:  # threadpoolctl < 3.5
+        return
+
+    from . import _uibo
+
+    class _UiboController(threadpoolctl.LibController):  # type: ignore[misc, unused-ignore]
+        user_api = "uibo"
+        internal_api = "uibo"
+        filename_prefixes = ("_uibo",)
+
+        def get_num_threads(self) -> int:
+            return _uibo.get_num_threads()
+
+        def set_num_threads(self, num_threads: int) -> None:
+            _uibo.set_num_threads(num_threads)
+
+        def get_version(self) -> str:
+            return _uibo.__version__
+
+    register(_UiboController)
+
+
+_register_with_threadpoolctl()

@@ -21,6 +21,9 @@ __all__ = [
     "sweep_config",
     "run_job",
     "_RunFolder",
+    "set_num_threads",
+    "get_num_threads",
+    "_threads_in_a_call",
     "UiboError",
     "InvalidInputError",
     "ShapeError",
@@ -365,3 +368,13 @@ class _RunFolder:
     def finish(self) -> _Columns:
         """Writes ``iterations.csv`` and ``summary.csv`` from the stored parts and returns the
         summary columns (as ``run_experiment(...)["summary"]``)."""
+
+def set_num_threads(n: int | None = None) -> None:
+    """Sets the number of threads of uibo's parallel work (``None`` or 0: one per core).
+    Results do not depend on it."""
+
+def get_num_threads() -> int:
+    """The number of threads uibo's parallel work uses now."""
+
+def _threads_in_a_call() -> int:
+    """The number of threads a call of this module sees inside its work (for the tests)."""

@@ -119,7 +119,7 @@ pub(crate) fn run_experiment<'py>(
             0 => return Err(Error::Value("jobs must be ≥ 1".into())),
             j => j,
         },
-        None => 0, // rayon: one thread per core
+        None => crate::threads::get_num_threads(), // uibo.set_num_threads, else one per core
     };
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)

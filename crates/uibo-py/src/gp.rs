@@ -89,7 +89,7 @@ impl GaussianProcess {
         let inputs = convert::inputs(X, X_cov)?;
         let targets = targets(y, inputs.len())?;
         let gp = slf.prior(inputs.dim())?;
-        let fitted = py.detach(|| gp.fit(&inputs, &targets))?;
+        let fitted = crate::threads::run(py, || gp.fit(&inputs, &targets))?;
         slf.fitted = Some(fitted);
         slf.report = None;
         Ok(slf)
@@ -114,12 +114,12 @@ impl GaussianProcess {
         let fitted = self.fitted()?;
         let queries = convert::inputs(X, X_cov)?;
         if return_cov {
-            let (p, cov) = py.detach(|| fitted.predict_with_covariance(&queries))?;
+            let (p, cov) = crate::threads::run(py, || fitted.predict_with_covariance(&queries))?;
             let mean = to_array1(py, p.mean.as_slice()).into_any();
             let cov = to_array2(py, &cov).into_any();
             return Ok(PyTuple::new(py, [mean, cov])?.into_any());
         }
-        let p = py.detach(|| fitted.predict(&queries))?;
+        let p = crate::threads::run(py, || fitted.predict(&queries))?;
         let mean = to_array1(py, p.mean.as_slice()).into_any();
         if return_std {
             let std = to_array1(py, p.latent_std().as_slice()).into_any();
@@ -141,7 +141,7 @@ impl GaussianProcess {
         let input = convert::gaussian(x, x_cov, "x")?;
         let target = convert::scalar(y, "y")?;
         match &mut self.fitted {
-            Some(fitted) => py.detach(|| fitted.add(&input, target))?,
+            Some(fitted) => crate::threads::run(py, || fitted.add(&input, target))?,
             None => {
                 let gp = self.prior(input.dim())?;
                 let inputs = Inputs::from_gaussians(std::slice::from_ref(&input))?;
@@ -162,7 +162,7 @@ impl GaussianProcess {
     ) -> Result<Bound<'py, PyAny>> {
         let fitted = self.fitted()?;
         if eval_gradient {
-            let ll = py.detach(|| fitted.log_marginal_likelihood_with_gradient());
+            let ll = crate::threads::run(py, || fitted.log_marginal_likelihood_with_gradient());
             let value = PyFloat::new(py, ll.value).into_any();
             let grad = to_array1(py, &ll.gradient).into_any();
             Ok(PyTuple::new(py, [value, grad])?.into_any())
@@ -209,7 +209,8 @@ impl GaussianProcess {
         for name in fixed.unwrap_or_default() {
             options = options.fix(&gp, &name)?;
         }
-        let (posterior, report) = py.detach(|| gp.learn(&inputs, &targets, &options))?;
+        let (posterior, report) =
+            crate::threads::run(py, || gp.learn(&inputs, &targets, &options))?;
         slf.adopt(posterior.gp());
         slf.fitted = Some(posterior);
         slf.report = Some(report);
@@ -354,7 +355,7 @@ impl GaussianProcess {
         let inputs = convert::inputs(&x, Some(&x_cov))?;
         let targets = targets(&y, inputs.len())?;
         let gp = self.prior(inputs.dim())?;
-        self.fitted = Some(py.detach(|| gp.fit(&inputs, &targets))?);
+        self.fitted = Some(crate::threads::run(py, || gp.fit(&inputs, &targets))?);
         Ok(())
     }
 

@@ -19,6 +19,7 @@ mod functions;
 mod gp;
 mod planner;
 mod sweep;
+mod threads;
 
 pub use gp::GaussianProcess;
 pub use planner::Planner;
@@ -38,6 +39,9 @@ fn uibo_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sweep::sweep_config, m)?)?;
     m.add_function(wrap_pyfunction!(sweep::run_job, m)?)?;
     m.add_class::<sweep::PyRunFolder>()?;
+    m.add_function(wrap_pyfunction!(threads::set_num_threads, m)?)?;
+    m.add_function(wrap_pyfunction!(threads::get_num_threads, m)?)?;
+    m.add_function(wrap_pyfunction!(threads::_threads_in_a_call, m)?)?;
     let x = errors::exceptions(py)?;
     m.add("UiboError", x.base.bind(py))?;
     m.add("InvalidInputError", x.invalid_input.bind(py))?;

@@ -120,9 +120,9 @@ impl Planner {
         let s = match estimate_cov.filter(|o| !o.is_none()) {
             Some(cov) => {
                 let cov = convert::covariance(Some(cov), here.len(), "estimate_cov")?;
-                py.detach(|| planner.suggest_with_covariance(&here, &cov))?
+                crate::threads::run(py, || planner.suggest_with_covariance(&here, &cov))?
             }
-            None => py.detach(|| planner.suggest(&here))?,
+            None => crate::threads::run(py, || planner.suggest(&here))?,
         };
         Ok(to_array1(py, &s.target))
     }
@@ -141,7 +141,7 @@ impl Planner {
         let value = convert::scalar(y, "y")?;
         let cov = convert::covariance(x_cov, mean.len(), "x_cov")?;
         let planner = &mut self.inner;
-        py.detach(|| planner.observe_with_covariance(&mean, &cov, value))?;
+        crate::threads::run(py, || planner.observe_with_covariance(&mean, &cov, value))?;
         Ok(())
     }
 
@@ -159,7 +159,7 @@ impl Planner {
             .posterior()
             .ok_or_else(|| Error::NotFitted("the planner has no observations yet".into()))?;
         let queries = convert::inputs(X, X_cov)?;
-        let p = py.detach(|| fitted.predict(&queries))?;
+        let p = crate::threads::run(py, || fitted.predict(&queries))?;
         let mean = to_array1(py, p.mean.as_slice()).into_any();
         let std = to_array1(py, p.latent_std().as_slice()).into_any();
         Ok(PyTuple::new(py, [mean, std])?)
@@ -175,7 +175,7 @@ impl Planner {
         let here = convert::vector(estimate, "estimate")?;
         let points = convert::matrix(points, "points")?;
         let planner = &self.inner;
-        let values = py.detach(|| planner.acquisition_values(&here, &points))?;
+        let values = crate::threads::run(py, || planner.acquisition_values(&here, &points))?;
         Ok(to_array1(py, &values))
     }
 
@@ -183,7 +183,7 @@ impl Planner {
     /// it did.
     fn relearn(&mut self, py: Python<'_>) -> Result<bool> {
         let planner = &mut self.inner;
-        Ok(py.detach(|| planner.relearn())?.is_some())
+        Ok(crate::threads::run(py, || planner.relearn())?.is_some())
     }
 
     /// Number of observations.

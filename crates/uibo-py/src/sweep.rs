@@ -77,7 +77,7 @@ pub(crate) fn run_job<'py>(
         let label = format!("the MCAP stream of {method} trial {trial}");
         (std::io::Cursor::new(Vec::new()), label)
     });
-    let outcome: uibo_io::Result<(String, Option<Vec<u8>>)> = py.detach(|| {
+    let outcome: uibo_io::Result<(String, Option<Vec<u8>>)> = crate::threads::run(py, || {
         let (part, sink) = uibo_io::run::execute_into(&experiment, config_toml, &job, sink)?;
         let part = serde_json::to_string(&part).map_err(|e| {
             uibo_io::Error::invalid(format!(
@@ -145,14 +145,14 @@ impl PyRunFolder {
         let job = job(method, trial, hidden)?;
         let part: TrialPart = serde_json::from_str(part)
             .map_err(|e| Error::Value(format!("part of {method} trial {trial}: {e}")))?;
-        py.detach(|| self.inner.store(&job, &part, mcap.as_deref()))
+        crate::threads::run(py, || self.inner.store(&job, &part, mcap.as_deref()))
             .map_err(Error::Io)
     }
 
     /// Writes `iterations.csv` and `summary.csv` from the stored parts and returns the summary
     /// columns (as `run_experiment(...)["summary"]`).
     fn finish<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyDict>> {
-        let summary = py.detach(|| self.inner.finish()).map_err(Error::Io)?;
+        let summary = crate::threads::run(py, || self.inner.finish()).map_err(Error::Io)?;
         Ok(summary_columns(py, &summary)?)
     }
 }
