@@ -24,6 +24,7 @@ __all__ = [
     "set_num_threads",
     "get_num_threads",
     "_threads_in_a_call",
+    "_SUMMARY_HEADER",
     "UiboError",
     "InvalidInputError",
     "ShapeError",
@@ -33,6 +34,7 @@ __all__ = [
 ]
 
 __version__: str
+_SUMMARY_HEADER: list[str]
 
 class UiboError(Exception):
     """Base class of every error raised by uibo."""

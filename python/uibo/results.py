@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from ._uibo import InvalidInputError
+from ._uibo import _SUMMARY_HEADER, InvalidInputError
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -32,12 +32,6 @@ __all__ = ["Results", "read_results"]
 
 _INTEGER = {"trial", "iteration", "trials"}
 _TEXT = {"method"}
-_SUMMARY_HEADER = [
-    "method", "trials",
-    "rmse_mean", "rmse_std", "wrmse_mean", "wrmse_std", "distance_mean", "distance_std",
-    "relative_vibration_mean", "relative_vibration_std",
-    "mean_vibration_mean", "mean_vibration_std",
-]
 
 
 @dataclass(frozen=True)

@@ -150,20 +150,31 @@ pub fn resolve(args: &Overrides) -> Result<Experiment> {
         config.seed = s;
     }
     if let Some(names) = &args.methods {
-        config.methods = names
-            .iter()
-            .enumerate()
-            .map(|(i, name)| {
-                name.parse::<MethodSpec>().map_err(|e| Error::Config {
-                    origin: "--methods".into(),
-                    key: Some(format!("methods[{i}]")),
-                    message: format!("methods[{i}] = {name:?}: {e}"),
-                })
-            })
-            .collect::<Result<_>>()?;
+        config.methods = parse_methods(names, "--methods")?;
     }
+    check(config, "invalid configuration")
+}
+
+/// Method names (from a flag or keyword named `origin`) parsed in order; an unknown one is an
+/// [`Error::Config`] naming its index (`methods[2]`).
+pub fn parse_methods(names: &[String], origin: &str) -> Result<Vec<MethodSpec>> {
+    names
+        .iter()
+        .enumerate()
+        .map(|(i, name)| {
+            name.parse::<MethodSpec>().map_err(|e| Error::Config {
+                origin: origin.to_owned(),
+                key: Some(format!("methods[{i}]")),
+                message: format!("methods[{i}] = {name:?}: {e}"),
+            })
+        })
+        .collect()
+}
+
+/// [`ExperimentConfig::check`], its failure an [`Error::InvalidConfig`] with `context`.
+pub fn check(config: ExperimentConfig, context: &str) -> Result<Experiment> {
     config.check().map_err(|source| Error::InvalidConfig {
-        context: "invalid configuration".into(),
+        context: context.to_owned(),
         source,
     })
 }

@@ -264,10 +264,10 @@ pub fn read_field_data(args: &ReplayOptions) -> Result<FieldData> {
         PoseType::PoseWithCovariance => MessageKind::PoseWithCovarianceStamped,
     };
     if args.imu_topic == args.pose_topic {
-        return Err(Error::invalid(format!(
-            "--imu-topic and --pose-topic are both {}",
-            args.imu_topic
-        )));
+        return Err(Error::option(
+            "--pose-topic",
+            format!("--imu-topic and --pose-topic are both {}", args.imu_topic),
+        ));
     }
     let topics: BTreeMap<String, MessageKind> = [
         (args.imu_topic.clone(), MessageKind::Imu),
@@ -386,7 +386,10 @@ pub fn fit_models(
         )));
     }
     if learn_max < 2 {
-        return Err(Error::invalid("--learn-max must be at least 2"));
+        return Err(Error::option(
+            "--learn-max",
+            "--learn-max must be at least 2",
+        ));
     }
     let n = observations.len();
     let means = DMatrix::from_fn(n, 2, |i, q| {
@@ -590,20 +593,29 @@ pub fn replay(args: &ReplayOptions, log: &mut dyn FnMut(&str)) -> Result<ReplayR
     // Settings and the validation file are checked first: a bad one is an error before
     // minutes of reading and fitting.
     if args.learn_max < 2 {
-        return Err(Error::invalid("--learn-max must be at least 2"));
+        return Err(Error::option(
+            "--learn-max",
+            "--learn-max must be at least 2",
+        ));
     }
     if args.restarts > MAX_RESTARTS {
-        return Err(Error::invalid(format!(
-            "--restarts must be at most {MAX_RESTARTS}, got {}",
-            args.restarts
-        )));
+        return Err(Error::option(
+            "--restarts",
+            format!(
+                "--restarts must be at most {MAX_RESTARTS}, got {}",
+                args.restarts
+            ),
+        ));
     }
     if !((2..=crate::mcap_out::MAX_MAP_CELLS).contains(&args.grid)) {
-        return Err(Error::invalid(format!(
-            "--grid needs 2 to {} cells per side, got {}",
-            crate::mcap_out::MAX_MAP_CELLS,
-            args.grid
-        )));
+        return Err(Error::option(
+            "--grid",
+            format!(
+                "--grid needs 2 to {} cells per side, got {}",
+                crate::mcap_out::MAX_MAP_CELLS,
+                args.grid
+            ),
+        ));
     }
     let validation_set = args
         .validation

@@ -19,7 +19,7 @@ use std::str::FromStr;
 use std::sync::Mutex;
 use std::time::Instant;
 
-use crate::error::{Context as _, Error, Result, csv_error};
+use crate::error::{Context as _, Error, Result, ResultExt as _, csv_error};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use uibo_sim::experiment::{Job, Summariser, SummaryRow, TrialMetrics, jobs};
@@ -181,12 +181,8 @@ pub fn execute_into<W: Write + Seek>(
     let name = job.spec.name();
     let domain = experiment.domain();
     let context = || format!("{name} trial {}", job.trial);
-    let sim = |source| Error::Sim {
-        context: context(),
-        source,
-    };
-    let terrain = uibo_sim::trial::terrain(experiment, job.trial).map_err(sim)?;
-    let start = uibo_sim::trial::start(experiment, job.trial).map_err(sim)?;
+    let terrain = uibo_sim::trial::terrain(experiment, job.trial).with_context(context)?;
+    let start = uibo_sim::trial::start(experiment, job.trial).with_context(context)?;
     let (result, sink) = match sink.filter(|_| !job.hidden) {
         Some((sink, label)) => {
             let meta = RunMeta {
@@ -218,13 +214,13 @@ pub fn execute_into<W: Write + Seek>(
             let result = match (outcome, failure) {
                 (Ok(result), _) => result,
                 (Err(_), Some(e)) => return Err(e.context(context())),
-                (Err(e), None) => return Err(sim(e)),
+                (Err(e), None) => return Err(e).with_context(context),
             };
             (result, Some(writer.finish_into()?))
         }
         None => (
             uibo_sim::trial::run_trial_on(experiment, job.spec, job.trial, &terrain, &start)
-                .map_err(sim)?,
+                .with_context(context)?,
             None,
         ),
     };
@@ -533,7 +529,7 @@ pub fn run(
             .unwrap_or(1)
     });
     if threads == 0 {
-        return Err(Error::invalid("--jobs must be ≥ 1"));
+        return Err(Error::option("--jobs", "--jobs must be ≥ 1"));
     }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
@@ -627,12 +623,10 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<MergeReport> {
         return Err(Error::invalid("merge needs at least one shard folder"));
     };
     let config_origin = first_dir.join("config.toml").display().to_string();
-    let experiment = config::parse(&config_toml, &config_origin)?
-        .check()
-        .map_err(|source| Error::InvalidConfig {
-            context: format!("{config_origin}: invalid configuration"),
-            source,
-        })?;
+    let experiment = config::check(
+        config::parse(&config_toml, &config_origin)?,
+        &format!("{config_origin}: invalid configuration"),
+    )?;
     let trials = experiment.config().trials;
     let count = shards[0].0.count;
     let mut owner: Vec<Option<&Path>> = vec![None; count];

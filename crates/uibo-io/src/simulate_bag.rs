@@ -104,10 +104,7 @@ pub fn config(args: &SimulateBagOptions) -> Result<Experiment> {
         Some(path) => crate::config::load(path)?,
         None => crate::config::parse(DEFAULT_FIELD_CONFIG, "embedded field-bag.toml")?,
     };
-    let experiment = config.check().map_err(|source| Error::InvalidConfig {
-        context: "invalid configuration".into(),
-        source,
-    })?;
+    let experiment = crate::config::check(config, "invalid configuration")?;
     if experiment.domain().dim() != 2 {
         return Err(Error::invalid(format!(
             "simulate-bag needs a 2-D domain, got {} dimensions",
@@ -120,7 +117,7 @@ pub fn config(args: &SimulateBagOptions) -> Result<Experiment> {
 /// Writes the bag (and the validation CSV) of [`SimulateBagOptions`]; see the [module docs](self).
 pub fn simulate_bag(args: &SimulateBagOptions) -> Result<SimulatedBag> {
     if args.lanes < 1 {
-        return Err(Error::invalid("--lanes must be at least 1"));
+        return Err(Error::option("--lanes", "--lanes must be at least 1"));
     }
     let config = config(args)?;
     let domain = config.domain();

@@ -9,7 +9,7 @@ use std::path::Path;
 use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
-use uibo_sim::{Experiment, ExperimentConfig, ExperimentResult, MethodSpec};
+use uibo_sim::{Experiment, ExperimentConfig, ExperimentResult};
 
 use crate::errors::{Error, Result, extract_count, extract_usize};
 
@@ -86,14 +86,7 @@ pub(crate) fn apply_overrides(
         config.seed = extract_count(s, "seed")?;
     }
     if let Some(names) = methods {
-        config.methods = names
-            .iter()
-            .enumerate()
-            .map(|(i, name)| {
-                name.parse::<MethodSpec>()
-                    .map_err(|e| Error::Config(format!("methods[{i}]: {e}")))
-            })
-            .collect::<Result<_>>()?;
+        config.methods = uibo_io::config::parse_methods(&names, "methods")?;
     }
     Ok(config.check()?)
 }

@@ -31,6 +31,8 @@ use pyo3::prelude::*;
 fn uibo_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    // The columns of summary.csv, for `uibo.read_results` (one schema, `uibo_io::results`).
+    m.add("_SUMMARY_HEADER", uibo_io::results::SUMMARY_HEADER.to_vec())?;
     m.add_class::<GaussianProcess>()?;
     m.add_class::<Planner>()?;
     m.add_function(wrap_pyfunction!(functions::expected_se_kernel, m)?)?;

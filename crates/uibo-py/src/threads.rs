@@ -3,7 +3,7 @@
 //! Every long call of the module runs through [`run`]: the GIL is released and the work runs
 //! inside uibo's own rayon pool when a thread count was set (faer and the batched predictions
 //! take their parallelism from the current rayon pool), else in rayon's global pool (one thread
-//! per core). Results do not depend on the count. `uibo.threadpool` registers the same two
+//! per core). Results do not depend on the count. `python/uibo/__init__.py` registers the same two
 //! functions with threadpoolctl, so `threadpool_limits(1)` limits uibo as it limits BLAS.
 
 use std::sync::{Arc, Mutex};
