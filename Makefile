@@ -31,7 +31,8 @@ python-test:
 		--no-deps --force-reinstall --root-user-action=ignore .
 	MYPYPATH=python python3 -m mypy.stubtest uibo._uibo
 	python3 -m mypy python/uibo
-	cargo build -q -p uibo-cli -p uibo-io --bin uibo --example write_sample_mcap
+	cargo build -q -p uibo-cli -p uibo-io --bin uibo --example write_sample_mcap \
+		--example plan_json
 	python3 -m pytest -q -rs python/tests
 
 # What users install must build from its own contents: each crate meant for crates.io from its

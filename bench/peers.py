@@ -387,16 +387,11 @@ def wl_lml(rep, quick):
 
 
 def uibo_planner(method, acquisition, X, y, x_cov=None):
+    model = uibo.GaussianProcess(
+        lengthscale=LENGTHSCALE, signal_std=SIGNAL_STD, noise_std=NOISE_STD, mean=MEAN
+    )
     p = uibo.Planner(
-        [[0.0, 1.0], [0.0, 1.0]],
-        method=method,
-        acquisition=acquisition,
-        kappa=KAPPA,
-        lengthscale=LENGTHSCALE,
-        signal_std=SIGNAL_STD,
-        noise_std=NOISE_STD,
-        mean=MEAN,
-        seed=0,
+        model, [[0.0, 1.0], [0.0, 1.0]], method=method, acquisition=acquisition, kappa=KAPPA, seed=0
     )
     for xi, yi in zip(X, y):
         p.observe(xi, float(yi), x_cov)
@@ -448,7 +443,7 @@ def wl_planning(rep, quick):
         p_ducb = uibo_planner("uibo", "ducb", X, y, loc_cov)
         here = X[-1]
         # the check, on the common posterior (n points, before any timed observe)
-        x_uibo = p_bo.suggest(here)
+        x_uibo = p_bo.suggest(here).target
         fns = {}
         if botorch is not None:
             Xt = torch.from_numpy(X.copy())

@@ -37,6 +37,10 @@ def assert_finite(result, what=""):
     if isinstance(result, uibo.Planner):
         assert result.dim >= 1, what
         return
+    if isinstance(result, uibo.Suggestion):
+        assert_finite((result.target, result.value), what)
+        assert result.risk is None or np.isfinite(result.risk), what
+        return
     if isinstance(result, tuple):
         for item in result:
             assert_finite(item, what)
@@ -165,7 +169,7 @@ def test_unfitted_models_raise_not_fitted():
         with pytest.raises(uibo.NotFittedError):
             call()
     with pytest.raises(uibo.NotFittedError):
-        uibo.Planner([[0, 1], [0, 1]]).posterior([[0.5, 0.5]])
+        uibo.Planner(uibo.GaussianProcess(0.1), [[0, 1], [0, 1]]).posterior([[0.5, 0.5]])
 
 
 def test_bad_free_function_arguments_raise_value_errors():
@@ -192,33 +196,58 @@ def test_bad_free_function_arguments_raise_value_errors():
 
 
 @pytest.mark.parametrize(
-    "kwargs",
+    "model,kwargs",
     [
-        {"bounds": [[0, 1, 2]]},
-        {"bounds": [0, 1]},
-        {"bounds": [[1, 0], [0, 1]]},
-        {"bounds": [[0, NAN], [0, 1]]},
-        {"bounds": np.zeros((0, 2))},
-        {"bounds": [[0, 1]], "method": "gp"},
-        {"bounds": [[0, 1]], "acquisition": "pi"},
-        {"bounds": [[0, 1]], "kappa": -1.0},
-        {"bounds": [[0, 1]], "gamma": NAN},
-        {"bounds": [[0, 1]], "query_std": -0.1},
-        {"bounds": [[0, 1]], "lengthscale": [0.1, 0.2]},
-        {"bounds": [[0, 1]], "noise_std": 0.0},
-        {"bounds": [[0, 1]], "seed": -1},
-        {"bounds": [[0, 1]], "relearn_every": 0},
-        {"bounds": [[0, 1]], "candidates": 0},
-        {"bounds": [[0, 1]], "method": "ubo", "unscented_k": -3.0},
+        ({}, {"bounds": [[0, 1, 2]]}),
+        ({}, {"bounds": [0, 1]}),
+        ({}, {"bounds": [[1, 0], [0, 1]]}),
+        ({}, {"bounds": [[0, NAN], [0, 1]]}),
+        ({}, {"bounds": np.zeros((0, 2))}),
+        ({}, {"bounds": [[0, 1]], "method": "gp"}),
+        ({}, {"bounds": [[0, 1]], "acquisition": "pi"}),
+        ({}, {"bounds": [[0, 1]], "kappa": -1.0}),
+        ({}, {"bounds": [[0, 1]], "gamma": NAN}),
+        ({}, {"bounds": [[0, 1]], "query_cov": -0.01}),
+        ({}, {"bounds": [[0, 1], [0, 1]], "query_cov": [[1, 2], [2, 1]]}),
+        ({}, {"bounds": [[0, 1], [0, 1]], "query_cov": [0.01, 0.01, 0.01]}),
+        ({"lengthscale": [0.1, 0.2]}, {"bounds": [[0, 1]]}),
+        ({"noise_std": 0.0}, {"bounds": [[0, 1]]}),
+        ({}, {"bounds": [[0, 1]], "seed": -1}),
+        ({}, {"bounds": [[0, 1]], "relearn_every": 0}),
+        ({}, {"bounds": [[0, 1]], "candidates": 0}),
+        ({}, {"bounds": [[0, 1]], "method": "ubo", "unscented_k": -3.0}),
+        ({}, {"bounds": [[0, 1]], "safety": uibo.SafetyOptions(threshold=NAN)}),
+        ({}, {"bounds": [[0, 1]], "safety": uibo.SafetyOptions(threshold=1.0, samples=0)}),
+        ({}, {"bounds": [[0, 1]], "safety": uibo.SafetyOptions(threshold=1.0, beta=-1.0)}),
+        (
+            {},
+            {
+                "bounds": [[0, 1]],
+                "safety": uibo.SafetyOptions(threshold=1.0, mode="penalty", weight=-1.0),
+            },
+        ),
+        ({}, {"bounds": [[0, 1]], "safety": "forbid"}),
     ],
 )
-def test_bad_planner_settings_raise_value_errors(kwargs):
+def test_bad_planner_settings_raise_value_errors(model, kwargs):
     with pytest.raises(ValueError):
-        uibo.Planner(**kwargs)
+        uibo.Planner(uibo.GaussianProcess(**{"lengthscale": 0.1, **model}), **kwargs)
+
+
+def test_bad_planner_models_raise_typed_errors():
+    with pytest.raises(TypeError, match="model must be a uibo.GaussianProcess, got dict"):
+        uibo.Planner({"lengthscale": 0.1}, bounds=[[0, 1]])
+    fitted_3d = uibo.GaussianProcess(0.1).fit(np.zeros((2, 3)) + [[0], [1]], [1.0, 2.0])
+    with pytest.raises(uibo.ShapeError, match="fitted in 3 dimensions but bounds has 2 rows"):
+        uibo.Planner(fitted_3d, [[0, 1], [0, 1]])
+    with pytest.raises(uibo.InvalidInputError, match="mode"):
+        uibo.SafetyOptions(threshold=1.0, mode="maybe")  # type: ignore[arg-type]
+    with pytest.raises(uibo.InvalidInputError, match='mean must be a number or "optimal"'):
+        uibo.GaussianProcess(0.1, mean="best")
 
 
 def test_bad_planner_calls_raise_value_errors():
-    p = uibo.Planner([[0, 1], [0, 1]])
+    p = uibo.Planner(uibo.GaussianProcess(0.1), [[0, 1], [0, 1]])
     with pytest.raises(uibo.ShapeError):
         p.suggest([0.5])
     with pytest.raises(uibo.InvalidInputError):
@@ -242,7 +271,7 @@ def test_bad_planner_calls_raise_value_errors():
     with pytest.raises(uibo.ShapeError):
         p.acquisition_values([0.5, 0.5], np.zeros((4, 3)))
     # ... and the planner still works.
-    target = p.suggest([0.5, 0.5], estimate_cov=np.eye(2) * 1e-3)
+    target = p.suggest([0.5, 0.5], estimate_cov=np.eye(2) * 1e-3).target
     assert_finite(target)
     assert np.all((0 <= target) & (target <= 1))
     assert_finite(p.acquisition_values([0.5, 0.5], np.array([[0.2, 0.2], [0.7, 0.4]])))
@@ -262,7 +291,7 @@ def test_random_garbage_never_panics():
         return a
 
     gp = fitted()
-    planner = uibo.Planner([[0, 1], [0, 1]], method="ubo")
+    planner = uibo.Planner(uibo.GaussianProcess(0.1), [[0, 1], [0, 1]], method="ubo")
     planner.observe([0.2, 0.2], 1.0)
     def add_one():
         model = fitted()
@@ -270,7 +299,7 @@ def test_random_garbage_never_panics():
         return model  # checked below: 4 samples, finite predictions
 
     def observe_one():
-        p = uibo.Planner([[0, 1], [0, 1]])
+        p = uibo.Planner(uibo.GaussianProcess(0.1), [[0, 1], [0, 1]])
         p.observe(garbage(), garbage(), x_cov=garbage())
         return p  # checked below: 1 observation, finite posterior
 
@@ -285,7 +314,9 @@ def test_random_garbage_never_panics():
         "sigma_points": lambda: uibo.sigma_points(
             garbage(), garbage(), k=float(rng.choice(specials))
         ),
-        "Planner": lambda: uibo.Planner(garbage(), kappa=float(rng.choice(specials))),
+        "Planner": lambda: uibo.Planner(
+            uibo.GaussianProcess(0.1), garbage(), kappa=float(rng.choice(specials))
+        ),
         "suggest": lambda: planner.suggest(garbage(), estimate_cov=garbage()),
         "posterior": lambda: planner.posterior(garbage(), X_cov=garbage()),
         "acquisition_values": lambda: planner.acquisition_values(garbage(), garbage()),
@@ -347,7 +378,7 @@ EXTREME_CASES = {
     ),
     "huge variance in observe": lambda: (
         lambda p: (p.observe([0.5, 0.5], 1.0, x_cov=[BIG, 0.01]), p.posterior([[0.5, 0.5]]))
-    )(uibo.Planner([[0, 1], [0, 1]])),
+    )(uibo.Planner(uibo.GaussianProcess(0.1), [[0, 1], [0, 1]])),
 }
 
 

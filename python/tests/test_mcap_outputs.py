@@ -48,28 +48,12 @@ FLOAT32 = 7
 
 
 @pytest.fixture(scope="session")
-def sample_mcap(tmp_path_factory) -> Path:
+def sample_mcap(tmp_path_factory, request) -> Path:
     given = os.environ.get("UIBO_SAMPLE_MCAP")
     if given:
         return Path(given)
-    if shutil.which("cargo") is None:
-        pytest.fail("cargo is needed to write the sample MCAP file (or set UIBO_SAMPLE_MCAP)")
+    example = request.getfixturevalue("rust_examples")  # built with the uibo binary
     out = tmp_path_factory.mktemp("mcap") / "sample.mcap"
-    # Built together with the uibo binary (as `make python-test` does, so this is a no-op
-    # there): `cargo run -p uibo-io` alone would resolve other dependency features and rebuild
-    # the numerical crates a second time.
-    subprocess.run(
-        ["cargo", "build", "-q", "-p", "uibo-cli", "-p", "uibo-io", "--bin", "uibo",
-         "--example", "write_sample_mcap"],
-        cwd=REPO,
-        check=True,
-        timeout=1800,
-    )
-    metadata = subprocess.run(
-        ["cargo", "metadata", "--format-version", "1", "--no-deps"],
-        cwd=REPO, check=True, capture_output=True, text=True, timeout=600,
-    )
-    example = Path(json.loads(metadata.stdout)["target_directory"]) / "debug" / "examples"
     subprocess.run(
         [str(example / "write_sample_mcap"), str(out)], cwd=REPO, check=True, timeout=600
     )

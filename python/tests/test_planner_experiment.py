@@ -23,7 +23,11 @@ def vibration(x):
 )
 def test_planner_suggests_targets_in_the_box_and_learns_the_map(method, acquisition):
     planner = uibo.Planner(
-        [[0, 1], [0, 1]], method=method, acquisition=acquisition, mean=3.0, seed=1
+        uibo.GaussianProcess(0.1, mean=3.0),
+        [[0, 1], [0, 1]],
+        method=method,
+        acquisition=acquisition,
+        seed=1,
     )
     assert (planner.method, planner.acquisition, planner.dim) == (method, acquisition, 2)
     # The map error: RMSE of the posterior mean against the true function on a 21 × 21 grid.
@@ -40,7 +44,7 @@ def test_planner_suggests_targets_in_the_box_and_learns_the_map(method, acquisit
     errors = {}
     estimate = np.array([0.5, 0.5])
     for n in range(1, 41):
-        target = planner.suggest(estimate, estimate_cov=np.eye(2) * 0.07**2)
+        target = planner.suggest(estimate, estimate_cov=np.eye(2) * 0.07**2).target
         assert target.shape == (2,) and np.all((0 <= target) & (target <= 1))
         planner.observe(target, vibration(target), x_cov=[0.07**2, 0.07**2])
         estimate = target
@@ -59,11 +63,12 @@ def test_planner_suggests_targets_in_the_box_and_learns_the_map(method, acquisit
 
 def test_planner_is_deterministic_for_a_seed_and_relearns_on_request():
     def run(seed):
-        p = uibo.Planner([[0, 1], [0, 1]], seed=seed, relearn_every=5, mean=3.0)
+        gp = uibo.GaussianProcess(0.1, mean=3.0)
+        p = uibo.Planner(gp, [[0, 1], [0, 1]], seed=seed, relearn_every=5)
         x = np.array([0.3, 0.3])
         out = []
         for _ in range(6):
-            x = p.suggest(x)
+            x = p.suggest(x).target
             p.observe(x, vibration(x), x_cov=np.eye(2) * 1e-3)
             out.append(x)
         return np.array(out), p
@@ -73,12 +78,15 @@ def test_planner_is_deterministic_for_a_seed_and_relearns_on_request():
     np.testing.assert_array_equal(a, b)
     assert p.relearn() is True
     assert set(p.hyperparameters) == {"lengthscale[0]", "lengthscale[1]", "signal_std", "noise_std"}
-    assert uibo.Planner([[0, 1]]).relearn() is False  # fixed hyperparameters
+    # fixed hyperparameters
+    assert uibo.Planner(uibo.GaussianProcess(0.1), [[0, 1]]).relearn() is False
 
 
 def test_first_suggestion_is_the_estimate_clamped_into_the_box():
-    p = uibo.Planner([[0, 1], [0, 1]])
-    np.testing.assert_array_equal(p.suggest([1.5, 0.25]), [1.0, 0.25])
+    p = uibo.Planner(uibo.GaussianProcess(0.1), [[0, 1], [0, 1]])
+    s = p.suggest([1.5, 0.25])
+    np.testing.assert_array_equal(s.target, [1.0, 0.25])
+    assert (s.value, s.risk, s.safe) == (0.0, None, True)
 
 
 SMALL = {"trials": 2, "iterations": 3, "methods": ["bo-ducb", "uibo-es"]}

@@ -11,6 +11,10 @@ and the paper's simulated experiments. numpy arrays in and out; the numerical wo
 >>> gp = gp.fit(X, [3.2, 2.5, 3.9], X_cov=np.full((3, 2), 0.07**2))
 >>> mean, std = gp.predict([[0.5, 0.5]], return_std=True)
 
+:class:`Planner` takes a :class:`GaussianProcess` and the search box; ``suggest`` returns a
+:class:`Suggestion` (target, acquisition value, path risk, safe), with path-aware safety set by
+:class:`SafetyOptions`.
+
 ``uibo.sklearn.UncertainGaussianProcessRegressor`` wraps the GP as a scikit-learn estimator
 (scikit-learn is an optional dependency).
 
@@ -30,7 +34,6 @@ from ._uibo import (
     InvalidInputError,
     NotFittedError,
     NumericalError,
-    Planner,
     ShapeError,
     UiboError,
     __version__,
@@ -39,7 +42,9 @@ from ._uibo import (
     run_experiment,
     set_num_threads,
     sigma_points,
+    terrain_values,
 )
+from .planner import Planner, SafetyOptions, Suggestion
 from .results import Results, read_results
 
 __all__ = [
@@ -50,7 +55,9 @@ __all__ = [
     "NumericalError",
     "Planner",
     "Results",
+    "SafetyOptions",
     "ShapeError",
+    "Suggestion",
     "UiboError",
     "__version__",
     "expected_se_kernel",
@@ -59,6 +66,7 @@ __all__ = [
     "run_experiment",
     "set_num_threads",
     "sigma_points",
+    "terrain_values",
 ]
 
 

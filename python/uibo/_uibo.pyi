@@ -1,12 +1,14 @@
 """Type stubs of the native module ``uibo._uibo`` (re-exported by ``uibo``).
 
 They describe the runtime signatures (``python3 -m mypy.stubtest uibo._uibo`` checks them):
-the classes are pyo3 classes, so they cannot be subclassed (``@final``) and are built by
-``__new__``; a default pyo3 does not expose (a Rust ``Vec::new()``) is written ``...``.
+the classes are pyo3 classes, so they cannot be subclassed (``@final``; ``Planner`` can, for
+``uibo.Planner``) and are built by ``__new__``; a default pyo3 does not expose (a Rust ``Vec::new()``) is written ``...``.
 """
 
 from os import PathLike
-from typing import Any, Literal, Sequence, TypeAlias, final, overload
+from typing import Any, Literal, Protocol, Sequence, TypeAlias, final, overload
+
+from typing_extensions import Self, disjoint_base
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -15,6 +17,8 @@ __all__ = [
     "__version__",
     "GaussianProcess",
     "Planner",
+    "Suggestion",
+    "terrain_values",
     "expected_se_kernel",
     "sigma_points",
     "run_experiment",
@@ -84,7 +88,7 @@ class GaussianProcess:
         lengthscale: float | ArrayLike,
         signal_std: float = 1.0,
         noise_std: float = 0.1,
-        mean: float = 0.0,
+        mean: float | Literal["optimal"] | None = 0.0,
         diagonal: _Diagonal = "same-input",
     ) -> GaussianProcess: ...
     def fit(self, X: ArrayLike, y: ArrayLike, X_cov: ArrayLike | None = None) -> GaussianProcess:
@@ -202,7 +206,12 @@ class GaussianProcess:
         """The observation-noise standard deviation ``sn``."""
     @property
     def mean(self) -> float:
-        """The constant prior mean ``m0``."""
+        """The constant prior mean ``m0``; with ``mean="optimal"``, the fitted model's GLS
+        estimate ``1ᵀ K_y⁻¹ y / 1ᵀ K_y⁻¹ 1`` (0 before fit)."""
+    @property
+    def mean_policy(self) -> Literal["fixed", "optimal"]:
+        """``"fixed"`` (the prior mean is the ``mean`` given) or ``"optimal"`` (estimated at
+        every fit)."""
     @property
     def diagonal(self) -> _Diagonal:
         """The diagonal convention: ``"same-input"`` or ``"embedding"``."""
@@ -243,37 +252,63 @@ def sigma_points(
     """Unscented sigma points ``(2d+1, d)`` and weights ``(2d+1,)`` of ``N(mean, cov)``
     (``d + k > 0``)."""
 
+class _SafetyLike(Protocol):
+    """What ``Planner(safety=...)`` reads (``uibo.SafetyOptions``)."""
+
+    @property
+    def threshold(self) -> float: ...
+    @property
+    def beta(self) -> float: ...
+    @property
+    def samples(self) -> int: ...
+    @property
+    def mode(self) -> str: ...
+    @property
+    def weight(self) -> float: ...
+
 @final
+class Suggestion:
+    """What ``Planner.suggest`` returns: the target, its acquisition value and, with safety
+    on, the path's risk and whether it is safe."""
+
+    @property
+    def target(self) -> NDArray[np.float64]:
+        """Where to go next ``(d,)``, inside the bounds."""
+    @property
+    def value(self) -> float:
+        """The acquisition value at the target (0 before any observation)."""
+    @property
+    def risk(self) -> float | None:
+        """With safety on, the path's risk ``max_t m(Q_t) + β sqrt(v(Q_t))``; else ``None``."""
+    @property
+    def safe(self) -> bool:
+        """``False`` only when safety is on and no candidate path was safe (the target is then
+        the least risky candidate)."""
+
+@disjoint_base
 class Planner:
-    """The ask/tell planner (BO, UBO, UIBO × DUCB, ES, UCB, EI): ``suggest`` where to go next,
-    ``observe`` what was felt there."""
+    """The ask/tell planner: ``suggest`` where to go next, ``observe`` what was felt there."""
 
     def __new__(
         cls,
+        model: GaussianProcess,
         bounds: ArrayLike,
+        *,
         method: _Method = "uibo",
         acquisition: Literal["ducb", "es", "ucb", "lcb", "ei"] = "ducb",
         kappa: float = 10.0,
         gamma: float = 1.0,
-        query_std: float = 0.1,
-        lengthscale: float | ArrayLike = 0.1,
-        signal_std: float = 1.0,
-        noise_std: float = 0.1,
-        mean: float = 0.0,
-        seed: int = 0,
-        *,
+        query_cov: float | ArrayLike | None = 0.01,
+        safety: _SafetyLike | None = None,
+        seed: int | None = 0,
         xi: float = 0.01,
         unscented_k: float = 1.0,
-        diagonal: _Diagonal = "same-input",
         relearn_every: int | None = None,
         candidates: int | None = None,
-    ) -> Planner:
-        """``bounds`` is ``(d, 2)``: lower, upper per coordinate."""
-    def suggest(
-        self, estimate: ArrayLike, estimate_cov: ArrayLike | None = None
-    ) -> NDArray[np.float64]:
-        """The next target ``(d,)`` from the location estimate (and its covariance, read by
-        path-aware safety under UIBO)."""
+    ) -> Self: ...
+    def suggest(self, estimate: ArrayLike, estimate_cov: ArrayLike | None = None) -> Suggestion:
+        """The next target from the location estimate (and its covariance, read by path-aware
+        safety under UIBO), as a ``Suggestion``."""
     def observe(self, x: ArrayLike, y: float | ArrayLike, x_cov: ArrayLike | None = None) -> None:
         """Adds the observation ``y`` (a single number) felt at ``N(x, x_cov)`` (``x_cov``
         ``None``, ``(d,)`` variances or ``(d, d)``); may relearn hyperparameters (see
@@ -288,6 +323,10 @@ class Planner:
     def relearn(self) -> bool:
         """Re-estimates the hyperparameters now (only with ``relearn_every`` set); returns
         whether it did."""
+    @property
+    def model(self) -> GaussianProcess:
+        """A new ``GaussianProcess`` with the planner's current hyperparameters, fitted on its
+        observations (uncertain inputs kept); changing it does not change the planner."""
     @property
     def n_observations(self) -> int:
         """Number of observations."""
@@ -318,6 +357,10 @@ def run_experiment(
     arrays) and ``config`` (the resolved TOML). ``jobs`` is the number of threads (``None``:
     one per core); ``None`` leaves a configuration value as it is.
     """
+
+def terrain_values(config: _Config, trial: int, points: ArrayLike) -> NDArray[np.float64]:
+    """The true vibration ``f(x)`` of trial ``trial``'s terrain (regenerated from the
+    configuration and its seed, as ``uibo plot`` does) at the rows of ``points`` ``(m, d)``."""
 
 # The native half of uibo.distributed (not public API).
 

@@ -248,3 +248,42 @@ fn trial_columns<'py>(py: Python<'py>, result: &ExperimentResult) -> PyResult<Bo
     )?;
     Ok(d)
 }
+
+/// The true vibration `f(x)` of trial `trial`'s terrain (regenerated from the configuration
+/// and its seed, as `uibo plot` does) at the rows of `points` `(m, d)`.
+#[pyfunction]
+#[pyo3(signature = (config, trial, points))]
+pub(crate) fn terrain_values<'py>(
+    py: Python<'py>,
+    config: Option<&Bound<'py, PyAny>>,
+    trial: &Bound<'py, PyAny>,
+    points: &Bound<'py, PyAny>,
+) -> Result<Bound<'py, PyArray1<f64>>> {
+    use uibo_sim::terrain::Terrain as _;
+    let experiment = resolve_config(py, config)?.check()?;
+    let trial = extract_usize(trial, "trial")?;
+    if trial >= experiment.config().trials {
+        return Err(Error::Value(format!(
+            "trial {trial} is out of range: the configuration has {} trials",
+            experiment.config().trials
+        )));
+    }
+    let points = crate::convert::matrix(points, "points")?;
+    let dim = experiment.domain().dim();
+    if points.ncols() != dim {
+        return Err(Error::Shape(format!(
+            "points must have {dim} columns (the configuration's dimension), got {}",
+            points.ncols()
+        )));
+    }
+    let values = py.detach(|| -> Result<Vec<f64>> {
+        let terrain = uibo_sim::trial::terrain(&experiment, trial)?;
+        Ok((0..points.nrows())
+            .map(|i| {
+                let row: Vec<f64> = points.row(i).iter().copied().collect();
+                terrain.value(&row)
+            })
+            .collect())
+    })?;
+    Ok(crate::convert::to_array1(py, &values))
+}

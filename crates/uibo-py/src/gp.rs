@@ -3,6 +3,7 @@
 use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyFloat, PyTuple};
+use uibo_core::gp::MeanPolicy;
 use uibo_core::kernel::Diagonal;
 use uibo_core::learn::LearnReport;
 use uibo_core::{FittedGp, Gp, GpParams, Inputs, LearnOptions, Learner, SquaredExponential};
@@ -21,6 +22,7 @@ pub struct GaussianProcess {
     signal_std: f64,
     noise_std: f64,
     mean: f64,
+    mean_policy: MeanPolicy,
     diagonal: Diagonal,
     fitted: Option<FittedGp<SquaredExponential>>,
     report: Option<LearnReport>,
@@ -28,22 +30,23 @@ pub struct GaussianProcess {
 
 impl GaussianProcess {
     /// The checked prior in dimension `dim`.
-    fn prior(&self, dim: usize) -> Result<Gp<SquaredExponential>> {
+    pub(crate) fn prior(&self, dim: usize) -> Result<Gp<SquaredExponential>> {
         let kernel = convert::se_kernel(&self.lengthscale, self.signal_std, dim)?;
         Ok(GpParams::new(kernel, self.noise_std)
             .with_mean(self.mean)
+            .with_mean_policy(self.mean_policy)
             .with_diagonal(self.diagonal)
             .check()?)
     }
 
-    fn fitted(&self) -> Result<&FittedGp<SquaredExponential>> {
+    pub(crate) fn fitted(&self) -> Result<&FittedGp<SquaredExponential>> {
         self.fitted.as_ref().ok_or_else(|| {
             Error::NotFitted("this GaussianProcess has no data yet: call fit first".into())
         })
     }
 
     /// Takes the hyperparameters of `gp` (after learning) as this model's own.
-    fn adopt(&mut self, gp: &Gp<SquaredExponential>) {
+    pub(crate) fn adopt(&mut self, gp: &Gp<SquaredExponential>) {
         self.lengthscale = gp.kernel().lengthscales().to_vec();
         self.signal_std = gp.kernel().signal_std();
         self.noise_std = gp.noise_std();
@@ -53,19 +56,27 @@ impl GaussianProcess {
 #[pymethods]
 impl GaussianProcess {
     #[new]
-    #[pyo3(signature = (lengthscale, signal_std=1.0, noise_std=0.1, mean=0.0, diagonal="same-input"))]
+    #[pyo3(
+        signature = (lengthscale, signal_std=1.0, noise_std=0.1, mean=None, diagonal="same-input"),
+        text_signature = "(lengthscale, signal_std=1.0, noise_std=0.1, mean=0.0, diagonal='same-input')"
+    )]
     fn new(
         lengthscale: &Bound<'_, PyAny>,
         signal_std: f64,
         noise_std: f64,
-        mean: f64,
+        mean: Option<&Bound<'_, PyAny>>,
         diagonal: &str,
     ) -> Result<Self> {
         let lengthscale = convert::vector(lengthscale, "lengthscale")?;
+        let (mean, mean_policy) = match mean {
+            Some(m) => parse_mean(m)?,
+            None => (0.0, MeanPolicy::Fixed),
+        };
         let gp = GaussianProcess {
             signal_std,
             noise_std,
             mean,
+            mean_policy,
             diagonal: diagonal.parse::<Diagonal>()?,
             fitted: None,
             report: None,
@@ -238,10 +249,20 @@ impl GaussianProcess {
         self.noise_std
     }
 
-    /// The constant prior mean `m0`.
+    /// The constant prior mean `m0`; with `mean="optimal"`, the fitted model's GLS estimate
+    /// `1ᵀ K_y⁻¹ y / 1ᵀ K_y⁻¹ 1` (0 before fit).
     #[getter]
     fn mean(&self) -> f64 {
-        self.mean
+        match (&self.fitted, self.mean_policy) {
+            (Some(f), MeanPolicy::Optimal) => f.mean(),
+            _ => self.mean,
+        }
+    }
+
+    /// `"fixed"` (the prior mean is the `mean` given) or `"optimal"` (estimated at every fit).
+    #[getter]
+    fn mean_policy(&self) -> &'static str {
+        mean_policy_name(self.mean_policy)
     }
 
     /// The diagonal convention: `"same-input"` or `"embedding"`.
@@ -321,11 +342,15 @@ impl GaussianProcess {
     fn __reduce__<'py>(slf: &Bound<'py, Self>) -> Result<Bound<'py, PyTuple>> {
         let py = slf.py();
         let this = slf.borrow();
+        let mean = match this.mean_policy {
+            MeanPolicy::Fixed => pyo3::types::PyFloat::new(py, this.mean).into_any(),
+            MeanPolicy::Optimal => pyo3::types::PyString::new(py, "optimal").into_any(),
+        };
         let args = (
             to_array1(py, &this.lengthscale),
             this.signal_std,
             this.noise_std,
-            this.mean,
+            mean,
             this.diagonal.to_string(),
         );
         let state: Bound<'py, PyAny> = match &this.fitted {
@@ -367,7 +392,10 @@ impl GaussianProcess {
             ls.join(", "),
             self.signal_std,
             self.noise_std,
-            self.mean,
+            match self.mean_policy {
+                MeanPolicy::Fixed => self.mean.to_string(),
+                MeanPolicy::Optimal => "'optimal'".to_string(),
+            },
             self.diagonal.to_string(),
             self.n_samples()
         )
@@ -384,4 +412,52 @@ fn targets(y: &Bound<'_, PyAny>, n: usize) -> Result<Vec<f64>> {
         )));
     }
     Ok(a.data)
+}
+
+/// `mean`: a number (fixed prior mean) or `"optimal"` (GLS estimate at every fit, from 0).
+pub(crate) fn parse_mean(mean: &Bound<'_, PyAny>) -> Result<(f64, MeanPolicy)> {
+    if let Ok(s) = mean.extract::<String>() {
+        return match s.as_str() {
+            "optimal" => Ok((0.0, MeanPolicy::Optimal)),
+            other => Err(Error::Value(format!(
+                "mean must be a number or \"optimal\", got {other:?}"
+            ))),
+        };
+    }
+    let value = mean
+        .extract::<f64>()
+        .map_err(|_| Error::Value("mean must be a number or \"optimal\"".into()))?;
+    Ok((value, MeanPolicy::Fixed))
+}
+
+/// The Python name of a mean policy.
+pub(crate) fn mean_policy_name(policy: MeanPolicy) -> &'static str {
+    match policy {
+        MeanPolicy::Fixed => "fixed",
+        MeanPolicy::Optimal => "optimal",
+    }
+}
+
+impl GaussianProcess {
+    /// A model with the hyperparameters of `gp`, fitted on `data` (means, covariances,
+    /// targets) when there is any.
+    pub(crate) fn from_gp(
+        gp: &Gp<SquaredExponential>,
+        data: Option<(&Inputs, &[f64])>,
+    ) -> Result<Self> {
+        let fitted = match data {
+            Some((inputs, targets)) if !targets.is_empty() => Some(gp.fit(inputs, targets)?),
+            _ => None,
+        };
+        Ok(GaussianProcess {
+            lengthscale: gp.kernel().lengthscales().to_vec(),
+            signal_std: gp.kernel().signal_std(),
+            noise_std: gp.noise_std(),
+            mean: gp.mean(),
+            mean_policy: gp.mean_policy(),
+            diagonal: gp.diagonal(),
+            fitted,
+            report: None,
+        })
+    }
 }

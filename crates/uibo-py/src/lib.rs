@@ -35,9 +35,11 @@ fn uibo_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("_SUMMARY_HEADER", uibo_io::results::SUMMARY_HEADER.to_vec())?;
     m.add_class::<GaussianProcess>()?;
     m.add_class::<Planner>()?;
+    m.add_class::<planner::Suggestion>()?;
     m.add_function(wrap_pyfunction!(functions::expected_se_kernel, m)?)?;
     m.add_function(wrap_pyfunction!(functions::sigma_points, m)?)?;
     m.add_function(wrap_pyfunction!(experiment::run_experiment, m)?)?;
+    m.add_function(wrap_pyfunction!(experiment::terrain_values, m)?)?;
     m.add_function(wrap_pyfunction!(sweep::sweep_config, m)?)?;
     m.add_function(wrap_pyfunction!(sweep::run_job, m)?)?;
     m.add_class::<sweep::PyRunFolder>()?;
