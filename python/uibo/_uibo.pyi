@@ -5,6 +5,7 @@ the classes are pyo3 classes, so they cannot be subclassed (``@final``; ``Planne
 ``uibo.Planner``) and are built by ``__new__``; a default pyo3 does not expose (a Rust ``Vec::new()``) is written ``...``.
 """
 
+from collections.abc import Callable
 from os import PathLike
 from typing import Any, Literal, Protocol, Sequence, TypeAlias, final, overload
 
@@ -19,6 +20,9 @@ __all__ = [
     "Planner",
     "Suggestion",
     "terrain_values",
+    "VibrationEstimator",
+    "_replay",
+    "_simulate_bag",
     "expected_se_kernel",
     "sigma_points",
     "run_experiment",
@@ -361,6 +365,78 @@ def run_experiment(
 def terrain_values(config: _Config, trial: int, points: ArrayLike) -> NDArray[np.float64]:
     """The true vibration ``f(x)`` of trial ``trial``'s terrain (regenerated from the
     configuration and its seed, as ``uibo plot`` does) at the rows of ``points`` ``(m, d)``."""
+
+# The native half of uibo.field (python/uibo/field.py documents the arguments).
+
+def _replay(
+    bag: str | PathLike[str],
+    imu_topic: str,
+    pose_topic: str,
+    *,
+    pose_type: str = "odometry",
+    validation: str | PathLike[str] | None = None,
+    out: str | PathLike[str] | None = None,
+    skip_bad: bool = False,
+    window: int | None = None,
+    rate_hz: float = 2.0,
+    min_speed: float = 0.4,
+    max_speed: float = 0.7,
+    gravity: float = 9.80665,
+    grid: int | None = None,
+    learn_max: int | None = None,
+    restarts: int | None = None,
+    progress: Callable[[str], object] | None = None,
+) -> dict[str, Any]: ...
+def _simulate_bag(
+    out: str | PathLike[str],
+    *,
+    config: _Config = None,
+    lanes: int | None = None,
+    single_pass: bool = False,
+    trial: int | None = None,
+    validation: str | PathLike[str] | None = None,
+) -> dict[str, Any]: ...
+@final
+class VibrationEstimator:
+    """The streaming vibration estimator of the field pipeline: RMS of ``accel_z - gravity``
+    over the last ``window`` IMU samples, posted at most every ``1 / rate_hz`` seconds while
+    the speed is in ``[min_speed, max_speed]``."""
+
+    def __new__(
+        cls,
+        window: int | None = 100,
+        rate_hz: float = 2.0,
+        min_speed: float = 0.4,
+        max_speed: float = 0.7,
+        gravity: float = 9.80665,
+    ) -> VibrationEstimator: ...
+    def push(self, t: float, accel_z: float, speed: float) -> float | None:
+        """Feeds one IMU sample (time ``t`` in s, vertical acceleration ``accel_z`` in m/s² with
+        gravity, current ``speed`` in m/s); returns the estimate when one is posted, else
+        ``None``."""
+    def push_many(
+        self, t: ArrayLike, accel_z: ArrayLike, speed: float | ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Feeds samples in order (``speed`` one number or one per sample); returns the times
+        and values of the estimates posted, as two arrays. All samples are checked first: on an
+        error the estimator is unchanged."""
+    def reset(self) -> None:
+        """Forgets the samples and the last posting time."""
+    @property
+    def window(self) -> int:
+        """IMU samples in the window."""
+    @property
+    def rate_hz(self) -> float:
+        """Posting rate (Hz)."""
+    @property
+    def min_speed(self) -> float:
+        """Lowest speed at which estimates are posted (m/s)."""
+    @property
+    def max_speed(self) -> float:
+        """Highest speed at which estimates are posted (m/s)."""
+    @property
+    def gravity(self) -> float:
+        """Gravity subtracted from the vertical acceleration (m/s²)."""
 
 # The native half of uibo.distributed (not public API).
 

@@ -579,6 +579,8 @@ pub struct ReplayReport {
     pub data: FieldData,
     /// The two fitted models (uncertain first).
     pub models: [FittedModel; 2],
+    /// The posterior maps of both models on the map lattice.
+    pub map: FieldMap,
     /// Validation metrics, when a validation file was given.
     pub validation: Option<Vec<ValidationRow>>,
     /// Wall time of reading the bag (s).
@@ -587,9 +589,17 @@ pub struct ReplayReport {
     pub fit_seconds: f64,
 }
 
-/// Runs `uibo replay` (see the [module docs](self)); progress lines (what was read, the learnt
-/// hyperparameters, timings) go to `log`.
+/// Runs `uibo replay` (see the [module docs](self)): [`analyse`], then [`write_outputs`] into
+/// `args.out`; progress lines (what was read, the learnt hyperparameters, timings) go to `log`.
 pub fn replay(args: &ReplayOptions, log: &mut dyn FnMut(&str)) -> Result<ReplayReport> {
+    let report = analyse(args, log)?;
+    write_outputs(&report, &args.out)?;
+    Ok(report)
+}
+
+/// Steps 1–3 of the [module docs](self) and the maps and validation metrics of step 4, without
+/// writing anything (`args.out` is not read); progress lines go to `log`.
+pub fn analyse(args: &ReplayOptions, log: &mut dyn FnMut(&str)) -> Result<ReplayReport> {
     // Settings and the validation file are checked first: a bad one is an error before
     // minutes of reading and fitting.
     if args.learn_max < 2 {
@@ -654,31 +664,37 @@ pub fn replay(args: &ReplayOptions, log: &mut dyn FnMut(&str)) -> Result<ReplayR
         ));
     }
     log(&format!("learning and fitting: {fit_seconds:.1} s"));
-    fs::create_dir_all(&args.out).io_context("cannot create", &args.out)?;
-    write_observations(&args.out.join("observations.csv"), &data.observations)?;
     let grid = map_grid(&data.observations, args.grid)?;
-    let map = predict_map(&models, &grid)?;
-    write_map_csv(&args.out.join("map.csv"), &grid, &map)?;
-    write_map_mcap(&args.out.join("map.mcap"), &grid, &map, &data)?;
+    let map = predict_map(&models, grid)?;
     let validation = match validation_set {
-        Some((points, truth)) => {
-            let rows = validate(&models, &points, &truth)?;
-            let mut csv = String::from("model,rmse,wrmse\n");
-            for r in &rows {
-                csv.push_str(&format!("{},{},{}\n", r.model, num(r.rmse), num(r.wrmse)));
-            }
-            write_text(&args.out.join("validation.csv"), &csv)?;
-            Some(rows)
-        }
+        Some((points, truth)) => Some(validate(&models, &points, &truth)?),
         None => None,
     };
     Ok(ReplayReport {
         data,
         models,
+        map,
         validation,
         read_seconds,
         fit_seconds,
     })
+}
+
+/// Step 4 of the [module docs](self): writes `observations.csv`, `map.csv`, `map.mcap` and,
+/// with validation metrics, `validation.csv` into `out` (created if needed), each atomically.
+pub fn write_outputs(report: &ReplayReport, out: &Path) -> Result<()> {
+    fs::create_dir_all(out).io_context("cannot create", out)?;
+    write_observations(&out.join("observations.csv"), &report.data.observations)?;
+    write_map_csv(&out.join("map.csv"), &report.map)?;
+    write_map_mcap(&out.join("map.mcap"), &report.map, &report.data)?;
+    if let Some(rows) = &report.validation {
+        let mut csv = String::from("model,rmse,wrmse\n");
+        for r in rows {
+            csv.push_str(&format!("{},{},{}\n", r.model, num(r.rmse), num(r.wrmse)));
+        }
+        write_text(&out.join("validation.csv"), &csv)?;
+    }
+    Ok(())
 }
 
 fn write_observations(path: &Path, observations: &[FieldObservation]) -> Result<()> {
@@ -713,12 +729,24 @@ fn map_grid(observations: &[FieldObservation], n: usize) -> Result<MapGrid> {
     MapGrid::new(&domain, n)
 }
 
-/// Per model: posterior latent mean and std at the grid cells.
-struct MapValues {
-    columns: Vec<(String, Vec<f64>)>,
+/// The maps of `uibo replay`: per model, the posterior latent mean and std at the centres of the
+/// `grid × grid` lattice (`map.csv`'s rows, in its order).
+#[derive(Debug, Clone)]
+pub struct FieldMap {
+    grid: MapGrid,
+    /// `(name, values)`: `uncertain_mean`, `uncertain_std`, `standard_mean`, `standard_std`,
+    /// one value per cell.
+    pub columns: Vec<(String, Vec<f64>)>,
 }
 
-fn predict_map(models: &[FittedModel], grid: &MapGrid) -> Result<MapValues> {
+impl FieldMap {
+    /// The cell centres `(grid², 2)`, x varying fastest.
+    pub fn points(&self) -> &DMatrix<f64> {
+        &self.grid.points
+    }
+}
+
+fn predict_map(models: &[FittedModel], grid: MapGrid) -> Result<FieldMap> {
     let queries = Inputs::from_points(&grid.points).context("the map grid")?;
     let mut columns = Vec::new();
     for m in models {
@@ -735,10 +763,11 @@ fn predict_map(models: &[FittedModel], grid: &MapGrid) -> Result<MapValues> {
             prediction.latent_std().as_slice().to_vec(),
         ));
     }
-    Ok(MapValues { columns })
+    Ok(FieldMap { grid, columns })
 }
 
-fn write_map_csv(path: &Path, grid: &MapGrid, map: &MapValues) -> Result<()> {
+fn write_map_csv(path: &Path, map: &FieldMap) -> Result<()> {
+    let grid = &map.grid;
     let mut s = String::from("x,y");
     for (name, _) in &map.columns {
         s.push(',');
@@ -762,7 +791,8 @@ fn write_map_csv(path: &Path, grid: &MapGrid, map: &MapValues) -> Result<()> {
 /// `standard_mean`, `standard_std`), `/observations` (foxglove.PointCloud: `x`, `y`, `z` = 0,
 /// `vibration` at the pose means), `/path` (foxglove.PosesInFrame: the pose estimates, at most
 /// 10 000 at an even stride, heading along the path), all at the last observation's time.
-fn write_map_mcap(path: &Path, grid: &MapGrid, map: &MapValues, data: &FieldData) -> Result<()> {
+fn write_map_mcap(path: &Path, map: &FieldMap, data: &FieldData) -> Result<()> {
+    let grid = &map.grid;
     let stamp = data
         .observations
         .last()

@@ -105,13 +105,18 @@ pub fn config(args: &SimulateBagOptions) -> Result<Experiment> {
         None => crate::config::parse(DEFAULT_FIELD_CONFIG, "embedded field-bag.toml")?,
     };
     let experiment = crate::config::check(config, "invalid configuration")?;
+    check_planar(&experiment)?;
+    Ok(experiment)
+}
+
+fn check_planar(experiment: &Experiment) -> Result<()> {
     if experiment.domain().dim() != 2 {
         return Err(Error::invalid(format!(
             "simulate-bag needs a 2-D domain, got {} dimensions",
             experiment.domain().dim()
         )));
     }
-    Ok(experiment)
+    Ok(())
 }
 
 /// Writes the bag (and the validation CSV) of [`SimulateBagOptions`]; see the [module docs](self).
@@ -119,12 +124,20 @@ pub fn simulate_bag(args: &SimulateBagOptions) -> Result<SimulatedBag> {
     if args.lanes < 1 {
         return Err(Error::option("--lanes", "--lanes must be at least 1"));
     }
-    let config = config(args)?;
+    simulate_bag_from(&config(args)?, args)
+}
+
+/// As [`simulate_bag`], for a configuration already resolved (`args.config` is not read).
+pub fn simulate_bag_from(config: &Experiment, args: &SimulateBagOptions) -> Result<SimulatedBag> {
+    if args.lanes < 1 {
+        return Err(Error::option("--lanes", "--lanes must be at least 1"));
+    }
+    check_planar(config)?;
     let domain = config.domain();
     let lower = [domain.lower()[0], domain.lower()[1]];
     let upper = [domain.upper()[0], domain.upper()[1]];
     let robot = FieldRobot::new(
-        &config,
+        config,
         args.trial,
         args.lanes,
         args.single_pass,

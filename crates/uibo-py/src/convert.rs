@@ -18,7 +18,7 @@ pub(crate) struct Array {
 }
 
 impl Array {
-    fn shape_text(&self) -> String {
+    pub(crate) fn shape_text(&self) -> String {
         match self.shape.as_slice() {
             [n] => format!("({n},)"),
             dims => format!(

@@ -461,3 +461,23 @@ impl GaussianProcess {
         })
     }
 }
+
+impl GaussianProcess {
+    /// A model holding `fitted` as it is (no refit), with the learning `report` if any.
+    pub(crate) fn from_fitted(
+        fitted: FittedGp<SquaredExponential>,
+        report: Option<LearnReport>,
+    ) -> Self {
+        let gp = fitted.gp();
+        GaussianProcess {
+            lengthscale: gp.kernel().lengthscales().to_vec(),
+            signal_std: gp.kernel().signal_std(),
+            noise_std: gp.noise_std(),
+            mean: gp.mean(),
+            mean_policy: gp.mean_policy(),
+            diagonal: gp.diagonal(),
+            report,
+            fitted: Some(fitted),
+        }
+    }
+}

@@ -15,6 +15,7 @@
 mod convert;
 mod errors;
 mod experiment;
+mod field;
 mod functions;
 mod gp;
 mod planner;
@@ -40,6 +41,9 @@ fn uibo_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(functions::sigma_points, m)?)?;
     m.add_function(wrap_pyfunction!(experiment::run_experiment, m)?)?;
     m.add_function(wrap_pyfunction!(experiment::terrain_values, m)?)?;
+    m.add_function(wrap_pyfunction!(field::_replay, m)?)?;
+    m.add_function(wrap_pyfunction!(field::_simulate_bag, m)?)?;
+    m.add_class::<field::VibrationEstimator>()?;
     m.add_function(wrap_pyfunction!(sweep::sweep_config, m)?)?;
     m.add_function(wrap_pyfunction!(sweep::run_job, m)?)?;
     m.add_class::<sweep::PyRunFolder>()?;
