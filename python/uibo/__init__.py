@@ -18,6 +18,12 @@ and the paper's simulated experiments. numpy arrays in and out; the numerical wo
 ``uibo.sklearn.UncertainGaussianProcessRegressor`` wraps the GP as a scikit-learn estimator
 (scikit-learn is an optional dependency).
 
+:mod:`uibo.field` is the field pipeline of the paper's robot experiment: ``replay`` of a ROS 2
+bag into observations, maps and models, the streaming ``VibrationEstimator``, ``simulate_bag``.
+
+:mod:`uibo.plot` draws the paper's Figure 3 (matplotlib, an optional dependency) from a results
+folder or a :func:`run_experiment` result.
+
 :func:`read_results` reads a results folder of ``uibo run`` back (configuration, summary and
 iterations as pandas DataFrames or numpy columns).
 
@@ -44,6 +50,7 @@ from ._uibo import (
     sigma_points,
     terrain_values,
 )
+from . import field, plot
 from .planner import Planner, SafetyOptions, Suggestion
 from .results import Results, read_results
 
@@ -61,7 +68,9 @@ __all__ = [
     "UiboError",
     "__version__",
     "expected_se_kernel",
+    "field",
     "get_num_threads",
+    "plot",
     "read_results",
     "run_experiment",
     "set_num_threads",

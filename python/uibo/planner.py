@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import inspect
 import warnings
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -238,3 +239,7 @@ class Planner(_uibo.Planner):
         """
         s = super().suggest(estimate, estimate_cov)
         return s.target if self._legacy else s
+
+
+# help() and inspect show the current signature (the old one is accepted by __new__ only).
+Planner.__signature__ = inspect.signature(_uibo.Planner)  # type: ignore[attr-defined]
