@@ -88,12 +88,21 @@ def test_replay_equals_the_cli_csvs_bit_for_bit_and_writes_the_same_files(field_
     np.testing.assert_allclose(std, r.map["uncertain_std"], rtol=1e-12, atol=1e-12)
 
 
-def test_replay_of_a_rosbags_bag_without_pandas_frames(tmp_path):
-    write_bag(tmp_path / "bag")
+def test_replay_of_a_rosbags_bag_equals_the_cli_csvs_bit_for_bit(tmp_path):
+    write_bag(tmp_path / "bag")  # written by the third-party rosbags package
     (mcap_file,) = sorted((tmp_path / "bag").glob("*.mcap"))
+    uibo_cli("replay", str(mcap_file), "--imu-topic", "/imu", "--pose-topic", "/odom",
+             "--window", str(WINDOW), "--rate-hz", str(RATE), "--out", str(tmp_path / "cli"),
+             "--quiet")
     r = uibo.field.replay(mcap_file, "/imu", "/odom", window=WINDOW, rate_hz=RATE,
                           as_frame=False)
     assert isinstance(r.observations["t"], np.ndarray) and r.validation is None
+    for name, table in [("observations.csv", r.observations), ("map.csv", r.map)]:
+        expected = read_csv_exact(tmp_path / "cli" / name)
+        assert list(table) == list(expected), name
+        for column, values in expected.items():
+            assert table[column].tolist() == values, (name, column)
+    # ... and both are the hand-computed RMS values.
     expected = expected_estimates()
     assert len(r.observations["t"]) == len(expected) == 20
     np.testing.assert_allclose(r.observations["vibration"], [v for _, v in expected],
