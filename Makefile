@@ -7,14 +7,11 @@ lint:
 	cargo fmt --all -- --check
 	cargo clippy --workspace --all-targets -- -D warnings
 
-# The serde round trip is run explicitly with the feature on, not left to feature unification
-# through uibo-py; uibo-core also builds and tests alone without its default features; the
-# cargo-fuzz targets (their own workspace) must compile.
+# `lint` also type-checks the cargo-fuzz targets (`fuzz` is a workspace member). uibo-core
+# without features is built by python-test's `cargo build -p uibo-cli`, which does not enable
+# serde; the serde round trip is tests/tests/serde.rs, which names the feature itself.
 rust-test:
 	cargo test --workspace
-	cargo test -p uibo-core --features serde --test gp serde
-	cargo test -p uibo-core --no-default-features
-	cargo check --manifest-path fuzz/Cargo.toml
 
 docs:
 	RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps

@@ -11,11 +11,16 @@ use libfuzzer_sys::fuzz_target;
 use uibo_io::ros2::bag::{MessageKind, OnBadMessage, read_bag_from};
 
 fuzz_target!(|data: &[u8]| {
-    for pose in [MessageKind::Odometry, MessageKind::PoseWithCovarianceStamped] {
-        let topics: BTreeMap<String, MessageKind> =
-            [("/imu".to_string(), MessageKind::Imu), ("/odom".to_string(), pose)]
-                .into_iter()
-                .collect();
+    for pose in [
+        MessageKind::Odometry,
+        MessageKind::PoseWithCovarianceStamped,
+    ] {
+        let topics: BTreeMap<String, MessageKind> = [
+            ("/imu".to_string(), MessageKind::Imu),
+            ("/odom".to_string(), pose),
+        ]
+        .into_iter()
+        .collect();
         for on_bad in [OnBadMessage::Error, OnBadMessage::Skip] {
             let _ = read_bag_from(
                 Cursor::new(data),

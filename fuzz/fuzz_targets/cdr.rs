@@ -13,7 +13,10 @@ fuzz_target!(|data: &[u8]| {
     };
     if let Ok(m) = cdr::decode_imu(data) {
         let again = cdr::encode_imu(&m, endianness);
-        assert_eq!(cdr::encode_imu(&cdr::decode_imu(&again).unwrap(), endianness), again);
+        assert_eq!(
+            cdr::encode_imu(&cdr::decode_imu(&again).unwrap(), endianness),
+            again
+        );
     }
     if let Ok(m) = cdr::decode_odometry(data) {
         let again = cdr::encode_odometry(&m, endianness);
@@ -25,6 +28,9 @@ fuzz_target!(|data: &[u8]| {
     if let Ok(m) = cdr::decode_pose_with_covariance_stamped(data) {
         let again = cdr::encode_pose_with_covariance_stamped(&m, endianness);
         let back = cdr::decode_pose_with_covariance_stamped(&again).unwrap();
-        assert_eq!(cdr::encode_pose_with_covariance_stamped(&back, endianness), again);
+        assert_eq!(
+            cdr::encode_pose_with_covariance_stamped(&back, endianness),
+            again
+        );
     }
 });
