@@ -48,8 +48,39 @@ def _run_job(config_toml: str, method: str, trial: int, hidden: bool, mcap: bool
 
 
 def grid_points(grid: Mapping[str, Sequence[Any]] | None) -> list[dict[str, Any]]:
-    """The Cartesian product of ``grid`` (dotted configuration key -> values), keys varying
-    slowest in the order given; ``[{}]`` for no grid."""
+    """Expands a grid of configuration values into its points.
+
+    The Cartesian product of ``grid``, the first key varying slowest: the experiments
+    :func:`run_sweep` runs, one per point.
+
+    Parameters
+    ----------
+    grid : mapping of str to sequence, or None
+        Dotted configuration key (``uibo config``) -> the values to try.
+
+    Returns
+    -------
+    list of dict
+        One ``{key: value}`` dict per grid point; ``[{}]`` for no grid.
+
+    Raises
+    ------
+    uibo.ConfigError
+        ``grid`` is not a mapping, a key is not a non-empty string, or a list of values is
+        empty.
+
+    See Also
+    --------
+    run_sweep : Runs the points.
+    point_name : The folder name of a point.
+
+    Examples
+    --------
+    >>> from uibo.distributed import grid_points
+    >>> points = grid_points({"trials": [1, 2], "seed": [0, 1]})
+    >>> len(points), points[1]
+    (4, {'trials': 1, 'seed': 1})
+    """
     if not grid:
         return [{}]
     if not isinstance(grid, Mapping):
@@ -76,7 +107,29 @@ def _format(value: Any) -> str:
 
 
 def point_name(point: Mapping[str, Any]) -> str:
-    """The folder name of one grid point: ``key=value`` pairs joined by ``,``."""
+    """Names the results folder of one grid point.
+
+    Parameters
+    ----------
+    point : mapping of str to object
+        One grid point, as :func:`grid_points` returns them.
+
+    Returns
+    -------
+    str
+        ``key=value`` pairs joined by ``,`` (values as JSON, strings as they are, path
+        separators replaced by ``_``); ``"default"`` for the empty point.
+
+    See Also
+    --------
+    grid_points : The points of a grid.
+
+    Examples
+    --------
+    >>> from uibo.distributed import point_name
+    >>> point_name({"noise.localisation_std": 0.07, "trials": 30})
+    'noise.localisation_std=0.07,trials=30'
+    """
     name = ",".join(f"{k}={_format(v)}" for k, v in point.items())
     return name.replace(os.sep, "_").replace("/", "_") or "default"
 
@@ -108,34 +161,71 @@ def run_sweep(
 ) -> dict[str, np.ndarray]:
     """Runs an experiment (or a grid of experiments) as Ray tasks and writes the CLI's folders.
 
+    Every (method, trial) of every grid point is one Ray task; the driver streams the results
+    into the folders ``uibo run`` writes, byte-identical to the command's for the same
+    configuration and seed whatever the number of workers. Every configuration is resolved
+    and checked before any task starts.
+
     Parameters
     ----------
-    config : None, dict, TOML string or path
-        The experiment (as for :func:`uibo.run_experiment`); ``None`` is the paper's protocol.
-    trials, iterations, seed, methods
-        Overrides, as the flags of ``uibo run``.
-    out : path
+    config : None, dict, str or os.PathLike, default=None
+        The experiment (TOML text or a path, as for :func:`uibo.run_experiment`); ``None`` is
+        the paper's protocol.
+    trials : int, optional
+        Trials per method (``None`` keeps the configuration's), as ``uibo run --trials``.
+    iterations : int, optional
+        Iterations per trial (``None`` keeps the configuration's).
+    out : str or os.PathLike, default="results"
         Results folder. Without ``grid`` it receives the files of ``uibo run --out``; with
         ``grid``, one such folder per grid point (named by :func:`point_name`) and a combined
         ``summary.csv`` whose first columns are the grid keys.
-    num_cpus, address
-        Passed to ``ray.init`` when Ray is not initialised yet: ``address=None`` starts a local
-        instance with ``num_cpus`` CPUs; ``address="auto"`` or ``"ray://head:10001"`` joins a
-        cluster. An instance started here is shut down at the end.
-    grid : mapping of dotted key -> list of values
-        E.g. ``{"noise.localisation_std": [0.03, 0.07, 0.12]}``; every combination is run.
-        Keys are those of the configuration file (``uibo config``); unknown keys raise
-        :class:`uibo.ConfigError` before any task starts.
-    formats : ``("csv",)``, ``("mcap",)`` or both
-        As ``uibo run --format``.
-    resume : bool
+    num_cpus : int, optional
+        CPUs of the local Ray instance started when Ray is not initialised yet and
+        ``address`` is ``None``.
+    address : str, optional
+        Passed to ``ray.init`` when Ray is not initialised yet: ``None`` starts a local
+        instance, ``"auto"`` or ``"ray://head:10001"`` joins a cluster. An instance started
+        here is shut down at the end.
+    grid : mapping of str to sequence, optional
+        Dotted configuration key -> list of values, e.g.
+        ``{"noise.localisation_std": [0.03, 0.07, 0.12]}``; every combination is run. Keys
+        are those of the configuration file (``uibo config``).
+    seed : int, optional
+        The master seed (``None`` keeps the configuration's).
+    methods : sequence of str, optional
+        The methods to run (``None`` keeps the configuration's).
+    formats : sequence of {"csv", "mcap"}, default=("csv",)
+        The outputs, as ``uibo run --format``.
+    resume : bool, default=False
         Reuse the trials an interrupted sweep already stored (as ``uibo run --resume``).
 
     Returns
     -------
-    dict of numpy arrays
+    dict of str to numpy.ndarray
         The summary columns of ``summary.csv`` (with the grid keys first when ``grid`` is
         given), ready for ``pandas.DataFrame``.
+
+    Raises
+    ------
+    uibo.ConfigError
+        An unknown key or an invalid value in the configuration or the grid, before any
+        task starts.
+    ImportError
+        Ray is not installed.
+
+    See Also
+    --------
+    uibo.run_experiment : The same experiment in this process.
+    grid_points : The points of a grid.
+    uibo.read_results : Reads a results folder back.
+
+    Examples
+    --------
+    >>> from uibo.distributed import run_sweep
+    >>> summary = run_sweep(trials=30, out="sweep", num_cpus=8,                 # doctest: +SKIP
+    ...                     grid={"noise.localisation_std": [0.03, 0.07, 0.12]})
+    >>> summary["noise.localisation_std"]                                      # doctest: +SKIP
+    array([0.03, 0.03, ..., 0.12])
     """
     out = Path(out)
     if isinstance(config, Mapping) and not isinstance(config, dict):

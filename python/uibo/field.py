@@ -54,6 +54,15 @@ class Replay:
         ``imu_messages``, ``poses``, ``skipped`` (undecodable messages, with
         ``skip_bad=True``), ``unpaired`` (estimates outside the pose time range),
         ``read_seconds``, ``fit_seconds``.
+
+    See Also
+    --------
+    replay : Makes it.
+
+    Examples
+    --------
+    >>> r = uibo.field.replay("field.mcap", "/imu/data", "/odometry/filtered")  # doctest: +SKIP
+    >>> r.models["uncertain"].hyperparameters                                   # doctest: +SKIP
     """
 
     observations: Any
@@ -158,8 +167,8 @@ def replay(
 
     See Also
     --------
-    simulate_bag : a bag to try it on.
-    VibrationEstimator : the estimator, one sample at a time.
+    simulate_bag : A bag to try it on.
+    VibrationEstimator : The estimator, one sample at a time.
 
     Examples
     --------
@@ -214,9 +223,9 @@ def simulate_bag(
     ----------
     out : str or os.PathLike
         The bag to write (MCAP, written atomically).
-    config : None, dict, TOML string or path, default=None
-        The experiment configuration (as :func:`uibo.run_experiment` takes it); ``None`` is the
-        embedded ``experiments/field-bag.toml``.
+    config : None, dict, str or os.PathLike, default=None
+        The experiment configuration (TOML text or a path, as :func:`uibo.run_experiment`
+        takes it); ``None`` is the embedded ``experiments/field-bag.toml``.
     lanes : int, default=10
         Lanes of the lawnmower path.
     single_pass : bool, default=False
@@ -232,6 +241,16 @@ def simulate_bag(
     dict
         ``imu_messages``, ``odometry_messages`` (per odometry topic), ``duration`` (s) and
         ``length`` (m).
+
+    See Also
+    --------
+    replay : Replays the bag.
+
+    Examples
+    --------
+    >>> info = uibo.field.simulate_bag("field.mcap", lanes=4)                # doctest: +SKIP
+    >>> sorted(info)                                                         # doctest: +SKIP
+    ['duration', 'imu_messages', 'length', 'odometry_messages']
     """
     return _uibo._simulate_bag(
         out, config=config, lanes=lanes, single_pass=single_pass, trial=trial,

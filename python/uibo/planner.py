@@ -55,7 +55,7 @@ class SafetyOptions:
 
     See Also
     --------
-    Planner : takes these as ``safety=``.
+    Planner : Takes these as ``safety=``.
 
     Examples
     --------
@@ -148,9 +148,9 @@ class Planner(_uibo.Planner):
 
     See Also
     --------
-    GaussianProcess : the model.
-    SafetyOptions : path-aware safety.
-    Suggestion : what ``suggest`` returns.
+    GaussianProcess : The model.
+    SafetyOptions : Path-aware safety.
+    Suggestion : What ``suggest`` returns.
 
     Notes
     -----
@@ -235,7 +235,7 @@ class Planner(_uibo.Planner):
         Suggestion
             ``target`` (inside the bounds), acquisition ``value``, path ``risk`` (with safety,
             else ``None``) and ``safe``. Before any observation the target is the estimate.
-            (A planner built with the deprecated signature returns ``target`` alone.)
+            A planner built with the deprecated signature returns ``target`` alone.
         """
         s = super().suggest(estimate, estimate_cov)
         return s.target if self._legacy else s

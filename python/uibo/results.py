@@ -38,6 +38,10 @@ _TEXT = {"method"}
 class Results:
     """A results folder read by :func:`read_results`.
 
+    The fields are the folder's files; the tables have the columns of ``summary.csv`` and
+    ``iterations.csv`` (``docs/outputs.md``), as :class:`pandas.DataFrame` or as dicts of numpy
+    arrays.
+
     Attributes
     ----------
     path : pathlib.Path
@@ -52,6 +56,17 @@ class Results:
         ``iterations.csv``: one row per (method, trial, iteration).
     mcap : list of pathlib.Path
         The per-trial MCAP files (``mcap/<method>/trial-<k>.mcap``), sorted.
+
+    See Also
+    --------
+    read_results : Reads a folder.
+    uibo.plot.figure3 : Draws the paper's Figure 3 from it.
+
+    Examples
+    --------
+    >>> res = uibo.read_results("results/paper-sim")                  # doctest: +SKIP
+    >>> res.summary[["method", "rmse_mean", "rmse_std"]]               # doctest: +SKIP
+    >>> len(res.mcap)                                                  # doctest: +SKIP
     """
 
     path: Path
@@ -137,6 +152,17 @@ def read_results(path: str | os.PathLike[str], *, as_frame: bool = True) -> Resu
     uibo.InvalidInputError
         A file is not what ``uibo run`` writes (header, field count, numbers), naming file and
         line.
+
+    See Also
+    --------
+    Results : What it returns.
+    uibo.run_experiment : The same tables, computed in the process.
+
+    Examples
+    --------
+    >>> res = uibo.read_results("results/paper-sim")                  # doctest: +SKIP
+    >>> res.summary.sort_values("rmse_mean")                           # doctest: +SKIP
+    >>> cols = uibo.read_results("results/paper-sim", as_frame=False).summary  # doctest: +SKIP
     """
     folder = Path(path)
     if folder.is_file():

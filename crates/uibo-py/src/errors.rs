@@ -37,6 +37,126 @@ pub(crate) struct Exceptions {
 
 static EXCEPTIONS: PyOnceLock<Exceptions> = PyOnceLock::new();
 
+// The docstrings of the exception classes (numpydoc, as the rest of the package; the stubs in
+// python/uibo/_uibo.pyi repeat them).
+
+const UIBO_ERROR_DOC: &str = "Base class of every error raised by uibo.
+
+Catch it to handle any failure of uibo's own. Each subclass also derives from the builtin
+exception a caller would expect (:class:`ValueError`, and :class:`AttributeError` for
+:class:`NotFittedError`). A failing file-system operation raises the :class:`OSError` subclass
+of its errno (``FileNotFoundError``, ``PermissionError``, ...) with the path as ``filename``.
+
+See Also
+--------
+InvalidInputError : A value passed to uibo is invalid.
+NumericalError : A numerical step failed.
+NotFittedError : A model was used before it had data.
+
+Examples
+--------
+>>> import uibo
+>>> try:
+...     uibo.GaussianProcess(lengthscale=-1.0)
+... except uibo.UiboError as err:
+...     print(type(err).__name__)
+InvalidInputError
+";
+
+const INVALID_INPUT_DOC: &str = "A value passed to uibo is invalid.
+
+Not finite, negative, out of range, not positive semi-definite, an unknown name... The message
+names the argument (and the index) at fault. It is also a :class:`ValueError`.
+
+See Also
+--------
+ShapeError : An array has the wrong shape.
+ConfigError : An experiment configuration is invalid.
+
+Examples
+--------
+>>> import uibo
+>>> try:
+...     uibo.GaussianProcess(lengthscale=0.1, diagonal=\"diag\")
+... except ValueError as err:
+...     print(err)
+unknown diagonal convention \"diag\"; expected one of same-input, embedding
+";
+
+const SHAPE_DOC: &str = "An array has the wrong shape, size or dimension.
+
+A subclass of :class:`InvalidInputError` (so also a :class:`ValueError`).
+
+See Also
+--------
+InvalidInputError : The parent class.
+
+Examples
+--------
+>>> import uibo
+>>> try:
+...     uibo.GaussianProcess(lengthscale=0.1).fit([[0.1, 0.2], [0.3, 0.4]], [1.0])
+... except uibo.ShapeError as err:
+...     print(err)
+dimension mismatch in number of targets: expected 2, got 1
+";
+
+const CONFIG_DOC: &str = "An experiment configuration is invalid.
+
+An unknown key, a value of the wrong type or out of range, an unknown method; the message names
+the dotted key. A subclass of :class:`InvalidInputError` (so also a :class:`ValueError`).
+
+See Also
+--------
+run_experiment : Reads configurations.
+InvalidInputError : The parent class.
+
+Examples
+--------
+>>> import uibo
+>>> try:
+...     uibo.run_experiment({\"trails\": 3})
+... except uibo.ConfigError as err:
+...     print(type(err).__name__)
+ConfigError
+";
+
+const NUMERICAL_DOC: &str = "A numerical step failed although the inputs were valid.
+
+For example a Gram matrix that stays indefinite with the largest jitter. Like numpy's
+``LinAlgError`` it is a :class:`ValueError`.
+
+See Also
+--------
+UiboError : The base class.
+
+Examples
+--------
+>>> import uibo
+>>> issubclass(uibo.NumericalError, ValueError)
+True
+";
+
+const NOT_FITTED_DOC: &str = "The model has no data yet: call fit (or observe) first.
+
+Raised by :meth:`GaussianProcess.predict` and the other methods that need data, and by
+:meth:`Planner.posterior` before any observation. Like scikit-learn's ``NotFittedError`` it is
+a :class:`ValueError` and an :class:`AttributeError`.
+
+See Also
+--------
+GaussianProcess.fit : Gives a model its data.
+
+Examples
+--------
+>>> import uibo
+>>> try:
+...     uibo.GaussianProcess(lengthscale=0.1).predict([[0.5, 0.5]])
+... except uibo.NotFittedError as err:
+...     print(err)
+this GaussianProcess has no data yet: call fit first
+";
+
 fn make_type(
     py: Python<'_>,
     name: &str,
@@ -59,36 +179,30 @@ pub(crate) fn exceptions(py: Python<'_>) -> PyResult<&Exceptions> {
     EXCEPTIONS.get_or_try_init(py, || {
         let builtin =
             |name: &str| -> PyResult<Bound<'_, PyAny>> { py.import("builtins")?.getattr(name) };
-        let base = make_type(
-            py,
-            "UiboError",
-            vec![builtin("Exception")?],
-            "Base class of every error raised by uibo.",
-        )?;
+        let base = make_type(py, "UiboError", vec![builtin("Exception")?], UIBO_ERROR_DOC)?;
         let invalid_input = make_type(
             py,
             "InvalidInputError",
             vec![base.bind(py).clone().into_any(), builtin("ValueError")?],
-            "A value passed to uibo is invalid (not finite, negative, not PSD, unknown name…).",
+            INVALID_INPUT_DOC,
         )?;
         let shape = make_type(
             py,
             "ShapeError",
             vec![invalid_input.bind(py).clone().into_any()],
-            "An array has the wrong shape, size or dimension.",
+            SHAPE_DOC,
         )?;
         let config = make_type(
             py,
             "ConfigError",
             vec![invalid_input.bind(py).clone().into_any()],
-            "An experiment configuration is invalid (unknown key, wrong type, bad value).",
+            CONFIG_DOC,
         )?;
         let numerical = make_type(
             py,
             "NumericalError",
             vec![base.bind(py).clone().into_any(), builtin("ValueError")?],
-            "A numerical step failed although the inputs were valid (e.g. a Gram matrix that \
-             stays indefinite with the largest jitter).",
+            NUMERICAL_DOC,
         )?;
         let not_fitted = make_type(
             py,
@@ -98,7 +212,7 @@ pub(crate) fn exceptions(py: Python<'_>) -> PyResult<&Exceptions> {
                 builtin("ValueError")?,
                 builtin("AttributeError")?,
             ],
-            "The model has no data yet: call fit (or observe) first.",
+            NOT_FITTED_DOC,
         )?;
         Ok(Exceptions {
             base,

@@ -91,9 +91,66 @@ pub(crate) fn apply_overrides(
     Ok(config.check()?)
 }
 
-/// Runs every (method, trial) of an experiment with the GIL released. Returns a dict with
-/// `iterations`, `summary` and `trials` (each a dict of equal-length numpy arrays, ready for
-/// `pandas.DataFrame`) and `config` (the resolved configuration as TOML).
+/// Runs the simulated experiment of ``uibo run``: every (method, trial), GIL released.
+///
+/// Each trial draws a terrain, then each method plans, moves under execution and localisation
+/// noise and observes for the configured number of iterations; the results are the numbers the
+/// command writes for the same configuration and seed, as columns.
+///
+/// Parameters
+/// ----------
+/// config : None, dict, str or os.PathLike, default=None
+///     The experiment configuration (the schema of ``uibo config``): ``None`` is the paper's
+///     simulation protocol; a dict holds the keys of the TOML file; a ``str`` containing a
+///     newline or ``=`` is TOML text, any other ``str`` or an ``os.PathLike`` the path of a
+///     TOML file.
+/// trials : int, optional
+///     Trials per method (``None`` keeps the configuration's), as ``uibo run --trials``.
+/// iterations : int, optional
+///     Iterations per trial (``None`` keeps the configuration's).
+/// seed : int, optional
+///     The master seed (``None`` keeps the configuration's).
+/// jobs : int, optional
+///     Worker threads; ``None`` uses the count of :func:`set_num_threads`, else one per core.
+///     Results do not depend on it.
+/// methods : sequence of str, optional
+///     The methods to run, e.g. ``["uibo-ducb", "bo-ducb"]`` (``None`` keeps the
+///     configuration's).
+///
+/// Returns
+/// -------
+/// dict
+///     ``iterations``: one row per (method, trial, iteration), the columns of
+///     ``iterations.csv`` plus ``time`` and ``estimate_variance``; ``summary``: one row per
+///     method, the mean and sample std over trials of each metric (``summary.csv``);
+///     ``trials``: one row per (method, trial) with its metrics; each a dict of equal-length
+///     numpy arrays, ready for ``pandas.DataFrame``. ``config``: the resolved configuration as
+///     TOML text (``config.toml``).
+///
+/// Raises
+/// ------
+/// ConfigError
+///     An unknown key, a value of the wrong type or out of range, or an unknown method.
+/// FileNotFoundError
+///     The configuration file does not exist (other file-system failures raise other
+///     :class:`OSError` subclasses).
+/// InvalidInputError
+///     An override is invalid (a negative count, ``jobs=0``).
+///
+/// See Also
+/// --------
+/// uibo.distributed.run_sweep : The same as Ray tasks, with a grid of configurations.
+/// read_results : Reads the results folder of ``uibo run``.
+/// uibo.plot.figure3 : Draws the paper's Figure 3 from the result.
+///
+/// Examples
+/// --------
+/// >>> import uibo
+/// >>> res = uibo.run_experiment(trials=2, iterations=5, methods=["uibo-ducb", "bo-ducb"])
+/// >>> res["summary"]["method"].tolist()
+/// ['uibo-ducb', 'bo-ducb']
+/// >>> import pandas as pd
+/// >>> pd.DataFrame(res["summary"])                                  # doctest: +SKIP
 #[pyfunction]
 #[pyo3(signature = (config=None, trials=None, iterations=None, seed=None, jobs=None, methods=None))]
 pub(crate) fn run_experiment<'py>(
@@ -249,8 +306,45 @@ fn trial_columns<'py>(py: Python<'py>, result: &ExperimentResult) -> PyResult<Bo
     Ok(d)
 }
 
-/// The true vibration `f(x)` of trial `trial`'s terrain (regenerated from the configuration
-/// and its seed, as `uibo plot` does) at the rows of `points` `(m, d)`.
+/// Evaluates the true vibration map ``f(x)`` of one trial's terrain at given points.
+///
+/// The terrain is regenerated from the configuration and its seed, as ``uibo plot`` does, so it
+/// is the very terrain the trial ran on.
+///
+/// Parameters
+/// ----------
+/// config : None, dict, str or os.PathLike
+///     The experiment configuration, as for :func:`run_experiment` (``None``: the paper's
+///     protocol).
+/// trial : int
+///     The trial, from 0 to ``trials - 1``.
+/// points : array-like of shape (m, d)
+///     Where to evaluate the map (``d`` the configuration's dimension).
+///
+/// Returns
+/// -------
+/// ndarray of shape (m,)
+///     The true vibration at each point.
+///
+/// Raises
+/// ------
+/// InvalidInputError
+///     ``trial`` is out of range.
+/// ShapeError
+///     ``points`` does not have ``d`` columns.
+/// ConfigError
+///     The configuration is invalid.
+///
+/// See Also
+/// --------
+/// uibo.plot.terrain_grid : The map on a grid of cell centres.
+/// run_experiment : Runs the trials on these terrains.
+///
+/// Examples
+/// --------
+/// >>> import uibo
+/// >>> uibo.terrain_values(None, 0, [[0.25, 0.25], [0.75, 0.5]]).shape
+/// (2,)
 #[pyfunction]
 #[pyo3(signature = (config, trial, points))]
 pub(crate) fn terrain_values<'py>(

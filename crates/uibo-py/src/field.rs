@@ -166,9 +166,60 @@ pub(crate) fn _replay<'py>(
 /// The times and values of the estimates `push_many` posted.
 type Posted<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
 
-/// The streaming vibration estimator of the field pipeline: RMS of `accel_z - gravity` over
-/// the last `window` IMU samples, posted at most every `1 / rate_hz` seconds while the speed is
-/// in `[min_speed, max_speed]`.
+/// The streaming vibration estimator of the field pipeline, for use on a robot.
+///
+/// It turns an IMU stream into vibration estimates: the RMS of ``accel_z - gravity`` over the
+/// last ``window`` samples, posted at most every ``1 / rate_hz`` seconds while the speed is in
+/// ``[min_speed, max_speed]``. This is the estimator :func:`uibo.field.replay` runs on a bag;
+/// its memory is bounded by the window.
+///
+/// Parameters
+/// ----------
+/// window : int, default=100
+///     IMU samples in the sliding window.
+/// rate_hz : float, default=2.0
+///     Highest posting rate (Hz).
+/// min_speed, max_speed : float, default=0.4, 0.7
+///     The speed band (m/s, bounds included) in which estimates are posted.
+/// gravity : float, default=9.80665
+///     Subtracted from the vertical acceleration (m/s²).
+///
+/// Attributes
+/// ----------
+/// window : int
+///     IMU samples in the window.
+/// rate_hz : float
+///     Posting rate (Hz).
+/// min_speed, max_speed : float
+///     The speed band (m/s).
+/// gravity : float
+///     The gravity subtracted (m/s²).
+///
+/// Raises
+/// ------
+/// ConfigError
+///     ``window`` is 0, ``rate_hz`` is not positive, ``min_speed > max_speed`` or a value is not
+///     finite.
+///
+/// See Also
+/// --------
+/// uibo.field.replay : The field pipeline on a recorded bag.
+///
+/// Notes
+/// -----
+/// After each sample it posts ``sqrt(mean over the window of (a_z - g)²)`` if the window is
+/// full, at least ``1 / rate_hz`` seconds have passed since the last post, and the speed is in
+/// the band (the paper's §5.2; ``docs/method.md`` §7).
+///
+/// Examples
+/// --------
+/// >>> import numpy as np, uibo
+/// >>> est = uibo.field.VibrationEstimator(window=4)
+/// >>> t = np.arange(10) / 10                                    # 10 Hz
+/// >>> accel_z = 9.80665 + np.array([1.0, -2.0, 3.0, -4.0] * 3)[:10]
+/// >>> times, values = est.push_many(t, accel_z, speed=0.5)
+/// >>> times.tolist(), values.round(4).tolist()
+/// ([0.3, 0.8], [2.7386, 2.7386])
 #[pyclass(module = "uibo.field", name = "VibrationEstimator")]
 pub(crate) struct VibrationEstimator {
     settings: VibrationSettings,
@@ -215,16 +266,82 @@ impl VibrationEstimator {
         Ok(VibrationEstimator { settings, inner })
     }
 
-    /// Feeds one IMU sample (time `t` in s, vertical acceleration `accel_z` in m/s² with
-    /// gravity, current `speed` in m/s); returns the estimate when one is posted, else `None`.
+    /// Feeds one IMU sample and returns the estimate if one is posted.
+    ///
+    /// Parameters
+    /// ----------
+    /// t : float
+    ///     Time of the sample (s).
+    /// accel_z : float
+    ///     Vertical acceleration, gravity included (m/s²).
+    /// speed : float
+    ///     The robot's current speed (m/s).
+    ///
+    /// Returns
+    /// -------
+    /// float or None
+    ///     The vibration estimate (m/s²) when one is posted after this sample, else ``None``.
+    ///
+    /// Raises
+    /// ------
+    /// InvalidInputError
+    ///     ``t`` or ``accel_z`` is not finite.
+    ///
+    /// See Also
+    /// --------
+    /// VibrationEstimator.push_many : Many samples in one call.
+    ///
+    /// Examples
+    /// --------
+    /// >>> import uibo
+    /// >>> est = uibo.field.VibrationEstimator(window=2)
+    /// >>> est.push(0.0, 10.0, 0.5) is None, round(est.push(0.1, 10.0, 0.5), 5)
+    /// (True, 0.19335)
     fn push(&mut self, t: f64, accel_z: f64, speed: f64) -> Result<Option<f64>> {
         Self::check_sample(t, accel_z, None)?;
         Ok(self.inner.push(t, accel_z, speed))
     }
 
-    /// Feeds samples in order (`speed` one number or one per sample); returns the times and
-    /// values of the estimates posted, as two arrays. All samples are checked first: on an
-    /// error the estimator is unchanged.
+    /// Feeds many IMU samples in order and returns the estimates posted.
+    ///
+    /// All samples are checked first: on an error the estimator is unchanged. The samples are
+    /// processed with the GIL released.
+    ///
+    /// Parameters
+    /// ----------
+    /// t : array-like of shape (n,)
+    ///     Times of the samples (s).
+    /// accel_z : array-like of shape (n,)
+    ///     Vertical accelerations, gravity included (m/s²).
+    /// speed : float or array-like of shape (n,)
+    ///     The speed (m/s), one for all samples or one per sample.
+    ///
+    /// Returns
+    /// -------
+    /// times : ndarray of shape (k,)
+    ///     Times of the samples that posted an estimate.
+    /// values : ndarray of shape (k,)
+    ///     The estimates posted (m/s²).
+    ///
+    /// Raises
+    /// ------
+    /// ShapeError
+    ///     ``t`` and ``accel_z`` are not 1-D arrays of one length, or ``speed`` is neither one
+    ///     number nor of their length.
+    /// InvalidInputError
+    ///     A time or acceleration is not finite (the message gives its index).
+    ///
+    /// See Also
+    /// --------
+    /// VibrationEstimator.push : One sample at a time.
+    ///
+    /// Examples
+    /// --------
+    /// >>> import numpy as np, uibo
+    /// >>> est = uibo.field.VibrationEstimator(window=4)
+    /// >>> times, values = est.push_many(np.arange(10) / 10, np.full(10, 10.0), 0.5)
+    /// >>> times.tolist()
+    /// [0.3, 0.8]
     fn push_many<'py>(
         &mut self,
         py: Python<'py>,
@@ -275,7 +392,7 @@ impl VibrationEstimator {
         ))
     }
 
-    /// Forgets the samples and the last posting time.
+    /// Forgets the samples and the last posting time; the settings are kept.
     fn reset(&mut self) -> Result<()> {
         self.inner = Estimator::new(self.settings.clone())?;
         Ok(())
@@ -287,7 +404,7 @@ impl VibrationEstimator {
         self.settings.window
     }
 
-    /// Posting rate (Hz).
+    /// Highest posting rate (Hz).
     #[getter]
     fn rate_hz(&self) -> f64 {
         self.settings.rate_hz

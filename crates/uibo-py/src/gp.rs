@@ -13,7 +13,83 @@ use crate::errors::{Error, Result, extract_count, extract_usize};
 
 /// Gaussian-process regression on Gaussian (uncertain) inputs with the expected SE kernel.
 ///
-/// `lengthscale` is one float (isotropic in whatever dimension `X` has) or one per dimension.
+/// Each training input is a distribution ``N(X[i], X_cov[i])``, a location known only up to its
+/// localisation covariance, and the kernel between two inputs is the squared-exponential kernel
+/// averaged over both locations, in closed form. With ``X_cov=None`` every input is a point and
+/// the model is an ordinary GP with the SE kernel. Predictions are of the latent function: the
+/// ``std`` and ``cov`` of :meth:`predict` exclude the observation noise. The numerical work runs
+/// in Rust with the GIL released.
+///
+/// Parameters
+/// ----------
+/// lengthscale : float or array-like of shape (d,)
+///     The SE lengthscale ``l``: one float is isotropic (in whatever dimension ``X`` has), an
+///     array holds one lengthscale per input dimension.
+/// signal_std : float, default=1.0
+///     Signal standard deviation ``sf`` (the prior variance of the function is ``sf²``).
+/// noise_std : float, default=0.1
+///     Observation-noise standard deviation ``sn``.
+/// mean : float or "optimal", default=0.0
+///     The constant prior mean ``m0``; ``"optimal"`` estimates it at every fit by generalised
+///     least squares (see :attr:`mean`).
+/// diagonal : {"same-input", "embedding"}, default="same-input"
+///     The kernel between an input and itself (the diagonal of the Gram matrix, the prior
+///     variance at a query): ``sf²`` (``"same-input"``, the paper's convention) or the pair
+///     formula at zero distance, ``sf² |I + 2 Λ⁻¹ Σ|^(-1/2)`` (``"embedding"``, the kernel mean
+///     embedding).
+///
+/// Attributes
+/// ----------
+/// lengthscale : ndarray of shape (d,)
+///     The lengthscales (the learnt ones after :meth:`optimize`).
+/// signal_std, noise_std : float
+///     The signal and noise standard deviations.
+/// mean : float
+///     The prior mean (the fitted estimate with ``mean="optimal"``).
+/// hyperparameters : dict of str to float
+///     The hyperparameters by name, in natural units.
+/// n_samples : int
+///     Number of observations.
+/// n_features : int or None
+///     Input dimension (``None`` before fit).
+/// optimization_report : dict or None
+///     What the last :meth:`optimize` achieved.
+///
+/// Raises
+/// ------
+/// InvalidInputError
+///     A hyperparameter is not finite and positive, ``mean`` is neither a number nor
+///     ``"optimal"``, or ``diagonal`` is unknown.
+///
+/// See Also
+/// --------
+/// expected_se_kernel : One off-diagonal entry of the Gram matrix.
+/// Planner : Bayesian optimisation with this model.
+/// uibo.sklearn.UncertainGaussianProcessRegressor : This model as a scikit-learn estimator.
+///
+/// Notes
+/// -----
+/// With ``Λ = diag(l_1², …, l_d²)`` the SE kernel is
+/// ``k(x, x') = sf² exp(-½ (x - x')ᵀ Λ⁻¹ (x - x'))``. Its expectation over two independent
+/// inputs ``x_a ~ N(μa, Σa)`` and ``x_b ~ N(μb, Σb)`` (Girard 2004) is
+///
+/// ``E[k(x_a, x_b)] = sf² |I + Λ⁻¹(Σa+Σb)|^(-1/2) exp(-½ (μa-μb)ᵀ (Λ+Σa+Σb)⁻¹ (μa-μb))``
+///
+/// the Gram entry of two different observations, even with equal means and covariances. An
+/// observation paired with itself takes the ``diagonal`` convention instead: with
+/// ``"same-input"`` the Gram matrix has ``sf² (1 - |I + 2 Λ⁻¹ Σ_i|^(-1/2)) ≥ 0`` more on its
+/// diagonal than the pair formula gives, so an uncertain location acts as extra noise on its
+/// own observation. ``docs/method.md`` (§1, §2) derives the formulas and names their tests.
+///
+/// Examples
+/// --------
+/// >>> import numpy as np, uibo
+/// >>> X = np.array([[0.1, 0.2], [0.5, 0.5], [0.8, 0.3]])
+/// >>> gp = uibo.GaussianProcess(lengthscale=0.1, mean=3.0)
+/// >>> gp = gp.fit(X, [3.2, 2.5, 3.9], X_cov=np.full((3, 2), 0.07**2))
+/// >>> mean, std = gp.predict([[0.5, 0.5]], return_std=True)
+/// >>> mean.shape, std.shape
+/// ((1,), (1,))
 #[pyclass(module = "uibo", name = "GaussianProcess")]
 #[derive(Clone)]
 pub struct GaussianProcess {
@@ -87,7 +163,56 @@ impl GaussianProcess {
         Ok(gp)
     }
 
-    /// Fits to `y[i]` observed at `N(X[i], X_cov[i])`; returns self.
+    /// Fits the model to ``y[i]`` observed at the uncertain inputs ``N(X[i], X_cov[i])``.
+    ///
+    /// Any previous data are replaced; the hyperparameters are kept (see :meth:`optimize` to learn
+    /// them).
+    ///
+    /// Parameters
+    /// ----------
+    /// X : array-like of shape (n, d)
+    ///     Means of the training inputs.
+    /// y : array-like of shape (n,)
+    ///     Observed targets.
+    /// X_cov : array-like of shape (n, d) or (n, d, d), default=None
+    ///     Covariances of the inputs: ``None`` (points), variances per dimension ``(n, d)`` or full
+    ///     covariance matrices ``(n, d, d)``, each symmetric positive semi-definite.
+    ///
+    /// Returns
+    /// -------
+    /// self : GaussianProcess
+    ///     The fitted model (this object).
+    ///
+    /// Raises
+    /// ------
+    /// ShapeError
+    ///     ``X``, ``y``, ``X_cov`` and the lengthscales do not agree in shape.
+    /// InvalidInputError
+    ///     A value is not finite, or a covariance is not symmetric positive semi-definite.
+    /// NumericalError
+    ///     The Gram matrix stays indefinite with the largest jitter.
+    ///
+    /// See Also
+    /// --------
+    /// GaussianProcess.add : Adds one observation in O(n²).
+    /// GaussianProcess.optimize : Learns the hyperparameters.
+    ///
+    /// Notes
+    /// -----
+    /// The Gram matrix ``K_y = K + sn² I``, with ``K_ij`` the expected SE kernel between inputs
+    /// ``i`` and ``j`` (the diagonal as ``diagonal`` says), is factorised by Cholesky in O(n³). If
+    /// it is not numerically positive definite, the jitters ``1e-10``, ``1e-8``, ``1e-6`` and
+    /// ``1e-4`` times ``sf²`` are tried on its diagonal, in this order. With ``mean="optimal"`` the
+    /// prior mean becomes ``m0 = 1ᵀ K_y⁻¹ y / 1ᵀ K_y⁻¹ 1``.
+    ///
+    /// Examples
+    /// --------
+    /// >>> import numpy as np, uibo
+    /// >>> X = np.array([[0.1, 0.2], [0.5, 0.5], [0.8, 0.3]])
+    /// >>> gp = uibo.GaussianProcess(lengthscale=0.1)
+    /// >>> gp = gp.fit(X, [3.2, 2.5, 3.9], X_cov=[[0.01, 0.01]] * 3)
+    /// >>> gp.n_samples, gp.n_features
+    /// (3, 2)
     #[pyo3(signature = (X, y, X_cov=None))]
     #[allow(non_snake_case)]
     fn fit<'py>(
@@ -106,7 +231,63 @@ impl GaussianProcess {
         Ok(slf)
     }
 
-    /// Posterior mean at `N(X[i], X_cov[i])`, with the latent std or covariance if asked.
+    /// Predicts the posterior at the query inputs ``N(X[i], X_cov[i])``.
+    ///
+    /// The mean always; the latent standard deviation or covariance (without the observation noise)
+    /// on request, as scikit-learn's ``GaussianProcessRegressor.predict``.
+    ///
+    /// Parameters
+    /// ----------
+    /// X : array-like of shape (n, d)
+    ///     Means of the queries.
+    /// X_cov : array-like of shape (n, d) or (n, d, d), default=None
+    ///     Covariances of the queries, as for :meth:`fit` (``None``: points).
+    /// return_std : bool, default=False
+    ///     Also return the latent standard deviation at each query.
+    /// return_cov : bool, default=False
+    ///     Also return the latent covariance between the queries.
+    ///
+    /// Returns
+    /// -------
+    /// mean : ndarray of shape (n,)
+    ///     Posterior mean ``m(P*)`` at each query.
+    /// std : ndarray of shape (n,)
+    ///     Posterior latent standard deviation ``sqrt(v(P*))``; only with ``return_std=True``.
+    /// cov : ndarray of shape (n, n)
+    ///     Posterior latent covariance of the queries; only with ``return_cov=True``.
+    ///
+    /// Raises
+    /// ------
+    /// NotFittedError
+    ///     The model has no data yet.
+    /// InvalidInputError
+    ///     Both ``return_std`` and ``return_cov`` are true, or a query is invalid.
+    /// ShapeError
+    ///     The queries do not have the model's dimension.
+    ///
+    /// See Also
+    /// --------
+    /// GaussianProcess.fit : Gives the model its data.
+    ///
+    /// Notes
+    /// -----
+    /// For a query ``P* = N(u*, S*)``, with ``k*`` its expected kernel with each training input,
+    /// ``K_y`` the Gram matrix of :meth:`fit` and ``r = y - m0``:
+    ///
+    /// ``m(P*) = m0 + k*ᵀ K_y⁻¹ r``,  ``v(P*) = k(P*, P*) - k*ᵀ K_y⁻¹ k*``
+    ///
+    /// where ``k(P*, P*)`` is the prior variance under the ``diagonal`` convention (``sf²`` for
+    /// ``"same-input"``); ``v`` is clamped to ``[0, k(P*, P*)]``. Results do not depend on the
+    /// number of threads.
+    ///
+    /// Examples
+    /// --------
+    /// >>> import numpy as np, uibo
+    /// >>> X = np.array([[0.1, 0.2], [0.5, 0.5], [0.8, 0.3]])
+    /// >>> gp = uibo.GaussianProcess(lengthscale=0.1, mean=3.0).fit(X, [3.2, 2.5, 3.9])
+    /// >>> mean, cov = gp.predict([[0.5, 0.5], [0.2, 0.2]], return_cov=True)
+    /// >>> mean.shape, cov.shape
+    /// ((2,), (2, 2))
     #[pyo3(signature = (X, X_cov=None, return_std=false, return_cov=false))]
     #[allow(non_snake_case)]
     fn predict<'py>(
@@ -140,7 +321,41 @@ impl GaussianProcess {
         }
     }
 
-    /// Adds one observation `y` at `N(x, x_cov)` in O(n²) (the first one fits).
+    /// Adds one observation ``y`` at the uncertain input ``N(x, x_cov)`` in O(n²).
+    ///
+    /// The Cholesky factor is extended by one row instead of refactorised (the first observation
+    /// fits); the result agrees with a refit on all the data. The learning report of
+    /// :meth:`optimize` is cleared.
+    ///
+    /// Parameters
+    /// ----------
+    /// x : array-like of shape (d,)
+    ///     Mean of the input.
+    /// y : float
+    ///     The observed target (a single number).
+    /// x_cov : array-like of shape (d,) or (d, d), default=None
+    ///     Covariance of the input: ``None`` (a point), variances ``(d,)`` or a full matrix.
+    ///
+    /// Raises
+    /// ------
+    /// ShapeError
+    ///     ``y`` is not a single number, or ``x`` does not have the model's dimension.
+    /// InvalidInputError
+    ///     A value is not finite, or ``x_cov`` is not symmetric positive semi-definite.
+    ///
+    /// See Also
+    /// --------
+    /// GaussianProcess.fit : Fits all the data at once.
+    /// Planner.observe : The same for a planner.
+    ///
+    /// Examples
+    /// --------
+    /// >>> import uibo
+    /// >>> gp = uibo.GaussianProcess(lengthscale=0.1)
+    /// >>> gp.add([0.5, 0.5], 3.2, x_cov=[0.005, 0.005])
+    /// >>> gp.add([0.2, 0.7], 2.9)
+    /// >>> gp.n_samples
+    /// 2
     #[pyo3(signature = (x, y, x_cov=None))]
     fn add(
         &mut self,
@@ -163,8 +378,44 @@ impl GaussianProcess {
         Ok(())
     }
 
-    /// The log marginal likelihood of the data; with `eval_gradient`, also its gradient with
-    /// respect to `log(lengthscale…), log(signal_std), log(noise_std)`.
+    /// Returns the log marginal likelihood of the training data, and its gradient if asked.
+    ///
+    /// Parameters
+    /// ----------
+    /// eval_gradient : bool, default=False
+    ///     Also return the gradient with respect to the log-hyperparameters.
+    ///
+    /// Returns
+    /// -------
+    /// log_likelihood : float
+    ///     ``log p(y | X, X_cov)`` under the current hyperparameters.
+    /// log_likelihood_gradient : ndarray of shape (d + 2,)
+    ///     Its gradient with respect to ``log(lengthscale[0]), …, log(lengthscale[d-1]),
+    ///     log(signal_std), log(noise_std)`` (the order of :attr:`hyperparameters`); only with
+    ///     ``eval_gradient=True``.
+    ///
+    /// Raises
+    /// ------
+    /// NotFittedError
+    ///     The model has no data yet.
+    ///
+    /// See Also
+    /// --------
+    /// GaussianProcess.optimize : Maximises it over the hyperparameters.
+    ///
+    /// Notes
+    /// -----
+    /// With the Cholesky factor ``K_y = L Lᵀ`` and ``r = y - m0``,
+    /// ``log p = -½ rᵀ K_y⁻¹ r - Σ_i log L_ii - (n/2) log 2π``; each partial derivative is
+    /// ``½ tr[(α αᵀ - K_y⁻¹) ∂K_y/∂θ]`` with ``α = K_y⁻¹ r``.
+    ///
+    /// Examples
+    /// --------
+    /// >>> import uibo
+    /// >>> gp = uibo.GaussianProcess(lengthscale=0.1).fit([[0.1, 0.2], [0.5, 0.5]], [3.2, 2.5])
+    /// >>> value, gradient = gp.log_marginal_likelihood(eval_gradient=True)
+    /// >>> gradient.shape
+    /// (4,)
     #[pyo3(signature = (eval_gradient=false))]
     fn log_marginal_likelihood<'py>(
         &self,
@@ -182,10 +433,57 @@ impl GaussianProcess {
         }
     }
 
-    /// Learns the hyperparameters by maximising the log marginal likelihood; returns self.
+    /// Learns the hyperparameters by maximising the log marginal likelihood.
     ///
-    /// `bounds` maps hyperparameter names (`"lengthscale"`, `"lengthscale[q]"`, `"signal_std"`,
-    /// `"noise_std"`) to `(lower, upper)`; `fixed` names those held at their current value.
+    /// The lengthscales, ``signal_std`` and ``noise_std`` are optimised in log space inside bounds;
+    /// the input covariances are data and are never learnt, nor is the prior mean. The model is
+    /// refitted with the best hyperparameters found and :attr:`optimization_report` tells what was
+    /// achieved.
+    ///
+    /// Parameters
+    /// ----------
+    /// method : {"lbfgs", "cobyla"}, default="lbfgs"
+    ///     The optimiser: bounded L-BFGS on the analytic gradient (``"l-bfgs"`` and ``"l-bfgs-b"``
+    ///     are the same) or the derivative-free COBYLA (the paper's choice for the field robot).
+    /// restarts : int, default=5
+    ///     Random starts, drawn uniformly in the log-bounds, beyond the current values.
+    /// seed : int, default=0
+    ///     Seed of the random starts (results are reproducible and do not depend on the threads).
+    /// max_evaluations : int, default=500
+    ///     Most likelihood evaluations per start.
+    /// bounds : dict of str to (float, float), optional
+    ///     ``(lower, upper)`` in natural units by hyperparameter name: ``"lengthscale"`` (every
+    ///     lengthscale), ``"lengthscale[q]"``, ``"signal_std"``, ``"noise_std"``. The defaults are
+    ///     ``[1e-3, 1e3]`` for the lengthscales and ``signal_std``, ``[1e-4, 1e2]`` for
+    ///     ``noise_std``.
+    /// fixed : sequence of str, optional
+    ///     Names of the hyperparameters held at their current value.
+    ///
+    /// Returns
+    /// -------
+    /// self : GaussianProcess
+    ///     The refitted model (this object).
+    ///
+    /// Raises
+    /// ------
+    /// NotFittedError
+    ///     The model has no data yet.
+    /// InvalidInputError
+    ///     An unknown ``method`` or hyperparameter name, or invalid bounds.
+    ///
+    /// See Also
+    /// --------
+    /// GaussianProcess.log_marginal_likelihood : The objective.
+    ///
+    /// Examples
+    /// --------
+    /// >>> import numpy as np, uibo
+    /// >>> rng = np.random.default_rng(0)
+    /// >>> X = rng.uniform(size=(20, 2))
+    /// >>> gp = uibo.GaussianProcess(lengthscale=0.5).fit(X, np.sin(4 * X[:, 0]))
+    /// >>> gp = gp.optimize(restarts=2, fixed=["noise_std"])
+    /// >>> sorted(gp.optimization_report)
+    /// ['converged', 'evaluations', 'log_marginal_likelihood', 'params', 'successful_starts']
     #[pyo3(
         signature = (method="lbfgs", restarts=None, seed=None, max_evaluations=None, bounds=None, fixed=None),
         text_signature = "(self, method='lbfgs', restarts=5, seed=0, max_evaluations=500, bounds=None, fixed=None)"
@@ -228,7 +526,7 @@ impl GaussianProcess {
         Ok(slf)
     }
 
-    /// The lengthscales, one per dimension (one entry if isotropic and not fitted yet).
+    /// The lengthscales, one per input dimension (one entry if isotropic and not fitted yet).
     #[getter]
     fn lengthscale<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         match &self.fitted {
@@ -237,20 +535,22 @@ impl GaussianProcess {
         }
     }
 
-    /// The signal standard deviation `sf`.
+    /// The signal standard deviation ``sf``.
     #[getter]
     fn signal_std(&self) -> f64 {
         self.signal_std
     }
 
-    /// The observation-noise standard deviation `sn`.
+    /// The observation-noise standard deviation ``sn``.
     #[getter]
     fn noise_std(&self) -> f64 {
         self.noise_std
     }
 
-    /// The constant prior mean `m0`; with `mean="optimal"`, the fitted model's GLS estimate
-    /// `1ᵀ K_y⁻¹ y / 1ᵀ K_y⁻¹ 1` (0 before fit).
+    /// The constant prior mean ``m0``.
+    ///
+    /// With ``mean="optimal"`` it is the fitted model's generalised-least-squares estimate
+    /// ``1ᵀ K_y⁻¹ y / 1ᵀ K_y⁻¹ 1`` (0 before fit).
     #[getter]
     fn mean(&self) -> f64 {
         match (&self.fitted, self.mean_policy) {
@@ -259,19 +559,24 @@ impl GaussianProcess {
         }
     }
 
-    /// `"fixed"` (the prior mean is the `mean` given) or `"optimal"` (estimated at every fit).
+    /// How the prior mean is set: ``"fixed"`` or ``"optimal"``.
+    ///
+    /// ``"fixed"``: the ``mean`` given; ``"optimal"``: estimated at every fit.
     #[getter]
     fn mean_policy(&self) -> &'static str {
         mean_policy_name(self.mean_policy)
     }
 
-    /// The diagonal convention: `"same-input"` or `"embedding"`.
+    /// The diagonal convention of the kernel: ``"same-input"`` or ``"embedding"``.
     #[getter]
     fn diagonal(&self) -> String {
         self.diagonal.to_string()
     }
 
-    /// Hyperparameters by name, natural units (the order of the LML gradient).
+    /// The hyperparameters by name, in natural units.
+    ///
+    /// ``lengthscale[0]``, …, ``signal_std``, ``noise_std``: the order of the gradient of
+    /// :meth:`log_marginal_likelihood`.
     #[getter]
     fn hyperparameters<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyDict>> {
         let dim = match &self.fitted {
@@ -298,13 +603,17 @@ impl GaussianProcess {
         self.fitted.as_ref().map_or(0, FittedGp::len)
     }
 
-    /// Input dimension (`None` before fit).
+    /// Input dimension (``None`` before fit).
     #[getter]
     fn n_features(&self) -> Option<usize> {
         self.fitted.as_ref().map(|f| f.gp().dim())
     }
 
-    /// What the last `optimize` achieved (`None` if the data or hyperparameters changed since).
+    /// What the last :meth:`optimize` achieved, or ``None``.
+    ///
+    /// A dict with ``log_marginal_likelihood``, ``params`` (the hyperparameters by name),
+    /// ``evaluations``, ``converged`` and ``successful_starts``; ``None`` before any
+    /// :meth:`optimize` or once the data or hyperparameters changed.
     #[getter]
     fn optimization_report<'py>(&self, py: Python<'py>) -> Result<Option<Bound<'py, PyDict>>> {
         let Some(r) = &self.report else {
@@ -323,7 +632,28 @@ impl GaussianProcess {
         Ok(Some(d))
     }
 
-    /// The training data `(X, X_cov, y)`: means `(n, d)`, covariances `(n, d, d)`, targets.
+    /// Returns the training data.
+    ///
+    /// Returns
+    /// -------
+    /// X : ndarray of shape (n, d)
+    ///     Means of the inputs.
+    /// X_cov : ndarray of shape (n, d, d)
+    ///     Their covariances (zero for points).
+    /// y : ndarray of shape (n,)
+    ///     The targets.
+    ///
+    /// Raises
+    /// ------
+    /// NotFittedError
+    ///     The model has no data yet.
+    ///
+    /// Examples
+    /// --------
+    /// >>> import uibo
+    /// >>> gp = uibo.GaussianProcess(lengthscale=0.1).fit([[0.1, 0.2], [0.5, 0.5]], [3.2, 2.5])
+    /// >>> [a.shape for a in gp.training_data()]
+    /// [(2, 2), (2, 2, 2), (2,)]
     fn training_data<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyTuple>> {
         let f = self.fitted()?;
         let inputs = f.inputs();

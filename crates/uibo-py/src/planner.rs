@@ -15,14 +15,48 @@ use crate::convert::{self, to_array1};
 use crate::errors::{Error, Result, extract_count, extract_usize};
 use crate::gp::GaussianProcess;
 
-/// The ask/tell planner: `suggest` where to go next, `observe` what was felt there.
+/// The ask/tell planner: :meth:`suggest` where to go next, :meth:`observe` what was felt there.
+///
+/// This native class is the base of :class:`uibo.Planner`, which documents the constructor's
+/// parameters and adds the deprecated signature of earlier releases; use that one.
+///
+/// See Also
+/// --------
+/// uibo.Planner : The public planner.
 #[pyclass(module = "uibo._uibo", name = "Planner", subclass)]
 pub struct Planner {
     inner: uibo_core::Planner<SquaredExponential>,
 }
 
-/// What `Planner.suggest` returns: the target, its acquisition value and, with safety on, the
-/// path's risk and whether it is safe.
+/// A target suggested by :meth:`Planner.suggest`.
+///
+/// Its acquisition value and, with path-aware safety on, the risk of the straight path to it and
+/// whether that path is safe. Suggestions are made by the planner only (the class has no public
+/// constructor) and are immutable.
+///
+/// Attributes
+/// ----------
+/// target : ndarray of shape (d,)
+///     Where to go next, inside the bounds.
+/// value : float
+///     The acquisition value at the target.
+/// risk : float or None
+///     The path's risk with safety on, else ``None``.
+/// safe : bool
+///     Whether the path is safe (always true without safety).
+///
+/// See Also
+/// --------
+/// Planner.suggest : Makes suggestions.
+/// SafetyOptions : Path-aware safety.
+///
+/// Examples
+/// --------
+/// >>> import uibo
+/// >>> planner = uibo.Planner(uibo.GaussianProcess(lengthscale=0.1), [[0.0, 1.0], [0.0, 1.0]])
+/// >>> s = planner.suggest([0.5, 0.5])
+/// >>> s.target.tolist(), s.value, s.risk, s.safe
+/// ([0.5, 0.5], 0.0, None, True)
 #[pyclass(module = "uibo", name = "Suggestion", frozen)]
 pub struct Suggestion {
     inner: uibo_core::Suggestion,
@@ -30,7 +64,7 @@ pub struct Suggestion {
 
 #[pymethods]
 impl Suggestion {
-    /// Where to go next `(d,)`, inside the bounds.
+    /// Where to go next, an array of shape ``(d,)`` inside the bounds.
     #[getter]
     fn target<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         to_array1(py, &self.inner.target)
@@ -42,14 +76,19 @@ impl Suggestion {
         self.inner.value
     }
 
-    /// With safety on, the path's risk `max_t m(Q_t) + β sqrt(v(Q_t))`; else `None`.
+    /// The risk of the path to the target with safety on, else ``None``.
+    ///
+    /// The largest upper confidence bound of the cost along the path,
+    /// ``max_t m(Q_t) + β sqrt(v(Q_t))`` (see :class:`SafetyOptions`).
     #[getter]
     fn risk(&self) -> Option<f64> {
         self.inner.risk
     }
 
-    /// `False` only when safety is on and no candidate path was safe (the target is then the
-    /// least risky candidate).
+    /// Whether the path to the target is safe (``risk`` at most the threshold).
+    ///
+    /// ``False`` only when safety is on and no candidate path was safe: the target is then the
+    /// least risky candidate.
     #[getter]
     fn safe(&self) -> bool {
         self.inner.safe
@@ -238,8 +277,23 @@ impl Planner {
         Ok(Planner { inner })
     }
 
-    /// The next target from the location estimate (and its covariance, read by path-aware
-    /// safety under UIBO), as a `Suggestion`.
+    /// Suggests the next target from the location estimate.
+    ///
+    /// Parameters
+    /// ----------
+    /// estimate : array-like of shape (d,)
+    ///     The location estimate ``x̂`` (the origin of DUCB's distance and of the safety path).
+    /// estimate_cov : array-like of shape (d,) or (d, d), optional
+    ///     Its covariance ``Σ_e``; only path-aware safety under UIBO reads it.
+    ///
+    /// Returns
+    /// -------
+    /// Suggestion
+    ///     The target, its acquisition value, the path's risk and whether it is safe.
+    ///
+    /// See Also
+    /// --------
+    /// uibo.Planner.suggest : The public method (documented there).
     #[pyo3(signature = (estimate, estimate_cov=None))]
     fn suggest(
         &self,
@@ -259,8 +313,43 @@ impl Planner {
         Ok(Suggestion { inner: s })
     }
 
-    /// Adds the observation `y` felt at `N(x, x_cov)` (`x_cov` `None`, `(d,)` variances or
-    /// `(d, d)`); may relearn hyperparameters (see `relearn_every`).
+    /// Adds the observation ``y`` felt at the uncertain location ``N(x, x_cov)``.
+    ///
+    /// The GP is updated in O(n²) (the first observation fits); with ``relearn_every`` set, the
+    /// hyperparameters are then relearnt (maximum marginal likelihood) after every that many
+    /// observations.
+    ///
+    /// Parameters
+    /// ----------
+    /// x : array-like of shape (d,)
+    ///     The location estimate where the observation was made (typically the estimate reached
+    ///     after going to a suggested target).
+    /// y : float
+    ///     The observed value (a single number), e.g. the vibration felt.
+    /// x_cov : array-like of shape (d,) or (d, d), default=None
+    ///     Covariance of the location: ``None`` (a point), variances ``(d,)`` or a full matrix.
+    ///     The GP of UIBO uses it; those of BO and UBO are fitted on the means (the paper's
+    ///     baselines), and :attr:`model` keeps it either way.
+    ///
+    /// Raises
+    /// ------
+    /// ShapeError
+    ///     ``y`` is not a single number, or ``x`` does not have the planner's dimension.
+    /// InvalidInputError
+    ///     A value is not finite, or ``x_cov`` is not symmetric positive semi-definite.
+    ///
+    /// See Also
+    /// --------
+    /// Planner.suggest : Where to observe next.
+    /// GaussianProcess.add : The same for a model.
+    ///
+    /// Examples
+    /// --------
+    /// >>> import uibo
+    /// >>> planner = uibo.Planner(uibo.GaussianProcess(lengthscale=0.1), [[0.0, 1.0], [0.0, 1.0]])
+    /// >>> planner.observe([0.5, 0.5], 3.2, x_cov=[0.005, 0.005])
+    /// >>> planner.n_observations
+    /// 1
     #[pyo3(signature = (x, y, x_cov=None))]
     fn observe(
         &mut self,
@@ -277,7 +366,43 @@ impl Planner {
         Ok(())
     }
 
-    /// Posterior `(mean, std)` (latent std) of the planner's GP at `N(X[i], X_cov[i])`.
+    /// Predicts the posterior of the planner's GP at the inputs ``N(X[i], X_cov[i])``.
+    ///
+    /// This is the posterior the acquisition reads: under BO and UBO it is fitted on the means
+    /// of the observations.
+    ///
+    /// Parameters
+    /// ----------
+    /// X : array-like of shape (n, d)
+    ///     Means of the queries.
+    /// X_cov : array-like of shape (n, d) or (n, d, d), default=None
+    ///     Their covariances (``None``: points).
+    ///
+    /// Returns
+    /// -------
+    /// mean : ndarray of shape (n,)
+    ///     Posterior mean at each query.
+    /// std : ndarray of shape (n,)
+    ///     Posterior latent standard deviation (without the observation noise).
+    ///
+    /// Raises
+    /// ------
+    /// NotFittedError
+    ///     The planner has no observations yet.
+    ///
+    /// See Also
+    /// --------
+    /// GaussianProcess.predict : The same for a model.
+    /// Planner.model : The planner's GP as a model.
+    ///
+    /// Examples
+    /// --------
+    /// >>> import uibo
+    /// >>> planner = uibo.Planner(uibo.GaussianProcess(lengthscale=0.1), [[0.0, 1.0], [0.0, 1.0]])
+    /// >>> planner.observe([0.5, 0.5], 3.2)
+    /// >>> mean, std = planner.posterior([[0.5, 0.5], [0.9, 0.1]])
+    /// >>> mean.shape
+    /// (2,)
     #[pyo3(signature = (X, X_cov=None))]
     #[allow(non_snake_case)]
     fn posterior<'py>(
@@ -297,7 +422,43 @@ impl Planner {
         Ok(PyTuple::new(py, [mean, std])?)
     }
 
-    /// The acquisition `suggest` maximises from `estimate`, at the rows of `points` `(m, d)`.
+    /// Evaluates the acquisition that :meth:`suggest` maximises at given points.
+    ///
+    /// Parameters
+    /// ----------
+    /// estimate : array-like of shape (d,)
+    ///     The location estimate ``x̂`` (the origin of DUCB's distance term).
+    /// points : array-like of shape (m, d)
+    ///     The targets at which to evaluate the acquisition.
+    ///
+    /// Returns
+    /// -------
+    /// ndarray of shape (m,)
+    ///     The acquisition at each point (larger is better; 0 before any observation).
+    ///
+    /// Raises
+    /// ------
+    /// ShapeError
+    ///     ``estimate`` or ``points`` does not have the planner's dimension.
+    ///
+    /// See Also
+    /// --------
+    /// Planner.suggest : Maximises this acquisition.
+    ///
+    /// Notes
+    /// -----
+    /// For DUCB (the paper's acquisition) the value at a target ``x`` is
+    /// ``-m(Q(x)) + κ sqrt(v(Q(x))) - γ ||x - x̂||``, with ``Q(x)`` the query of the method:
+    /// the distribution ``N(x, Σ_x)`` (UIBO), the average over its sigma points (UBO) or the point
+    /// ``x`` (BO). Vibration is a cost, so low means are good.
+    ///
+    /// Examples
+    /// --------
+    /// >>> import uibo
+    /// >>> planner = uibo.Planner(uibo.GaussianProcess(lengthscale=0.1), [[0.0, 1.0], [0.0, 1.0]])
+    /// >>> planner.observe([0.5, 0.5], 3.2)
+    /// >>> planner.acquisition_values([0.5, 0.5], [[0.2, 0.2], [0.8, 0.8]]).shape
+    /// (2,)
     fn acquisition_values<'py>(
         &self,
         py: Python<'py>,
@@ -311,15 +472,26 @@ impl Planner {
         Ok(to_array1(py, &values))
     }
 
-    /// Re-estimates the hyperparameters now (only with `relearn_every` set); returns whether
-    /// it did.
+    /// Relearns the hyperparameters now, if the planner was built with ``relearn_every``.
+    ///
+    /// Returns
+    /// -------
+    /// bool
+    ///     Whether the hyperparameters were relearnt (``False`` without ``relearn_every`` or
+    ///     without observations).
+    ///
+    /// See Also
+    /// --------
+    /// GaussianProcess.optimize : Learning for a model.
     fn relearn(&mut self, py: Python<'_>) -> Result<bool> {
         let planner = &mut self.inner;
         Ok(crate::threads::run(py, || planner.relearn())?.is_some())
     }
 
-    /// A new `GaussianProcess` with the planner's current hyperparameters, fitted on its
-    /// observations (uncertain inputs kept); changing it does not change the planner.
+    /// The planner's GP as a new :class:`GaussianProcess`, fitted on its observations.
+    ///
+    /// It has the planner's current hyperparameters and keeps the uncertain inputs; changing it
+    /// does not change the planner.
     #[getter]
     fn model(&self, py: Python<'_>) -> Result<GaussianProcess> {
         let gp = self.inner.gp().clone();
@@ -330,31 +502,33 @@ impl Planner {
         })
     }
 
-    /// Number of observations.
+    /// Number of observations so far.
     #[getter]
     fn n_observations(&self) -> usize {
         self.inner.len()
     }
 
-    /// The dimension `d`.
+    /// The dimension ``d`` of the search box.
     #[getter]
     fn dim(&self) -> usize {
         self.inner.gp().dim()
     }
 
-    /// `"bo"`, `"ubo"` or `"uibo"`.
+    /// The method: ``"bo"``, ``"ubo"`` or ``"uibo"``.
     #[getter]
     fn method(&self) -> String {
         self.inner.config().method.to_string()
     }
 
-    /// `"ducb"`, `"es"`, `"ucb"` or `"ei"`.
+    /// The acquisition: ``"ducb"``, ``"es"``, ``"ucb"`` or ``"ei"``.
+    ///
+    /// ``"lcb"`` is accepted as a synonym of ``"ucb"`` and reported as ``"ucb"``.
     #[getter]
     fn acquisition(&self) -> String {
         self.inner.config().acquisition.to_string()
     }
 
-    /// The current hyperparameters by name (natural units).
+    /// The current hyperparameters by name, in natural units.
     #[getter]
     fn hyperparameters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let gp = self.inner.gp();

@@ -31,8 +31,33 @@ pub(crate) fn run<T: Send>(py: Python<'_>, work: impl FnOnce() -> T + Send) -> T
     })
 }
 
-/// Sets the number of threads of uibo's parallel work; `None` (or 0) restores the default, one
-/// per core. Raises `InvalidInputError` outside `0..=1024`.
+/// Sets the number of threads of uibo's parallel work.
+///
+/// It applies to every later call of the package (fits, predictions, suggestions, the experiment
+/// runner's default ``jobs``), from any Python thread. ``threadpoolctl.threadpool_limits`` sets
+/// it too (user API ``"uibo"``). Results do not depend on it.
+///
+/// Parameters
+/// ----------
+/// n : int or None, default=None
+///     Number of threads, at most 1024; ``None`` or 0 restores the default, one per core.
+///
+/// Raises
+/// ------
+/// InvalidInputError
+///     ``n`` is negative or more than 1024.
+///
+/// See Also
+/// --------
+/// get_num_threads : The current number.
+///
+/// Examples
+/// --------
+/// >>> import uibo
+/// >>> uibo.set_num_threads(1)
+/// >>> uibo.get_num_threads()
+/// 1
+/// >>> uibo.set_num_threads(None)
 #[pyfunction]
 #[pyo3(signature = (n=None))]
 pub(crate) fn set_num_threads(n: Option<&Bound<'_, PyAny>>) -> Result<()> {
@@ -63,7 +88,22 @@ pub(crate) fn set_num_threads(n: Option<&Bound<'_, PyAny>>) -> Result<()> {
     Ok(())
 }
 
-/// The number of threads uibo's parallel work uses now.
+/// Returns the number of threads uibo's parallel work uses now.
+///
+/// Returns
+/// -------
+/// int
+///     The count of :func:`set_num_threads`, else the number of cores.
+///
+/// See Also
+/// --------
+/// set_num_threads : Changes it.
+///
+/// Examples
+/// --------
+/// >>> import uibo
+/// >>> uibo.get_num_threads() >= 1
+/// True
 #[pyfunction]
 pub(crate) fn get_num_threads() -> usize {
     match pool() {
