@@ -5,6 +5,7 @@ test: lint rust-test docs python-test package
 
 lint:
 	cargo fmt --all -- --check
+	scripts/check-feature-sets.py
 	cargo clippy --workspace --all-targets -- -D warnings
 
 # `lint` also type-checks the cargo-fuzz targets (`fuzz` is a workspace member). uibo-core
@@ -28,8 +29,7 @@ python-test:
 		--no-deps --force-reinstall --root-user-action=ignore .
 	MYPYPATH=python python3 -m mypy.stubtest uibo._uibo
 	python3 -m mypy python/uibo
-	cargo build -q -p uibo-cli -p uibo-io --bin uibo --example write_sample_mcap \
-		--example plan_json
+	cargo test -q --workspace --no-run
 	python3 -m pytest -q -rs python/tests
 
 # What users install must build from its own contents: each crate meant for crates.io from its

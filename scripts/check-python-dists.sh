@@ -29,7 +29,9 @@ trap forget_uibo_artifacts EXIT
 python3 -m venv "$work/venv"
 py="$work/venv/bin/python"
 "$py" -m pip install --quiet --disable-pip-version-check numpy "maturin>=1.9,<2" twine
-CARGO_TARGET_DIR="$root/target" MATURIN_PEP517_ARGS="--profile dev" \
+# Our crates at opt-level 0 (the dependencies keep their own override, so they are reused): the
+# check is that the sdist builds and runs the quick start, not how fast.
+CARGO_PROFILE_DEV_OPT_LEVEL=0 CARGO_TARGET_DIR="$root/target" MATURIN_PEP517_ARGS="--profile dev" \
     "$py" -m pip install --quiet --disable-pip-version-check --no-build-isolation "$src"
 # the quick start, from outside the repository (so only the installed package is importable)
 python3 - "$root/README.md" > "$work/quickstart.py" <<'PY'

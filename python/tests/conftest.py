@@ -67,26 +67,9 @@ def pytest_terminal_summary(terminalreporter, exitstatus: int, config: pytest.Co
 
 
 @pytest.fixture(scope="session")
-def rust_examples() -> "Path":
+def rust_examples():
     """The folder of this checkout's built `uibo-io` examples (`write_sample_mcap`,
-    `plan_json`), built together with the `uibo` binary as `make python-test` does (a no-op
-    there): building them alone would resolve other dependency features and rebuild the
-    numerical crates a second time."""
-    import json
-    import shutil
-    import subprocess
-    from pathlib import Path
+    `plan_json`); see rust_builds.py."""
+    from rust_builds import examples_dir
 
-    repo = Path(__file__).resolve().parents[2]
-    if shutil.which("cargo") is None:
-        pytest.fail("cargo is needed to build the Rust examples the tests compare against")
-    subprocess.run(
-        ["cargo", "build", "-q", "-p", "uibo-cli", "-p", "uibo-io", "--bin", "uibo",
-         "--example", "write_sample_mcap", "--example", "plan_json"],
-        cwd=repo, check=True, timeout=1800,
-    )
-    metadata = subprocess.run(
-        ["cargo", "metadata", "--format-version", "1", "--no-deps"],
-        cwd=repo, check=True, capture_output=True, text=True, timeout=600,
-    )
-    return Path(json.loads(metadata.stdout)["target_directory"]) / "debug" / "examples"
+    return examples_dir()

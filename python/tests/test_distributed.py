@@ -1,6 +1,6 @@
 """uibo.distributed.run_sweep on a local Ray instance gives exactly the CLI's files.
 
-The reference is the real `uibo` binary (`cargo run -p uibo-cli -- run`), run on the same
+The reference is the real `uibo` binary (`uibo run`, rust_builds.py), run on the same
 configuration and seed; the sweep's folders must match it byte for byte.
 """
 
@@ -9,7 +9,6 @@ from __future__ import annotations
 import csv
 import ipaddress
 import os
-import shutil
 import subprocess
 import types
 from pathlib import Path
@@ -25,11 +24,10 @@ SMALL = ["--trials", "3", "--iterations", "5", "--methods", "bo-ducb,uibo-ducb",
 
 
 def cli_run(out: Path, *extra: str) -> None:
-    if shutil.which("cargo") is None:
-        pytest.fail("cargo is needed to run the CLI reference")
+    from rust_builds import uibo_command
+
     subprocess.run(
-        ["cargo", "run", "-q", "-p", "uibo-cli", "--", "run", "--out", str(out), "--quiet",
-         *SMALL, *extra],
+        [*uibo_command(), "run", "--out", str(out), "--quiet", *SMALL, *extra],
         cwd=ROOT,
         check=True,
     )

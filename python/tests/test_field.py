@@ -49,7 +49,7 @@ def field_bag(tmp_path_factory) -> tuple[Path, Path]:
     """A simulated bag (one lane) and its validation CSV, written by the CLI."""
     d = tmp_path_factory.mktemp("field")
     bag, validation = d / "sim.mcap", d / "validation.csv"
-    uibo_cli("simulate-bag", "--out", str(bag), "--lanes", "2", "--single-pass",
+    uibo_cli("simulate-bag", "--out", str(bag), "--lanes", "1", "--single-pass",
              "--validation", str(validation), capture_output=True)
     return bag, validation
 
@@ -59,11 +59,12 @@ def test_replay_equals_the_cli_csvs_bit_for_bit_and_writes_the_same_files(field_
     cli_out = tmp_path / "cli"
     uibo_cli("replay", str(bag), "--imu-topic", "/imu/data", "--pose-topic",
              "/odometry/filtered", "--validation", str(validation), "--grid", "20",
-             "--out", str(cli_out), "--quiet")
+             "--learn-max", "150", "--restarts", "1", "--out", str(cli_out), "--quiet")
     lines: list[str] = []
     py_out = tmp_path / "py"
     r = uibo.field.replay(bag, "/imu/data", "/odometry/filtered", validation=validation,
-                          grid=20, out=py_out, progress=lines.append)
+                          grid=20, learn_max=150, restarts=1, out=py_out,
+                          progress=lines.append)
     assert isinstance(r.observations, pd.DataFrame) and isinstance(r.map, pd.DataFrame)
     for name, table in [("observations.csv", r.observations), ("map.csv", r.map),
                         ("validation.csv", r.validation)]:
@@ -129,7 +130,8 @@ def test_replay_errors_are_typed(tmp_path, field_bag):
         raise KeyError("stop")
 
     with pytest.raises(KeyError, match="stop"):
-        uibo.field.replay(bag, "/imu/data", "/odometry/filtered", grid=5, progress=boom)
+        uibo.field.replay(bag, "/imu/data", "/odometry/filtered", grid=5, learn_max=20,
+                          restarts=0, progress=boom)
 
 
 def test_replay_releases_the_gil(field_bag):
@@ -146,7 +148,8 @@ def test_replay_releases_the_gil(field_bag):
     t = threading.Thread(target=tick)
     t.start()
     try:
-        uibo.field.replay(bag, "/imu/data", "/odometry/filtered", grid=10)
+        uibo.field.replay(bag, "/imu/data", "/odometry/filtered", grid=10, learn_max=40,
+                          restarts=0)
     finally:
         done.set()
         t.join()

@@ -52,7 +52,7 @@ def sample_mcap(tmp_path_factory, request) -> Path:
     given = os.environ.get("UIBO_SAMPLE_MCAP")
     if given:
         return Path(given)
-    example = request.getfixturevalue("rust_examples")  # built with the uibo binary
+    example = request.getfixturevalue("rust_examples")  # rust_builds.py
     out = tmp_path_factory.mktemp("mcap") / "sample.mcap"
     subprocess.run(
         [str(example / "write_sample_mcap"), str(out)], cwd=REPO, check=True, timeout=600

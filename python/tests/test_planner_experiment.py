@@ -1,9 +1,7 @@
 """uibo.Planner (ask/tell) and uibo.run_experiment (the CLI's experiment)."""
 
 import csv
-import os
 import pathlib
-import shutil
 import subprocess
 
 import numpy as np
@@ -127,16 +125,10 @@ def test_run_experiment_is_the_same_for_any_jobs_and_any_config_form(tmp_path):
 
 
 def cli_command():
-    """The uibo CLI: `UIBO_BIN` if set (it must be an executable), else this checkout's built
-    fresh by `cargo run` (so never a stale binary)."""
-    given = os.environ.get("UIBO_BIN")
-    if given:
-        if not os.access(given, os.X_OK):
-            pytest.fail(f"UIBO_BIN={given} is not an executable file")
-        return [given]
-    if shutil.which("cargo") is None:
-        pytest.fail("cargo is needed to run the uibo CLI (cargo run -p uibo-cli), or set UIBO_BIN")
-    return ["cargo", "run", "-q", "-p", "uibo-cli", "--"]
+    """The uibo CLI: `UIBO_BIN` if set, else this checkout's (rust_builds.py)."""
+    from rust_builds import uibo_command
+
+    return uibo_command()
 
 
 def test_run_experiment_equals_the_cli_summary_for_the_same_config_and_seed(tmp_path):

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import csv
 import math
-import shutil
 import subprocess
 from pathlib import Path
 
@@ -39,12 +38,10 @@ POSE_TYPES = {
 
 
 def uibo_cli(*args: str, **kwargs) -> subprocess.CompletedProcess:
-    """Runs the uibo CLI of this checkout, built fresh by cargo."""
-    if shutil.which("cargo") is None:
-        pytest.fail("cargo is needed to run the uibo CLI (cargo run -p uibo-cli)")
-    return subprocess.run(
-        ["cargo", "run", "-q", "-p", "uibo-cli", "--", *args], cwd=ROOT, check=True, **kwargs
-    )
+    """Runs the uibo CLI of this checkout (rust_builds.py)."""
+    from rust_builds import uibo_command
+
+    return subprocess.run([*uibo_command(), *args], cwd=ROOT, check=True, **kwargs)
 
 
 def accel(k: int) -> float:
