@@ -9,8 +9,9 @@ lint:
 	cargo clippy --workspace --all-targets -- -D warnings
 
 # `lint` also type-checks the cargo-fuzz targets (`fuzz` is a workspace member). uibo-core
-# without features is built by python-test's `cargo build -p uibo-cli`, which does not enable
-# serde; the serde round trip is tests/tests/serde.rs, which names the feature itself.
+# without its serde feature is type-checked, all targets, by scripts/check-packages.sh (no
+# packaged crate enables it); the serde round trip is tests/tests/serde.rs, which names the
+# feature itself.
 rust-test:
 	cargo test --workspace
 
@@ -19,11 +20,11 @@ docs:
 
 # Builds the `uibo` package (maturin, abi3) into the current Python, checks the repository's
 # stubs (python/uibo/_uibo.pyi) against the built module with stubtest and the package's own
-# annotations with mypy, then runs its tests. A dev
-# build reuses the dependencies rust-test compiled (the test profile inherits dev's opt-level 3
-# for dependencies), so it takes about a minute; `pip install .` without MATURIN_PEP517_ARGS
-# builds the release wheel. (Cargo's `test` profile cannot be used: it yields a test harness,
-# not a loadable extension.)
+# annotations with mypy, then runs its tests. The dev build reuses what rust-test compiled (the
+# test profile is the dev profile, and crates/uibo-py names the features the tests' resolution
+# adds: scripts/check-feature-sets.py), 40 s from a fresh clone; `pip install .` without
+# MATURIN_PEP517_ARGS builds the release wheel. `cargo test --no-run` (a no-op after rust-test)
+# provides the `uibo` binary and the examples the Python tests run (python/tests/rust_builds.py).
 python-test:
 	MATURIN_PEP517_ARGS="--profile dev" python3 -m pip install --quiet --no-build-isolation \
 		--no-deps --force-reinstall --root-user-action=ignore .
