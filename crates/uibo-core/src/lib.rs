@@ -58,6 +58,7 @@ mod special;
 
 pub mod acq_optim;
 pub mod acquisition;
+pub mod arrival;
 pub mod gp;
 pub mod input;
 pub mod kernel;

@@ -124,6 +124,112 @@ fn normal<R: Rng + ?Sized>(rng: &mut R) -> f64 {
     StandardNormal.sample(rng)
 }
 
+/// The integration points of the straight path `from → to` (`ceil(length / step)` equal steps,
+/// at least one, ending at `to`) with the step length: where [`Localiser::travel`] updates the
+/// walk, and where [`GpsDeniedArrival`] predicts it.
+fn path_samples<'a>(
+    from: &'a [f64],
+    to: &'a [f64],
+    step: f64,
+) -> impl Iterator<Item = (Vec<f64>, f64)> + 'a {
+    let length = from
+        .iter()
+        .zip(to)
+        .map(|(a, b)| (a - b) * (a - b))
+        .sum::<f64>()
+        .sqrt();
+    let steps = (length / step).ceil().max(1.0) as usize;
+    let delta = length / steps as f64;
+    (1..=steps).map(move |s| {
+        let t = s as f64 / steps as f64;
+        let p = from.iter().zip(to).map(|(a, b)| a + t * (b - a)).collect();
+        (p, delta)
+    })
+}
+
+/// The arrival covariance of [`LocalisationModel::GpsDenied`] as the planner can know it
+/// (a robot with a prior map of GNSS coverage): the variance the localiser will report on
+/// arrival, `v·I`, computed along the straight path by the localiser's own rule. Starting from
+/// the current estimate `from`: outside every zone the walk is at a fix (`v = gps_std²`); inside
+/// one it continues from the current variance (the mean of `from_cov`'s diagonal). At each
+/// path sample inside a zone `v` grows by `growth_per_metre · Δ` (starting from `gps_std²` when
+/// the robot enters a zone from a fix); outside, `v` returns to `gps_std²`.
+///
+/// The prediction is exact for the simulator's localiser when the robot drives the planned
+/// straight path (it is deterministic given the path); execution noise bends the true path.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GpsDeniedArrival {
+    dim: usize,
+    gps_std: f64,
+    growth_per_metre: f64,
+    zones: Vec<Zone>,
+    step: f64,
+}
+
+impl GpsDeniedArrival {
+    /// The predictor of a validated [`LocalisationModel::GpsDenied`] in dimension `dim`
+    /// (`None` for another model).
+    pub fn of(model: &LocalisationModel, dim: usize) -> Option<Self> {
+        match model {
+            LocalisationModel::GpsDenied {
+                gps_std,
+                growth_per_metre,
+                zones,
+                step,
+            } => Some(GpsDeniedArrival {
+                dim,
+                gps_std: *gps_std,
+                growth_per_metre: *growth_per_metre,
+                zones: zones.clone(),
+                step: *step,
+            }),
+            LocalisationModel::Isotropic { .. } => None,
+        }
+    }
+
+    fn in_zone(&self, x: &[f64]) -> bool {
+        self.zones.iter().any(|z| z.contains(x))
+    }
+
+    /// The variance `v` reported on arrival (see the type's docs).
+    pub fn arrival_variance(&self, from: &[f64], from_variance: f64, target: &[f64]) -> f64 {
+        let floor = self.gps_std * self.gps_std;
+        let mut fixed = !self.in_zone(from);
+        let mut variance = if fixed { floor } else { from_variance };
+        for (p, delta) in path_samples(from, target, self.step) {
+            if self.in_zone(&p) {
+                if fixed {
+                    variance = floor;
+                    fixed = false;
+                }
+                variance += self.growth_per_metre * delta;
+            } else {
+                fixed = true;
+                variance = floor;
+            }
+        }
+        variance
+    }
+}
+
+impl uibo_core::arrival::ArrivalCovariance for GpsDeniedArrival {
+    fn dim(&self) -> usize {
+        self.dim
+    }
+
+    fn arrival_covariance(
+        &self,
+        from: &[f64],
+        from_cov: &nalgebra::DMatrix<f64>,
+        target: &[f64],
+    ) -> nalgebra::DMatrix<f64> {
+        let n = from_cov.nrows().max(1) as f64;
+        let from_variance = from_cov.diagonal().sum() / n;
+        let v = self.arrival_variance(from, from_variance, target);
+        nalgebra::DMatrix::from_diagonal_element(self.dim, self.dim, v)
+    }
+}
+
 impl Localiser {
     /// A localiser in dimension `dim` that starts with a fix at `start_in_world`.
     pub fn new(model: LocalisationModel, dim: usize, start_in_world: &[f64]) -> Self {
@@ -165,20 +271,7 @@ impl Localiser {
         else {
             return;
         };
-        let length = from_in_world
-            .iter()
-            .zip(to_in_world)
-            .map(|(a, b)| (a - b) * (a - b))
-            .sum::<f64>()
-            .sqrt();
-        let steps = (length / step).ceil().max(1.0) as usize;
-        let delta = length / steps as f64;
-        let mut p = vec![0.0; from_in_world.len()];
-        for s in 1..=steps {
-            let t = s as f64 / steps as f64;
-            for q in 0..p.len() {
-                p[q] = from_in_world[q] + t * (to_in_world[q] - from_in_world[q]);
-            }
+        for (p, delta) in path_samples(from_in_world, to_in_world, step) {
             if self.in_zone(&p) {
                 if self.fixed {
                     // leaving GPS: the walk starts from a fix error
@@ -229,6 +322,89 @@ impl Localiser {
 mod tests {
     use super::*;
     use rand::SeedableRng;
+    use uibo_core::arrival::ArrivalCovariance;
+
+    fn two_zones() -> LocalisationModel {
+        LocalisationModel::GpsDenied {
+            gps_std: 0.1,
+            growth_per_metre: 0.05,
+            zones: vec![
+                Zone {
+                    lower: vec![1.0, -1.0],
+                    upper: vec![2.0, 1.0],
+                },
+                Zone {
+                    lower: vec![2.5, -1.0],
+                    upper: vec![3.0, 1.0],
+                },
+            ],
+            step: 0.01,
+        }
+    }
+
+    /// Monte Carlo of the simulator's own localiser: drive `legs` (true = planned path), then
+    /// take the estimate; the predicted variance must equal the reported one exactly and the
+    /// empirical error variance within 4 standard errors (sample variance of a normal: standard
+    /// error `v sqrt(2 / (2 runs))` over both coordinates).
+    fn check_against_monte_carlo(legs: &[[f64; 2]], runs: usize, seed: u64) -> f64 {
+        let model = two_zones();
+        let predictor = GpsDeniedArrival::of(&model, 2).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let (last, before) = (legs[legs.len() - 1], &legs[..legs.len() - 1]);
+        let mut sum_sq = 0.0;
+        let mut predicted = f64::NAN;
+        for _ in 0..runs {
+            let mut loc = Localiser::new(model.clone(), 2, &legs[0]);
+            let mut reported = loc.estimate(&legs[0], &mut rng).1;
+            for w in before.windows(2) {
+                loc.travel(&w[0], &w[1], &mut rng);
+                reported = loc.estimate(&w[1], &mut rng).1;
+            }
+            let from = before[before.len() - 1];
+            // the planner's view: the current estimate's covariance, then the straight path
+            let cov = nalgebra::DMatrix::from_diagonal_element(2, 2, reported);
+            let arrival = predictor.arrival_covariance(&from, &cov, &last);
+            predicted = arrival[(0, 0)];
+            assert_eq!(arrival[(0, 1)], 0.0);
+            loc.travel(&from, &last, &mut rng);
+            let (est, var) = loc.estimate(&last, &mut rng);
+            assert!(
+                (var - predicted).abs() <= 1e-12 * predicted,
+                "{var} vs {predicted}"
+            );
+            sum_sq += (est[0] - last[0]).powi(2) + (est[1] - last[1]).powi(2);
+        }
+        let empirical = sum_sq / (2.0 * runs as f64);
+        let se = predicted * (2.0 / (2.0 * runs as f64)).sqrt();
+        assert!(
+            (empirical - predicted).abs() < 4.0 * se,
+            "empirical {empirical} vs predicted {predicted} (se {se})"
+        );
+        predicted
+    }
+
+    #[test]
+    fn the_gps_denied_arrival_covariance_matches_monte_carlo_of_the_localiser() {
+        // The integration rule counts whole steps (a sample on a zone's edge is inside), so the
+        // closed forms below hold to one step's growth, 0.05 · 0.01.
+        let one_step = 0.05 * 0.01 + 1e-12;
+        // Across the first zone and into the second: the walk restarts at the fix and grows
+        // over the 0.3 m inside the second zone.
+        let v = check_against_monte_carlo(&[[0.0, 0.0], [2.8, 0.0]], 6000, 3);
+        assert!((v - (0.01 + 0.05 * 0.3)).abs() <= one_step, "{v}");
+        // Starting inside the first zone with a grown variance, ending outside: the GPS floor.
+        let v = check_against_monte_carlo(&[[0.0, 0.0], [1.5, 0.0], [2.2, 0.3]], 6000, 4);
+        assert!((v - 0.01).abs() < 1e-15, "{v}");
+        // Starting inside, staying inside: the walk continues from the current variance.
+        let v = check_against_monte_carlo(&[[0.0, 0.0], [1.4, 0.0], [1.9, 0.5]], 6000, 5);
+        let inside = 0.01 + 0.05 * 0.4 + 0.05 * (0.5f64.hypot(0.5));
+        assert!((v - inside).abs() <= 2.0 * one_step, "{v} vs {inside}");
+    }
+
+    #[test]
+    fn no_predictor_for_the_isotropic_model() {
+        assert!(GpsDeniedArrival::of(&LocalisationModel::Isotropic { std: 0.1 }, 2).is_none());
+    }
 
     #[test]
     fn errors_inside_a_denied_zone_have_the_reported_variance() {
