@@ -64,6 +64,7 @@ pub mod input;
 pub mod kernel;
 pub mod learn;
 pub mod planner;
+pub mod psi;
 pub mod safety;
 pub mod unscented;
 
