@@ -66,6 +66,7 @@ pub mod learn;
 pub mod planner;
 pub mod psi;
 pub mod safety;
+pub mod sparse;
 pub mod unscented;
 
 pub use error::{Error, Result};
