@@ -24,6 +24,7 @@ __all__ = [
     "GaussianProcess",
     "Planner",
     "Suggestion",
+    "SparseGaussianProcess",
     "terrain_values",
     "VibrationEstimator",
     "_replay",
@@ -803,6 +804,146 @@ def sigma_points(
     >>> weights.round(4).tolist()
     [0.3333, 0.1667, 0.1667, 0.1667, 0.1667]
     """
+
+@final
+class SparseGaussianProcess:
+    """A sparse GP on Gaussian (uncertain) inputs: the collapsed variational bound with inducing points.
+
+    Each training input is a distribution ``N(X[i], X_cov[i])``. The model summarises the data
+    through sums over observations against ``M`` inducing points ``Z`` (the Ψ statistics of the
+    expected SE kernel, full input covariances allowed), so memory is O(M²) whatever the number
+    of observations, :meth:`add` costs O(M²) and predictions O(M²) per query. Predictions are of
+    the latent function. The numerical work runs in Rust with the GIL released.
+
+    Parameters
+    ----------
+    inducing_points : array-like of shape (M, d)
+        The inducing points ``Z`` (distinct rows).
+    lengthscale : float or array-like of shape (d,)
+        The SE lengthscale: one float (isotropic) or one per dimension.
+    signal_std : float, default=1.0
+        Signal standard deviation ``sf``.
+    noise_std : float, default=0.1
+        Observation-noise standard deviation ``sn``.
+    mean : float, default=0.0
+        The constant prior mean ``m0``.
+    jitter : float, optional
+        Added to the diagonal of ``K_mm`` (default ``1e-10 sf²``; GPy adds ``1e-8``).
+
+    Attributes
+    ----------
+    inducing_points : ndarray of shape (M, d)
+        The inducing points.
+    n_samples : int
+        Number of observations.
+
+    See Also
+    --------
+    GaussianProcess : The exact model.
+
+    Notes
+    -----
+    With ``A = K_mm + Ψ2 / sn²`` and ``c = Ψ1ᵀ (y - m0)``, the bound is ``F = -n/2 log(2π sn²)
+    - |y - m0|² / (2 sn²) + ½ log|K_mm| - ½ log|A| + cᵀ A⁻¹ c / (2 sn⁴) - n sf² / (2 sn²) +
+    tr(K_mm⁻¹ Ψ2) / (2 sn²)`` (Titsias 2009; Titsias and Lawrence 2010 for uncertain inputs), a
+    lower bound on the log marginal likelihood; the posterior mean at a query ``q`` is
+    ``m0 + k_qᵀ A⁻¹ c / sn²`` and its latent variance ``k(q, q) - k_qᵀ (K_mm⁻¹ - A⁻¹) k_q``, with
+    ``k_q`` the expected kernel between ``q`` and ``Z``. It equals GPy's
+    ``SparseGPRegression(X, Y, Z, X_variance=...)`` (diagonal input variances) to 1e-8.
+
+    Examples
+    --------
+    >>> import numpy as np, uibo
+    >>> Z = np.array([[0.2, 0.2], [0.5, 0.5], [0.8, 0.8]])
+    >>> gp = uibo.SparseGaussianProcess(Z, lengthscale=0.3, mean=3.0)
+    >>> gp = gp.fit([[0.1, 0.2], [0.5, 0.5]], [3.2, 2.5], X_cov=np.full((2, 2), 0.01))
+    >>> gp.add([0.8, 0.3], 3.9, x_cov=[0.01, 0.01])
+    >>> mean, std = gp.predict([[0.5, 0.5]], return_std=True)
+    >>> gp.n_samples
+    3
+    """
+
+    def __new__(
+        cls,
+        inducing_points: ArrayLike,
+        lengthscale: float | ArrayLike,
+        signal_std: float = 1.0,
+        noise_std: float = 0.1,
+        mean: float = 0.0,
+        jitter: float | None = None,
+    ) -> SparseGaussianProcess: ...
+    def fit(
+        self, X: ArrayLike, y: ArrayLike, X_cov: ArrayLike | None = None
+    ) -> SparseGaussianProcess:
+        """Fits to ``y[i]`` observed at ``N(X[i], X_cov[i])``, replacing any data; returns self.
+
+        Parameters
+        ----------
+        X : array-like of shape (n, d)
+            Input means.
+        y : array-like of shape (n,)
+            Targets.
+        X_cov : array-like of shape (n, d) or (n, d, d), optional
+            Input variances or covariances (``None``: points).
+
+        Returns
+        -------
+        SparseGaussianProcess
+            This model.
+        """
+    def add(self, x: ArrayLike, y: float | ArrayLike, x_cov: ArrayLike | None = None) -> None:
+        """Adds one observation ``y`` at ``N(x, x_cov)`` in O(M²).
+
+        Parameters
+        ----------
+        x : array-like of shape (d,)
+            Input mean.
+        y : float
+            Target.
+        x_cov : array-like of shape (d,) or (d, d), optional
+            Input variances or covariance (``None``: a point).
+        """
+    @overload
+    def predict(
+        self, X: ArrayLike, X_cov: ArrayLike | None = None, return_std: Literal[False] = False
+    ) -> NDArray[np.float64]:
+        """Posterior mean at ``N(X[i], X_cov[i])``, with the latent std if asked.
+
+        Parameters
+        ----------
+        X : array-like of shape (m, d)
+            Query means.
+        X_cov : array-like of shape (m, d) or (m, d, d), optional
+            Query variances or covariances (``None``: points).
+        return_std : bool, default=False
+            Also return the latent standard deviation.
+
+        Returns
+        -------
+        mean : ndarray of shape (m,)
+            Posterior mean.
+        std : ndarray of shape (m,)
+            Latent standard deviation (only with ``return_std=True``).
+        """
+    @overload
+    def predict(
+        self, X: ArrayLike, X_cov: ArrayLike | None = None, *, return_std: Literal[True]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Posterior mean and latent std."""
+    def log_marginal_likelihood(self) -> float:
+        """The collapsed variational bound, a lower bound on the log marginal likelihood.
+
+        Returns
+        -------
+        float
+            The bound ``F`` (see Notes of the class).
+        """
+    @property
+    def inducing_points(self) -> NDArray[np.float64]:
+        """The inducing points ``(M, d)``."""
+    @property
+    def n_samples(self) -> int:
+        """Number of observations."""
 
 class _SafetyLike(Protocol):
     """What ``Planner(safety=...)`` reads (``uibo.SafetyOptions``)."""

@@ -39,7 +39,7 @@ pub struct SparseGp {
     c: DVector<f64>,
     psi2: DMatrix<f64>,
     rr: f64,
-    a: Option<Cholesky<f64, Dyn>>,
+    b: Option<Cholesky<f64, Dyn>>,
 }
 
 fn inducing_row(z: &DMatrix<f64>, a: usize) -> Vec<f64> {
@@ -107,7 +107,7 @@ impl SparseGp {
             c: DVector::zeros(m),
             psi2: DMatrix::zeros(m, m),
             rr: 0.0,
-            a: None,
+            b: None,
             inducing,
         })
     }
@@ -126,7 +126,7 @@ impl SparseGp {
         self.psi2 += term;
         self.rr += r * r;
         self.n += 1;
-        self.a = None;
+        self.b = None;
         Ok(())
     }
 
@@ -137,6 +137,11 @@ impl SparseGp {
             self.add(inputs.get(i), y)?;
         }
         Ok(())
+    }
+
+    /// The inducing points `Z` (`M × D`).
+    pub fn inducing_points(&self) -> &DMatrix<f64> {
+        &self.inducing
     }
 
     /// Number of observations.
@@ -153,39 +158,71 @@ impl SparseGp {
         self.noise_std * self.noise_std
     }
 
-    /// The Cholesky factor of `A = K_mm + σ⁻² Ψ2` (computed when the data changed).
-    fn a_factor(&mut self) -> Result<Cholesky<f64, Dyn>> {
-        if let Some(a) = &self.a {
-            return Ok(a.clone());
+    /// `L⁻¹ v` for the Cholesky factor `L` of `K_mm`.
+    fn whiten(&self, v: &DVector<f64>) -> DVector<f64> {
+        self.kmm
+            .l_dirty()
+            .solve_lower_triangular(v)
+            .unwrap_or_else(|| DVector::from_element(v.len(), f64::NAN))
+    }
+
+    /// The Cholesky factor of `B = I + σ⁻² L⁻¹ Ψ2 L⁻ᵀ` (so `A = K_mm + σ⁻² Ψ2 = L B Lᵀ`;
+    /// computed when the data changed). Working with `B` instead of `A` keeps the bound
+    /// accurate when `K_mm` is ill-conditioned (inducing points closer than a lengthscale).
+    fn b_factor(&mut self) -> Result<Cholesky<f64, Dyn>> {
+        if let Some(b) = &self.b {
+            return Ok(b.clone());
         }
-        let a = self.kmm.l() * self.kmm.l().transpose() + &self.psi2 / self.noise_var();
-        let a = (a.clone() + a.transpose()) * 0.5;
-        let factor = a.cholesky().ok_or_else(|| Error::Numerical {
-            what: "K_mm + Ψ2 / σ² of the sparse GP".into(),
+        let l = self.kmm.l();
+        let half = l
+            .solve_lower_triangular(&self.psi2)
+            .ok_or_else(|| Error::Numerical {
+                what: "L⁻¹ Ψ2 of the sparse GP".into(),
+            })?;
+        let inner =
+            l.solve_lower_triangular(&half.transpose())
+                .ok_or_else(|| Error::Numerical {
+                    what: "L⁻¹ Ψ2 L⁻ᵀ of the sparse GP".into(),
+                })?;
+        let m = inner.nrows();
+        let b = DMatrix::from_fn(m, m, |r, c| {
+            0.5 * (inner[(r, c)] + inner[(c, r)]) / self.noise_var()
+                + if r == c { 1.0 } else { 0.0 }
+        });
+        let factor = b.cholesky().ok_or_else(|| Error::Numerical {
+            what: "I + L⁻¹ Ψ2 L⁻ᵀ / σ² of the sparse GP".into(),
         })?;
-        self.a = Some(factor.clone());
+        self.b = Some(factor.clone());
         Ok(factor)
     }
 
     /// The collapsed bound `F` of the module docs (a lower bound on the log marginal
-    /// likelihood).
+    /// likelihood), evaluated as `-n/2 log(2πσ²) - rᵀr/(2σ²) - ½ log|B| + |L_B⁻¹ L⁻¹ c|²/(2σ⁴)
+    /// - ψ0/(2σ²) + tr(B - I)/2` with `B = I + σ⁻² L⁻¹ Ψ2 L⁻ᵀ`.
     pub fn bound(&mut self) -> Result<f64> {
         let s2 = self.noise_var();
         let (n, rr) = (self.n as f64, self.rr);
         let psi0 = n * self.kernel.variance();
-        let log_det_kmm = 2.0 * self.kmm.l().diagonal().iter().map(|d| d.ln()).sum::<f64>();
-        let trace = (self.kmm.solve(&self.psi2)).trace();
-        let c = self.c.clone();
-        let a = self.a_factor()?;
-        let log_det_a = 2.0 * a.l().diagonal().iter().map(|d| d.ln()).sum::<f64>();
-        let quad = c.dot(&a.solve(&c));
-        Ok(
-            -0.5 * n * (2.0 * std::f64::consts::PI * s2).ln() - 0.5 * rr / s2 + 0.5 * log_det_kmm
-                - 0.5 * log_det_a
-                + 0.5 * quad / (s2 * s2)
+        let wc = self.whiten(&self.c);
+        let b = self.b_factor()?;
+        let log_det_b = 2.0 * b.l().diagonal().iter().map(|d| d.ln()).sum::<f64>();
+        let v = b
+            .l_dirty()
+            .solve_lower_triangular(&wc)
+            .unwrap_or_else(|| DVector::from_element(wc.len(), f64::NAN));
+        // tr(B - I) = tr(L⁻¹ Ψ2 L⁻ᵀ) / σ², from B's factor: tr(L_B L_Bᵀ) - M.
+        let trace_b = b.l().iter().map(|x| x * x).sum::<f64>() - wc.len() as f64;
+        let value =
+            -0.5 * n * (2.0 * std::f64::consts::PI * s2).ln() - 0.5 * rr / s2 - 0.5 * log_det_b
+                + 0.5 * v.norm_squared() / (s2 * s2)
                 - 0.5 * psi0 / s2
-                + 0.5 * trace / s2,
-        )
+                + 0.5 * trace_b;
+        if !value.is_finite() {
+            return Err(Error::Numerical {
+                what: "the sparse GP's bound".into(),
+            });
+        }
+        Ok(value)
     }
 
     /// Posterior mean and latent variance at each query (points or distributions).
@@ -193,23 +230,26 @@ impl SparseGp {
         check_dim("query dimension", self.kernel.dim(), queries.dim())?;
         let s2 = self.noise_var();
         let m = self.inducing.nrows();
-        let c = self.c.clone();
-        let kmm = self.kmm.clone();
-        let a = self.a_factor()?;
-        let weights = a.solve(&c) / s2;
+        let b = self.b_factor()?;
+        // mean = m0 + σ⁻² (L⁻¹k)ᵀ B⁻¹ (L⁻¹c); var = k(q,q) - |L⁻¹k|² + (L⁻¹k)ᵀ B⁻¹ (L⁻¹k).
+        let weights = b.solve(&self.whiten(&self.c)) / s2;
         let mut means = Vec::with_capacity(queries.len());
         let mut vars = Vec::with_capacity(queries.len());
         let mut kq = DVector::zeros(m);
         for j in 0..queries.len() {
             let q = queries.get(j);
-            for b in 0..m {
-                let z = inducing_row(&self.inducing, b);
-                kq[b] = self.kernel.expected(q, InputRef::point(&z));
+            for a in 0..m {
+                let z = inducing_row(&self.inducing, a);
+                kq[a] = self.kernel.expected(q, InputRef::point(&z));
             }
-            means.push(self.mean + kq.dot(&weights));
-            let explained = kq.dot(&kmm.solve(&kq)) - kq.dot(&a.solve(&kq));
+            let wk = self.whiten(&kq);
+            means.push(self.mean + wk.dot(&weights));
+            let u = b
+                .l_dirty()
+                .solve_lower_triangular(&wk)
+                .unwrap_or_else(|| DVector::from_element(m, f64::NAN));
             let prior = self.kernel.expected_diag(q, Diagonal::SameInput);
-            vars.push(prior - explained);
+            vars.push(prior - wk.norm_squared() + u.norm_squared());
         }
         Ok((means, vars))
     }

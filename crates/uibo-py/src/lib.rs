@@ -19,6 +19,7 @@ mod field;
 mod functions;
 mod gp;
 mod planner;
+mod sparse;
 mod sweep;
 mod threads;
 
@@ -37,6 +38,7 @@ fn uibo_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<GaussianProcess>()?;
     m.add_class::<Planner>()?;
     m.add_class::<planner::Suggestion>()?;
+    m.add_class::<sparse::SparseGaussianProcess>()?;
     m.add_function(wrap_pyfunction!(functions::expected_se_kernel, m)?)?;
     m.add_function(wrap_pyfunction!(functions::sigma_points, m)?)?;
     m.add_function(wrap_pyfunction!(experiment::run_experiment, m)?)?;
