@@ -733,7 +733,7 @@ impl GaussianProcess {
 }
 
 /// Targets `y`: a 1-D array of length `n`.
-fn targets(y: &Bound<'_, PyAny>, n: usize) -> Result<Vec<f64>> {
+pub(crate) fn targets(y: &Bound<'_, PyAny>, n: usize) -> Result<Vec<f64>> {
     let a = convert::array(y, "y")?;
     if a.shape.len() != 1 {
         return Err(Error::Shape(format!(
