@@ -23,7 +23,7 @@
 
 use nalgebra::DMatrix;
 
-use crate::error::{Error, Result, check_dim, check_finite};
+use crate::error::{Error, Result, check_dim, check_finite, check_nonnegative};
 use crate::gp::FittedGp;
 use crate::input::{CovRef, Covariance, InputRef, Inputs};
 use crate::kernel::ExpectedKernelGradient;
@@ -300,20 +300,6 @@ impl<'a, K: ExpectedKernelGradient, A: PointAcquisition> Acquisition<'a, K, A> {
         let m = DMatrix::from_row_slice(1, x.len(), x);
         Ok(self.values(&m)?[0])
     }
-}
-
-fn check_nonnegative(what: &str, value: f64) -> Result<()> {
-    check_finite(what, None, value)?;
-    if value < 0.0 {
-        return Err(Error::OutOfRange {
-            what: what.into(),
-            index: None,
-            value,
-            lower: 0.0,
-            upper: f64::INFINITY,
-        });
-    }
-    Ok(())
 }
 
 impl<K: ExpectedKernelGradient, A: PointAcquisition> Objective for Acquisition<'_, K, A> {

@@ -150,6 +150,21 @@ pub(crate) fn check_positive(what: &str, index: Option<usize>, value: f64) -> Re
     }
 }
 
+/// Checks that `value` is finite and `≥ 0`.
+pub(crate) fn check_nonnegative(what: &str, value: f64) -> Result<()> {
+    check_finite(what, None, value)?;
+    if value < 0.0 {
+        return Err(Error::OutOfRange {
+            what: what.to_owned(),
+            index: None,
+            value,
+            lower: 0.0,
+            upper: f64::INFINITY,
+        });
+    }
+    Ok(())
+}
+
 /// Checks that `got == expected`.
 pub(crate) fn check_dim(what: &str, expected: usize, got: usize) -> Result<()> {
     if expected == got {

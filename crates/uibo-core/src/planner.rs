@@ -57,7 +57,7 @@ use crate::acquisition::{
     Acquisition, ExpectedImprovement, Lcb, Objective, Partials, PointAcquisition, QueryModel,
     Variance,
 };
-use crate::error::{Error, Result, check_dim, check_finite};
+use crate::error::{Error, Result, check_dim, check_finite, check_nonnegative};
 use crate::gp::{FittedGp, Gp, QueryCache};
 use crate::input::{Covariance, GaussianInput, Inputs};
 use crate::kernel::ExpectedKernelGradient;
@@ -413,21 +413,6 @@ impl<K: ExpectedKernelGradient> PlannerConfig<K> {
             query,
         })
     }
-}
-
-/// `value` finite and `≥ 0`, else an error naming `what`.
-fn check_nonnegative(what: &str, value: f64) -> Result<()> {
-    check_finite(what, None, value)?;
-    if value < 0.0 {
-        return Err(Error::OutOfRange {
-            what: what.into(),
-            index: None,
-            value,
-            lower: 0.0,
-            upper: f64::INFINITY,
-        });
-    }
-    Ok(())
 }
 
 /// The query covariance `Σ_x` checked as an input covariance, with the errors naming

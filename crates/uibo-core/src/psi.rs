@@ -34,7 +34,8 @@ pub struct PsiStatistics {
     pub psi2: DMatrix<f64>,
 }
 
-fn check_inducing(kernel: &SquaredExponential, inducing: &DMatrix<f64>) -> Result<()> {
+/// The inducing points: `M ≥ 1` finite rows of the kernel's dimension.
+pub(crate) fn check_inducing(kernel: &SquaredExponential, inducing: &DMatrix<f64>) -> Result<()> {
     check_dim("inducing point dimension", kernel.dim(), inducing.ncols())?;
     if inducing.nrows() == 0 {
         return Err(Error::Empty {
@@ -54,8 +55,17 @@ pub fn psi2_term(
     inducing: &DMatrix<f64>,
 ) -> Result<DMatrix<f64>> {
     check_inducing(kernel, inducing)?;
+    check_dim("input dimension", kernel.dim(), input.mean.len())?;
+    psi2_term_unchecked(kernel, input, inducing)
+}
+
+/// [`psi2_term`] for inducing points and an input already checked.
+pub(crate) fn psi2_term_unchecked(
+    kernel: &SquaredExponential,
+    input: InputRef<'_>,
+    inducing: &DMatrix<f64>,
+) -> Result<DMatrix<f64>> {
     let dim = kernel.dim();
-    check_dim("input dimension", dim, input.mean.len())?;
     let l2: Vec<f64> = kernel.lengthscales().iter().map(|l| l * l).collect();
     // Λ/2 + S, its Cholesky factor and the determinant ratio |Λ/2|^{1/2} / |Λ/2 + S|^{1/2}.
     let half = DMatrix::from_fn(dim, dim, |r, c| {
@@ -108,7 +118,7 @@ pub fn psi_statistics(
             }
             psi1[(i, a)] = kernel.expected(x, InputRef::point(&z));
         }
-        psi2 += psi2_term(kernel, x, inducing)?;
+        psi2 += psi2_term_unchecked(kernel, x, inducing)?;
     }
     Ok(PsiStatistics {
         psi0: n as f64 * kernel.variance(),

@@ -19,10 +19,10 @@
 
 use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
 
-use crate::error::{Error, Result, check_dim};
+use crate::error::{Error, Result, check_dim, check_finite, check_nonnegative, check_positive};
 use crate::input::{InputRef, Inputs};
 use crate::kernel::{Diagonal, ExpectedKernel, Kernel, SquaredExponential};
-use crate::psi::psi2_term;
+use crate::psi::{check_inducing, psi2_term_unchecked};
 
 /// Relative jitter added to `K_mm`'s diagonal (times `sf²`).
 const JITTER: f64 = 1e-10;
@@ -68,29 +68,11 @@ impl SparseGp {
         inducing: DMatrix<f64>,
         jitter: f64,
     ) -> Result<Self> {
-        crate::error::check_finite("jitter", None, jitter)?;
-        crate::error::check_finite("noise std", None, noise_std)?;
-        if noise_std <= 0.0 {
-            return Err(Error::OutOfRange {
-                what: "noise std".into(),
-                index: None,
-                value: noise_std,
-                lower: 0.0,
-                upper: f64::INFINITY,
-            });
-        }
-        crate::error::check_finite("prior mean", None, mean)?;
-        check_dim("inducing point dimension", kernel.dim(), inducing.ncols())?;
+        check_nonnegative("jitter", jitter)?;
+        check_positive("noise std", None, noise_std)?;
+        check_finite("prior mean", None, mean)?;
+        check_inducing(&kernel, &inducing)?;
         let m = inducing.nrows();
-        if m == 0 {
-            return Err(Error::Empty {
-                what: "inducing points".into(),
-            });
-        }
-        for (k, &v) in inducing.iter().enumerate() {
-            crate::error::check_finite("inducing point", Some(k), v)?;
-        }
-        let jitter = jitter.max(0.0);
         let kmm = DMatrix::from_fn(m, m, |a, b| {
             kernel.eval(&inducing_row(&inducing, a), &inducing_row(&inducing, b))
                 + if a == b { jitter } else { 0.0 }
@@ -116,8 +98,8 @@ impl SparseGp {
     /// factor of `A` is refreshed at the next bound or prediction).
     pub fn add(&mut self, x: InputRef<'_>, y: f64) -> Result<()> {
         check_dim("input dimension", self.kernel.dim(), x.mean.len())?;
-        crate::error::check_finite("target", None, y)?;
-        let term = psi2_term(&self.kernel, x, &self.inducing)?;
+        check_finite("target", None, y)?;
+        let term = psi2_term_unchecked(&self.kernel, x, &self.inducing)?;
         let r = y - self.mean;
         for a in 0..self.inducing.nrows() {
             let z = inducing_row(&self.inducing, a);

@@ -121,6 +121,7 @@ fn bad_settings_and_inputs_are_errors() {
     assert!(SparseGp::new(kernel.clone(), 0.1, f64::NAN, z.clone()).is_err());
     assert!(SparseGp::new(kernel.clone(), 0.1, 0.0, DMatrix::zeros(0, 2)).is_err());
     assert!(SparseGp::new(kernel.clone(), 0.1, 0.0, DMatrix::zeros(2, 3)).is_err());
+    assert!(SparseGp::with_jitter(kernel.clone(), 0.1, 0.0, z.clone(), -1e-8).is_err());
     let mut gp = SparseGp::new(kernel, 0.1, 0.0, z).unwrap();
     assert!(
         gp.add(uibo_core::input::InputRef::point(&[0.5]), 1.0)
