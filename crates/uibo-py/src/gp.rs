@@ -779,26 +779,24 @@ impl GaussianProcess {
             Some((inputs, targets)) if !targets.is_empty() => Some(gp.fit(inputs, targets)?),
             _ => None,
         };
-        Ok(GaussianProcess {
-            lengthscale: gp.kernel().lengthscales().to_vec(),
-            signal_std: gp.kernel().signal_std(),
-            noise_std: gp.noise_std(),
-            mean: gp.mean(),
-            mean_policy: gp.mean_policy(),
-            diagonal: gp.diagonal(),
-            fitted,
-            report: None,
-        })
+        Ok(GaussianProcess::from_parts(gp, fitted, None))
     }
-}
 
-impl GaussianProcess {
     /// A model holding `fitted` as it is (no refit), with the learning `report` if any.
     pub(crate) fn from_fitted(
         fitted: FittedGp<SquaredExponential>,
         report: Option<LearnReport>,
     ) -> Self {
-        let gp = fitted.gp();
+        let gp = fitted.gp().clone();
+        GaussianProcess::from_parts(&gp, Some(fitted), report)
+    }
+
+    /// The hyperparameters of `gp` with the given posterior and report.
+    fn from_parts(
+        gp: &Gp<SquaredExponential>,
+        fitted: Option<FittedGp<SquaredExponential>>,
+        report: Option<LearnReport>,
+    ) -> Self {
         GaussianProcess {
             lengthscale: gp.kernel().lengthscales().to_vec(),
             signal_std: gp.kernel().signal_std(),
@@ -806,8 +804,8 @@ impl GaussianProcess {
             mean: gp.mean(),
             mean_policy: gp.mean_policy(),
             diagonal: gp.diagonal(),
+            fitted,
             report,
-            fitted: Some(fitted),
         }
     }
 }
