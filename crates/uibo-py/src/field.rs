@@ -222,7 +222,6 @@ type Posted<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
 /// ([0.3, 0.8], [2.7386, 2.7386])
 #[pyclass(module = "uibo.field", name = "VibrationEstimator")]
 pub(crate) struct VibrationEstimator {
-    settings: VibrationSettings,
     inner: Estimator,
 }
 
@@ -262,8 +261,9 @@ impl VibrationEstimator {
             max_speed,
             gravity,
         };
-        let inner = Estimator::new(settings.clone())?;
-        Ok(VibrationEstimator { settings, inner })
+        Ok(VibrationEstimator {
+            inner: Estimator::new(settings)?,
+        })
     }
 
     /// Feeds one IMU sample and returns the estimate if one is posted.
@@ -394,42 +394,42 @@ impl VibrationEstimator {
 
     /// Forgets the samples and the last posting time; the settings are kept.
     fn reset(&mut self) -> Result<()> {
-        self.inner = Estimator::new(self.settings.clone())?;
+        self.inner = Estimator::new(self.inner.settings().clone())?;
         Ok(())
     }
 
     /// IMU samples in the window.
     #[getter]
     fn window(&self) -> usize {
-        self.settings.window
+        self.inner.settings().window
     }
 
     /// Highest posting rate (Hz).
     #[getter]
     fn rate_hz(&self) -> f64 {
-        self.settings.rate_hz
+        self.inner.settings().rate_hz
     }
 
     /// Lowest speed at which estimates are posted (m/s).
     #[getter]
     fn min_speed(&self) -> f64 {
-        self.settings.min_speed
+        self.inner.settings().min_speed
     }
 
     /// Highest speed at which estimates are posted (m/s).
     #[getter]
     fn max_speed(&self) -> f64 {
-        self.settings.max_speed
+        self.inner.settings().max_speed
     }
 
     /// Gravity subtracted from the vertical acceleration (m/s²).
     #[getter]
     fn gravity(&self) -> f64 {
-        self.settings.gravity
+        self.inner.settings().gravity
     }
 
     fn __repr__(&self) -> String {
-        let s = &self.settings;
+        let s = self.inner.settings();
         format!(
             "VibrationEstimator(window={}, rate_hz={}, min_speed={}, max_speed={}, gravity={})",
             s.window, s.rate_hz, s.min_speed, s.max_speed, s.gravity

@@ -85,6 +85,11 @@ impl VibrationEstimator {
         })
     }
 
+    /// The settings.
+    pub fn settings(&self) -> &VibrationSettings {
+        &self.settings
+    }
+
     /// Feeds one IMU sample: time `t` (s), vertical acceleration `accel_z` (m/s², gravity
     /// included) and the current speed (m/s). Returns the estimate
     /// `sqrt(mean over the window of (a_z - g)²)` when one is posted: the window is full, at
