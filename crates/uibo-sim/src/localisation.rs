@@ -147,6 +147,32 @@ fn path_samples<'a>(
     })
 }
 
+/// The GPS-denied rule for the variance at one path sample (of length `delta`), shared by the
+/// localiser and its predictor: inside a zone the walk (re)starts at `gps_var` when it was at a
+/// fix and grows by `growth · delta`; outside, it is at a fix with `gps_var`. Returns, inside a
+/// zone, whether the walk restarted here; `None` outside.
+fn walk_step(
+    fixed: &mut bool,
+    variance: &mut f64,
+    inside: bool,
+    delta: f64,
+    gps_var: f64,
+    growth: f64,
+) -> Option<bool> {
+    if !inside {
+        *fixed = true;
+        *variance = gps_var;
+        return None;
+    }
+    let restarted = *fixed;
+    if restarted {
+        *variance = gps_var;
+        *fixed = false;
+    }
+    *variance += growth * delta;
+    Some(restarted)
+}
+
 /// The arrival covariance of [`LocalisationModel::GpsDenied`] as the planner can know it
 /// (a robot with a prior map of GNSS coverage): the variance the localiser will report on
 /// arrival, `v·I`, computed along the straight path by the localiser's own rule. Starting from
@@ -197,16 +223,15 @@ impl GpsDeniedArrival {
         let mut fixed = !self.in_zone(from);
         let mut variance = if fixed { floor } else { from_variance };
         for (p, delta) in path_samples(from, target, self.step) {
-            if self.in_zone(&p) {
-                if fixed {
-                    variance = floor;
-                    fixed = false;
-                }
-                variance += self.growth_per_metre * delta;
-            } else {
-                fixed = true;
-                variance = floor;
-            }
+            let inside = self.in_zone(&p);
+            walk_step(
+                &mut fixed,
+                &mut variance,
+                inside,
+                delta,
+                floor,
+                self.growth_per_metre,
+            );
         }
         variance
     }
@@ -271,24 +296,28 @@ impl Localiser {
         else {
             return;
         };
+        let gps_var = gps_std * gps_std;
         for (p, delta) in path_samples(from_in_world, to_in_world, step) {
-            if self.in_zone(&p) {
-                if self.fixed {
+            let inside = self.in_zone(&p);
+            let step = walk_step(
+                &mut self.fixed,
+                &mut self.variance,
+                inside,
+                delta,
+                gps_var,
+                growth_per_metre,
+            );
+            if let Some(restarted) = step {
+                if restarted {
                     // leaving GPS: the walk starts from a fix error
                     for e in self.error.iter_mut() {
                         *e = gps_std * normal(rng);
                     }
-                    self.variance = gps_std * gps_std;
-                    self.fixed = false;
                 }
                 let inc = (growth_per_metre * delta).sqrt();
                 for e in self.error.iter_mut() {
                     *e += inc * normal(rng);
                 }
-                self.variance += growth_per_metre * delta;
-            } else {
-                self.fixed = true;
-                self.variance = gps_std * gps_std;
             }
         }
     }
