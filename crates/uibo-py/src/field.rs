@@ -450,17 +450,12 @@ pub(crate) fn _simulate_bag<'py>(
     trial: Option<&Bound<'py, PyAny>>,
     validation: Option<PathBuf>,
 ) -> Result<Bound<'py, PyDict>> {
+    let mut options = SimulateBagOptions::new(&out);
     let experiment = match config.filter(|c| !c.is_none()) {
         Some(c) => crate::experiment::resolve_config(py, Some(c))?.check()?,
-        None => uibo_io::config::check(
-            uibo_io::config::parse(
-                uibo_io::simulate_bag::DEFAULT_FIELD_CONFIG,
-                "embedded field-bag.toml",
-            )?,
-            "invalid configuration",
-        )?,
+        // `uibo simulate-bag`'s own resolution: the embedded field-bag.toml
+        None => uibo_io::simulate_bag::config(&options)?,
     };
-    let mut options = SimulateBagOptions::new(&out);
     options.lanes = count(lanes, "lanes", options.lanes)?;
     options.trial = count(trial, "trial", options.trial)?;
     options.single_pass = single_pass;
