@@ -20,12 +20,27 @@
 //! Gradients with respect to the target `x` are analytic, by the chain rule
 //! `∂h/∂x = Σ_i w^i (∂a/∂m ∂m/∂u + ∂a/∂v ∂v/∂u)(Q_i) - γ (x - x̂)/‖x - x̂‖`,
 //! with `∂m/∂u* = Jᵀα` and `∂v/∂u* = -2 Jᵀ K_y⁻¹ k*` (`J = ∂k*/∂u*`).
+//!
+//! Two options go beyond the paper (docs/method.md §8):
+//!
+//! * [`Acquisition::with_arrival`]: the query covariance depends on the target, `Σ_q(x)` from
+//!   an [`ArrivalQuery`], instead of the query model's constant one (UIBO's distribution and
+//!   UBO's sigma points are rebuilt per target; BO's points are unchanged). The gradient adds
+//!   the part through `Σ_q(x)` by central differences.
+//! * [`Acquisition::with_information`]: the variance the point acquisition reads is
+//!   `σf² ρ(x)`, the relative variance reduction over a reference set that an observation at
+//!   `x` (with the input covariance `Σ_e(x)` the GP would store it with) would bring
+//!   ([`VarianceReduction`]), instead of the variance at the target.
+
+use std::borrow::Cow;
 
 use nalgebra::DMatrix;
 
+use crate::arrival::{ArrivalQuery, TargetCovariances, covariance_gradient};
 use crate::error::{Error, Result, check_dim, check_finite, check_nonnegative};
 use crate::gp::FittedGp;
-use crate::input::{CovRef, Covariance, InputRef, Inputs};
+use crate::information::VarianceReduction;
+use crate::input::{CovRef, Covariance, GaussianInput, InputRef, Inputs};
 use crate::kernel::ExpectedKernelGradient;
 use crate::unscented::SigmaOffsets;
 
@@ -188,6 +203,22 @@ impl QueryModel {
             _ => CovRef::Zero,
         }
     }
+
+    /// The same kind of query with covariance `cov` (points stay points).
+    fn with_covariance(&self, cov: &DMatrix<f64>) -> Result<QueryModel> {
+        let dim = cov.nrows();
+        Ok(match self {
+            QueryModel::Point => QueryModel::Point,
+            QueryModel::Distribution(_) => {
+                QueryModel::Distribution(Covariance::from_matrix(cov, dim, None)?)
+            }
+            QueryModel::Unscented(s) => QueryModel::Unscented(SigmaOffsets::new(
+                &Covariance::from_matrix(cov, dim, None)?,
+                dim,
+                s.k(),
+            )?),
+        })
+    }
 }
 
 /// The distance penalty `γ ‖x - x̂_{t-1}‖` of DUCB, from the last estimated location.
@@ -241,6 +272,8 @@ pub struct Acquisition<'a, K, A> {
     point: A,
     query: QueryModel,
     distance: Option<Distance>,
+    arrival: Option<ArrivalQuery<'a>>,
+    information: Option<VarianceReduction<'a, K>>,
 }
 
 impl<'a, K: ExpectedKernelGradient, A: PointAcquisition> Acquisition<'a, K, A> {
@@ -263,7 +296,40 @@ impl<'a, K: ExpectedKernelGradient, A: PointAcquisition> Acquisition<'a, K, A> {
             point,
             query,
             distance: None,
+            arrival: None,
+            information: None,
         })
+    }
+
+    /// Queries each target `x` with the covariance `Σ_q(x)` of `arrival` instead of the query
+    /// model's (see the [module docs](self)); the information term, if any, stores the
+    /// hypothetical observation with `Σ_e(x)`.
+    ///
+    /// Errors if the model's dimension is not the GP's.
+    pub fn with_arrival(mut self, arrival: ArrivalQuery<'a>) -> Result<Self> {
+        check_dim(
+            "arrival model dimension",
+            self.posterior.gp().dim(),
+            arrival.dim(),
+        )?;
+        self.arrival = Some(arrival);
+        Ok(self)
+    }
+
+    /// Reads the relative variance reduction `σf² ρ(x)` over the rows of `reference`
+    /// (`G × D`) as the variance (see [`VarianceReduction`]).
+    ///
+    /// Errors if `reference` is empty, of the wrong dimension or not finite.
+    pub fn with_information(mut self, reference: &DMatrix<f64>) -> Result<Self> {
+        self.information = Some(VarianceReduction::new(self.posterior, reference)?);
+        Ok(self)
+    }
+
+    /// Whether the query or the variance depends on more than the posterior at the target
+    /// (an arrival model or the information term is set), so that precomputed moments of fixed
+    /// queries ([`Acquisition::values_from_moments`]) do not apply.
+    pub fn is_target_dependent(&self) -> bool {
+        self.arrival.is_some() || self.information.is_some()
     }
 
     /// Adds the distance penalty `-γ ‖x - from‖` (`γ ≥ 0`).
@@ -295,6 +361,143 @@ impl<'a, K: ExpectedKernelGradient, A: PointAcquisition> Acquisition<'a, K, A> {
         &self.query
     }
 
+    /// The covariances of the arrival model at `x` (`None` without one).
+    fn covariances_at(&self, x: &[f64]) -> Result<Option<TargetCovariances>> {
+        self.arrival.as_ref().map(|a| a.at(x)).transpose()
+    }
+
+    /// The query model of a target whose arrival covariances are `covs`.
+    fn query_for(&self, covs: Option<&TargetCovariances>) -> Result<Cow<'_, QueryModel>> {
+        Ok(match covs {
+            None => Cow::Borrowed(&self.query),
+            Some(c) => Cow::Owned(self.query.with_covariance(&c.query)?),
+        })
+    }
+
+    /// The input the GP would store an observation at `x` with: `N(x, Σ_e(x))` (or the query
+    /// covariance without an arrival model) for the uncertain-input GP, the point `x` for the
+    /// point GP of BO and UBO.
+    fn hypothetical(&self, x: &[f64], covs: Option<&TargetCovariances>) -> Result<GaussianInput> {
+        let mean = nalgebra::DVector::from_column_slice(x);
+        match (&self.query, covs) {
+            (QueryModel::Distribution(_), Some(c)) => GaussianInput::new(&mean, &c.estimate),
+            (QueryModel::Distribution(c), None) => GaussianInput::new(&mean, &c.to_matrix(x.len())),
+            _ => GaussianInput::point(x),
+        }
+    }
+
+    /// `σf²`, the prior variance at a point: the scale of the information term.
+    fn signal_variance(&self, x: &[f64]) -> f64 {
+        self.posterior.gp().prior_variance(InputRef::point(x))
+    }
+
+    /// `h(x)` with the arrival covariances held at `covs`, and its gradient with respect to
+    /// `x` (covariances held) written into `grad`.
+    fn value_and_gradient_with(
+        &self,
+        x: &[f64],
+        covs: Option<&TargetCovariances>,
+        grad: &mut [f64],
+    ) -> Result<f64> {
+        let dim = self.dim();
+        let query = self.query_for(covs)?;
+        let per = query.queries_per_target();
+        let mut means = vec![0.0; per * dim];
+        for s in 0..per {
+            query.query_mean(x, s, &mut means[s * dim..(s + 1) * dim]);
+        }
+        let cov = query.cov();
+        let queries: Vec<InputRef<'_>> = (0..per)
+            .map(|s| InputRef {
+                mean: &means[s * dim..(s + 1) * dim],
+                cov,
+            })
+            .collect();
+        let preds = self.posterior.predict_with_gradients(&queries)?;
+        let information = match &self.information {
+            None => None,
+            Some(vr) => {
+                let u = self.hypothetical(x, covs)?;
+                let mut g = vec![0.0; dim];
+                let r = vr.ratio_and_gradient(u.as_ref(), &mut g)?;
+                let sf2 = self.signal_variance(x);
+                g.iter_mut().for_each(|v| *v *= sf2);
+                Some((sf2 * r.ratio, g))
+            }
+        };
+        grad.iter_mut().for_each(|g| *g = 0.0);
+        let mut h = 0.0;
+        for (s, p) in preds.iter().enumerate() {
+            let w = query.weight(s);
+            let (variance, variance_grad) = match &information {
+                Some((v, g)) => (*v, g.as_slice()),
+                None => (p.latent_variance, p.variance_grad.as_slice()),
+            };
+            let a = self.point.evaluate(p.mean, variance);
+            h += w * a.value;
+            for q in 0..dim {
+                grad[q] += w * (a.d_mean * p.mean_grad[q] + a.d_variance * variance_grad[q]);
+            }
+        }
+        if let Some(d) = &self.distance {
+            h -= d.eval(x, Some((grad, -1.0)));
+        }
+        Ok(h)
+    }
+
+    /// The values at the rows of `points` when the queries or the variance depend on the
+    /// target (see [`Acquisition::is_target_dependent`]).
+    fn target_dependent_values(&self, points: &DMatrix<f64>) -> Result<Vec<f64>> {
+        let dim = self.dim();
+        let per = self.query.queries_per_target();
+        let m = points.nrows();
+        let mut queries = Inputs::empty(dim)?;
+        let mut hypothetical = Inputs::empty(dim)?;
+        let mut x = vec![0.0; dim];
+        let mut u = vec![0.0; dim];
+        for j in 0..m {
+            for q in 0..dim {
+                x[q] = points[(j, q)];
+            }
+            let covs = self.covariances_at(&x)?;
+            let query = self.query_for(covs.as_ref())?;
+            let cov = match query.cov() {
+                CovRef::Zero => None,
+                _ => covs.as_ref().map(|c| &c.query),
+            };
+            for s in 0..per {
+                query.query_mean(&x, s, &mut u);
+                let mean = nalgebra::DVector::from_column_slice(&u);
+                let g = match (cov, &*query) {
+                    (Some(c), _) => GaussianInput::new(&mean, c)?,
+                    (None, QueryModel::Distribution(c)) if *c != Covariance::Zero => {
+                        GaussianInput::new(&mean, &c.to_matrix(dim))?
+                    }
+                    _ => GaussianInput::point(&u)?,
+                };
+                queries.push(&g)?;
+            }
+            if self.information.is_some() {
+                hypothetical.push(&self.hypothetical(&x, covs.as_ref())?)?;
+            }
+        }
+        let p = self.posterior.predict(&queries)?;
+        let mut variance = p.latent_variance.as_slice().to_vec();
+        if let Some(vr) = &self.information {
+            let reductions = vr.reductions(&hypothetical)?;
+            for (j, r) in reductions.iter().enumerate() {
+                for q in 0..dim {
+                    x[q] = points[(j, q)];
+                }
+                let v = self.signal_variance(&x) * r.ratio;
+                variance[j * per..(j + 1) * per]
+                    .iter_mut()
+                    .for_each(|s| *s = v);
+            }
+        }
+        self.values_from_moments(points, p.mean.as_slice(), &variance)
+    }
+
     /// `h(x)`.
     pub fn value(&self, x: &[f64]) -> Result<f64> {
         let m = DMatrix::from_row_slice(1, x.len(), x);
@@ -311,11 +514,16 @@ impl<K: ExpectedKernelGradient, A: PointAcquisition> Objective for Acquisition<'
     /// [`FittedGp::predict`].
     fn values(&self, points: &DMatrix<f64>) -> Result<Vec<f64>> {
         check_dim("target dimension", self.dim(), points.ncols())?;
+        if self.is_target_dependent() {
+            return self.target_dependent_values(points);
+        }
         let queries = self.query_inputs(points)?;
         let p = self.posterior.predict(&queries)?;
         self.values_from_moments(points, p.mean.as_slice(), p.latent_variance.as_slice())
     }
 
+    /// With an arrival model, the part of the gradient through `Σ_q(x)` and `Σ_e(x)` is added
+    /// by central differences (see [`crate::arrival`]).
     fn value_and_gradient(&self, x: &[f64], grad: &mut [f64]) -> Result<f64> {
         let dim = self.dim();
         check_dim("target dimension", dim, x.len())?;
@@ -323,32 +531,13 @@ impl<K: ExpectedKernelGradient, A: PointAcquisition> Objective for Acquisition<'
         for (q, &v) in x.iter().enumerate() {
             check_finite("target", Some(q), v)?;
         }
-        let per = self.query.queries_per_target();
-        let mut means = vec![0.0; per * dim];
-        for s in 0..per {
-            self.query
-                .query_mean(x, s, &mut means[s * dim..(s + 1) * dim]);
-        }
-        let cov = self.query.cov();
-        let queries: Vec<InputRef<'_>> = (0..per)
-            .map(|s| InputRef {
-                mean: &means[s * dim..(s + 1) * dim],
-                cov,
-            })
-            .collect();
-        let preds = self.posterior.predict_with_gradients(&queries)?;
-        grad.iter_mut().for_each(|g| *g = 0.0);
-        let mut h = 0.0;
-        for (s, p) in preds.iter().enumerate() {
-            let w = self.query.weight(s);
-            let a = self.point.evaluate(p.mean, p.latent_variance);
-            h += w * a.value;
-            for q in 0..dim {
-                grad[q] += w * (a.d_mean * p.mean_grad[q] + a.d_variance * p.variance_grad[q]);
-            }
-        }
-        if let Some(d) = &self.distance {
-            h -= d.eval(x, Some((grad, -1.0)));
+        let covs = self.covariances_at(x)?;
+        let h = self.value_and_gradient_with(x, covs.as_ref(), grad)?;
+        if let (Some(arrival), Some(at_x)) = (&self.arrival, &covs) {
+            let mut scratch = vec![0.0; dim];
+            covariance_gradient(arrival, x, at_x, grad, |c| {
+                self.value_and_gradient_with(x, Some(c), &mut scratch)
+            })?;
         }
         if !h.is_finite() || grad.iter().any(|g| !g.is_finite()) {
             return Err(Error::Numerical {
@@ -429,11 +618,11 @@ impl<K: ExpectedKernelGradient, A: PointAcquisition> Acquisition<'_, K, A> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
+    use crate::arrival::ArrivalCovariance;
     use crate::gp::GpParams;
-    use crate::input::GaussianInput;
-    use crate::kernel::SquaredExponential;
+    use crate::kernel::{Kernel, SquaredExponential};
     use crate::unscented::sigma_points;
     use proptest::prelude::*;
     use rand::{RngExt, SeedableRng};
@@ -587,6 +776,171 @@ mod tests {
                 prop_assert!((p.d_mean - dm).abs() < 1e-6, "{a:?}: {} vs {dm}", p.d_mean);
                 prop_assert!((p.d_variance - dv).abs() < 1e-5, "{a:?}: {} vs {dv}", p.d_variance);
             }
+        }
+    }
+
+    /// A smooth target-dependent test model: `Σ_e(x) = (a + b |x - from|²) I` (rotated by a
+    /// fixed correlation), `Σ_q = Σ_e + 0.001 I`.
+    #[derive(Debug)]
+    struct GrowingArrival {
+        a: f64,
+        b: f64,
+    }
+
+    impl crate::arrival::ArrivalCovariance for GrowingArrival {
+        fn dim(&self) -> usize {
+            2
+        }
+        fn arrival_covariance(&self, from: &[f64], _: &DMatrix<f64>, x: &[f64]) -> DMatrix<f64> {
+            let d2 = (x[0] - from[0]).powi(2) + (x[1] - from[1]).powi(2);
+            let v = self.a + self.b * d2;
+            DMatrix::from_row_slice(2, 2, &[v, 0.3 * v, 0.3 * v, 0.8 * v])
+        }
+        fn query_covariance(&self, from: &[f64], c: &DMatrix<f64>, x: &[f64]) -> DMatrix<f64> {
+            self.arrival_covariance(from, c, x) + DMatrix::from_diagonal_element(2, 2, 0.001)
+        }
+    }
+
+    /// The same covariance everywhere, without declaring itself constant.
+    #[derive(Debug)]
+    struct Undeclared(DMatrix<f64>);
+
+    impl crate::arrival::ArrivalCovariance for Undeclared {
+        fn dim(&self) -> usize {
+            2
+        }
+        fn arrival_covariance(&self, _: &[f64], _: &DMatrix<f64>, _: &[f64]) -> DMatrix<f64> {
+            self.0.clone()
+        }
+    }
+
+    fn reference_grid() -> DMatrix<f64> {
+        DMatrix::from_fn(64, 2, |k, q| {
+            let i = if q == 0 { k % 8 } else { k / 8 };
+            (i as f64 + 0.5) / 8.0
+        })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+
+        #[test]
+        fn gradients_with_an_arrival_model_and_the_information_term_match_finite_differences(
+            seed in 0u64..1000,
+            n in 1usize..20,
+            x0 in 0.05f64..0.95,
+            x1 in 0.05f64..0.95,
+            from0 in 0.0f64..1.0,
+            from1 in 0.0f64..1.0,
+            b in 0.0f64..0.02,
+        ) {
+            let post = random_posterior(seed, n, seed % 2 == 0);
+            let model = GrowingArrival { a: 0.0005, b };
+            let from = [from0, from1];
+            let from_cov = DMatrix::from_diagonal_element(2, 2, 0.001);
+            let arrival = ArrivalQuery::new(&model, &from, &from_cov).unwrap();
+            let reference = reference_grid();
+            for query in query_models() {
+                for info in [false, true] {
+                    let mut acq = Acquisition::new(&post, Lcb { kappa: 4.0 }, query.clone())
+                        .unwrap()
+                        .with_distance(&from, 0.5)
+                        .unwrap()
+                        .with_arrival(arrival)
+                        .unwrap();
+                    if info {
+                        acq = acq.with_information(&reference).unwrap();
+                    }
+                    check_gradient(&acq, &[x0, x1])?;
+                    let mut es = Acquisition::new(&post, Variance, query.clone())
+                        .unwrap()
+                        .with_arrival(arrival)
+                        .unwrap();
+                    if info {
+                        es = es.with_information(&reference).unwrap();
+                    }
+                    check_gradient(&es, &[x0, x1])?;
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn an_arrival_model_that_is_constant_gives_the_plain_acquisition() {
+        let post = random_posterior(11, 20, true);
+        let cov = DMatrix::from_row_slice(2, 2, &[0.01, 0.002, 0.002, 0.015]);
+        let model = Undeclared(cov.clone());
+        let from = [0.2, 0.3];
+        let zero = DMatrix::zeros(2, 2);
+        let arrival = ArrivalQuery::new(&model, &from, &zero).unwrap();
+        let c = Covariance::from_matrix(&cov, 2, None).unwrap();
+        let points = reference_grid();
+        for query in [
+            QueryModel::Distribution(c.clone()),
+            QueryModel::Unscented(SigmaOffsets::new(&c, 2, 1.0).unwrap()),
+        ] {
+            let plain = Acquisition::new(&post, Lcb { kappa: 3.0 }, query.clone())
+                .unwrap()
+                .with_distance(&from, 1.0)
+                .unwrap();
+            let aware = plain.clone().with_arrival(arrival).unwrap();
+            assert!(aware.is_target_dependent() && !plain.is_target_dependent());
+            let (a, b) = (
+                plain.values(&points).unwrap(),
+                aware.values(&points).unwrap(),
+            );
+            for j in 0..a.len() {
+                assert!(
+                    (a[j] - b[j]).abs() <= 1e-12 * (1.0 + a[j].abs()),
+                    "{j}: {} {}",
+                    a[j],
+                    b[j]
+                );
+            }
+            let (mut ga, mut gb) = ([0.0; 2], [0.0; 2]);
+            let va = plain.value_and_gradient(&[0.4, 0.6], &mut ga).unwrap();
+            let vb = aware.value_and_gradient(&[0.4, 0.6], &mut gb).unwrap();
+            assert_eq!(
+                (va, ga),
+                (vb, gb),
+                "a flat model adds no covariance gradient"
+            );
+        }
+    }
+
+    #[test]
+    fn the_information_term_reads_the_reduction_of_the_stored_input() {
+        // ES with the information term is σf² ρ(x), ρ of the observation stored with Σ_e(x).
+        let post = random_posterior(5, 12, true);
+        let model = GrowingArrival { a: 0.002, b: 0.01 };
+        let from = [0.5, 0.5];
+        let zero = DMatrix::zeros(2, 2);
+        let arrival = ArrivalQuery::new(&model, &from, &zero).unwrap();
+        let c = Covariance::from_variances(&[0.01, 0.01], 2, None).unwrap();
+        let reference = reference_grid();
+        let es = Acquisition::new(&post, Variance, QueryModel::Distribution(c))
+            .unwrap()
+            .with_arrival(arrival)
+            .unwrap()
+            .with_information(&reference)
+            .unwrap();
+        let vr = VarianceReduction::new(&post, &reference).unwrap();
+        for x in [[0.1, 0.9], [0.5, 0.5], [0.8, 0.2]] {
+            let u = GaussianInput::new(
+                &nalgebra::DVector::from_column_slice(&x),
+                &model.arrival_covariance(&from, &zero, &x),
+            )
+            .unwrap();
+            let r = vr
+                .reductions(&Inputs::from_gaussians(&[u]).unwrap())
+                .unwrap()[0];
+            let sf2 = post.gp().kernel().variance();
+            let v = es.value(&x).unwrap();
+            assert!(
+                (v - sf2 * r.ratio).abs() < 1e-12,
+                "{v} vs {}",
+                sf2 * r.ratio
+            );
         }
     }
 

@@ -7,18 +7,30 @@
 //! estimate and its covariance; robot stacks implement it (a constant, a lookup on a map of GNSS
 //! quality, an EKF's predicted covariance), and `uibo-sim` implements it for its own
 //! localisation models. [`ConstantArrival`] is the paper's case.
+//!
+//! A model answers two questions about a target `x` (docs/method.md §8):
+//!
+//! * [`ArrivalCovariance::query_covariance`] `Σ_q(x)`: the spread of the position at which the
+//!   observation taken at `x` will be recorded, around `x` — the query distribution
+//!   `P_x = N(x, Σ_q(x))` of UIBO, the sigma points of UBO and the end of a safety path;
+//! * [`ArrivalCovariance::arrival_covariance`] `Σ_e(x)`: the covariance localisation will
+//!   report there, i.e. the input covariance the GP will store for that observation, which the
+//!   variance-reduction information term uses.
+//!
+//! The planner differentiates the acquisition through `Σ_q(x)` and `Σ_e(x)` by central
+//! differences (step `1e-6 · max(1, |x_q|)`), so a model only has to give values.
 
 use nalgebra::DMatrix;
 
-use crate::error::{Result, check_dim};
+use crate::error::{Error, Result, check_dim};
 use crate::input::Covariance;
 
-/// A model of the covariance of the robot's position estimate on arrival at a target.
+/// A model of the robot's position on arrival at a target and of its localisation there.
 pub trait ArrivalCovariance: Send + Sync + std::fmt::Debug {
     /// The dimension `D` of positions.
     fn dim(&self) -> usize;
 
-    /// `Σ(target | from, Σ_from)`: the `D × D` covariance of the localisation estimate the
+    /// `Σ_e(target | from, Σ_from)`: the `D × D` covariance of the localisation estimate the
     /// robot will have when it reaches `target` along the straight path from its current
     /// estimate `from`, whose covariance is `from_cov`. Must be symmetric positive
     /// semi-definite and finite for finite arguments.
@@ -28,6 +40,124 @@ pub trait ArrivalCovariance: Send + Sync + std::fmt::Debug {
         from_cov: &DMatrix<f64>,
         target: &[f64],
     ) -> DMatrix<f64>;
+
+    /// `Σ_q(target | from, Σ_from)`: the covariance of the recorded position of an observation
+    /// taken at `target` around `target` (execution error plus localisation error); the
+    /// planner queries the GP with `N(target, Σ_q)`. The default is
+    /// [`ArrivalCovariance::arrival_covariance`] (a robot that reaches its targets exactly).
+    fn query_covariance(
+        &self,
+        from: &[f64],
+        from_cov: &DMatrix<f64>,
+        target: &[f64],
+    ) -> DMatrix<f64> {
+        self.arrival_covariance(from, from_cov, target)
+    }
+
+    /// `Some(Σ)` when both covariances are `Σ` for every target and path (as for
+    /// [`ConstantArrival`]): the planner then uses its fixed-query code path, bitwise the
+    /// paper's. The default is `None`.
+    fn constant(&self) -> Option<&DMatrix<f64>> {
+        None
+    }
+}
+
+/// The two covariances of an arrival model at one target.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TargetCovariances {
+    /// `Σ_q(x)`, of the query distribution.
+    pub query: DMatrix<f64>,
+    /// `Σ_e(x)`, of the localisation estimate the observation will be stored with.
+    pub estimate: DMatrix<f64>,
+}
+
+/// An arrival model bound to the robot's current estimate `x̂` and its covariance `Σ_from`:
+/// what the acquisitions read for each candidate target.
+#[derive(Debug, Clone, Copy)]
+pub struct ArrivalQuery<'m> {
+    model: &'m dyn ArrivalCovariance,
+    from: &'m [f64],
+    from_cov: &'m DMatrix<f64>,
+}
+
+impl<'m> ArrivalQuery<'m> {
+    /// `model` from `from` (covariance `from_cov`); errors if the dimensions disagree or a value
+    /// is not finite.
+    pub fn new(
+        model: &'m dyn ArrivalCovariance,
+        from: &'m [f64],
+        from_cov: &'m DMatrix<f64>,
+    ) -> Result<Self> {
+        let dim = model.dim();
+        check_dim("arrival origin", dim, from.len())?;
+        check_dim("arrival origin covariance rows", dim, from_cov.nrows())?;
+        check_dim("arrival origin covariance columns", dim, from_cov.ncols())?;
+        for (q, &v) in from.iter().enumerate() {
+            crate::error::check_finite("arrival origin", Some(q), v)?;
+        }
+        Ok(ArrivalQuery {
+            model,
+            from,
+            from_cov,
+        })
+    }
+
+    /// The model's dimension.
+    pub fn dim(&self) -> usize {
+        self.model.dim()
+    }
+
+    /// Both covariances at `target`, checked (finite, symmetric PSD, `D × D`): a model that
+    /// breaks its contract is an [`Error::Invalid`] naming the target, not a panic.
+    pub fn at(&self, target: &[f64]) -> Result<TargetCovariances> {
+        let dim = self.dim();
+        let query = self
+            .model
+            .query_covariance(self.from, self.from_cov, target);
+        let estimate = self
+            .model
+            .arrival_covariance(self.from, self.from_cov, target);
+        for (what, m) in [("query", &query), ("estimate", &estimate)] {
+            let ok = m.nrows() == dim
+                && m.ncols() == dim
+                && Covariance::from_matrix(m, dim, None).is_ok();
+            if !ok {
+                return Err(Error::Invalid {
+                    what: format!("arrival model's {what} covariance at {target:?}"),
+                    reason: "not a finite symmetric positive semi-definite D × D matrix".into(),
+                });
+            }
+        }
+        Ok(TargetCovariances { query, estimate })
+    }
+}
+
+/// Adds to `grad` the part of `d/dx h(x, Σ(x))` that comes through the covariances: for each
+/// coordinate `q`, `[h(x, Σ(x + δ e_q)) - h(x, Σ(x - δ e_q))] / (2δ)` with
+/// `δ = 1e-6 · max(1, |x_q|)`, where `value_with(Σ)` is `h` at `x` with the covariances held at
+/// `Σ`. Coordinates along which both perturbed covariances equal `Σ(x)` (a model that is flat
+/// there, e.g. outside a GNSS-denied zone) cost nothing.
+pub(crate) fn covariance_gradient(
+    arrival: &ArrivalQuery<'_>,
+    x: &[f64],
+    at_x: &TargetCovariances,
+    grad: &mut [f64],
+    mut value_with: impl FnMut(&TargetCovariances) -> Result<f64>,
+) -> Result<()> {
+    let mut p = x.to_vec();
+    for q in 0..x.len() {
+        let delta = 1e-6 * x[q].abs().max(1.0);
+        p[q] = x[q] + delta;
+        let plus = arrival.at(&p)?;
+        p[q] = x[q] - delta;
+        let minus = arrival.at(&p)?;
+        p[q] = x[q];
+        if plus == *at_x && minus == *at_x {
+            continue;
+        }
+        grad[q] += (value_with(&plus)? - value_with(&minus)?) / (2.0 * delta);
+    }
+    Ok(())
 }
 
 /// The paper's model: the same covariance `Σ_x` at every target, whatever the path.
@@ -66,6 +196,10 @@ impl ArrivalCovariance for ConstantArrival {
 
     fn arrival_covariance(&self, _: &[f64], _: &DMatrix<f64>, _: &[f64]) -> DMatrix<f64> {
         self.covariance.clone()
+    }
+
+    fn constant(&self) -> Option<&DMatrix<f64>> {
+        Some(&self.covariance)
     }
 }
 

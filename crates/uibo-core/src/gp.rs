@@ -450,6 +450,29 @@ impl<K: ExpectedKernelGradient> FittedGp<K> {
         self.factor.solve_lower_block(out, cols, stride);
     }
 
+    /// `L⁻¹ K*` (`n × m`, `K*_ij = k_p(P*_j, P_i)`) for all `queries`, in the prediction's
+    /// fixed blocks (parallel, independent of the thread count).
+    pub(crate) fn whitened(&self, queries: &Inputs) -> DMatrix<f64> {
+        let (n, m) = (self.len(), queries.len());
+        let mut v = DMatrix::zeros(n, m);
+        if n == 0 || m == 0 {
+            return v;
+        }
+        v.as_mut_slice()
+            .par_chunks_mut(n * PREDICT_BLOCK)
+            .enumerate()
+            .for_each(|(b, block)| {
+                let cols = block.len() / n;
+                self.whitened_cross(queries, b * PREDICT_BLOCK, cols, block, n);
+            });
+        v
+    }
+
+    /// `b ← L⁻¹ b` in place (`b` has `n` rows).
+    pub(crate) fn solve_lower(&self, b: &mut DMatrix<f64>) {
+        self.factor.solve_lower_in_place(b);
+    }
+
     /// Posterior mean and latent/noisy variance at each query (points or Gaussian queries).
     ///
     /// Errors if the queries' dimension is not the GP's, or if a prediction is not finite.

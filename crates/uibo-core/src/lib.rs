@@ -46,6 +46,8 @@
 //! | [`planner`] | [`planner::Method`], [`planner::AcquisitionKind`], [`planner::RelearnPolicy`], [`planner::LargePosterior`], the checked settings ([`planner::CheckedPlannerConfig`]) |
 //! | [`safety`] | [`safety::SafetyMode`], path risk |
 //! | [`unscented`] | sigma points |
+//! | [`arrival`] | arrival models ([`arrival::ArrivalCovariance`], [`arrival::ConstantArrival`]) |
+//! | [`information`] | the variance-reduction information term ([`information::VarianceReduction`]) |
 //!
 //! The rule: every item has exactly one public path, its module's, except the root set above,
 //! which is also reachable at the root (and only there for [`Error`] and [`Result`]). Nothing
@@ -60,6 +62,7 @@ pub mod acq_optim;
 pub mod acquisition;
 pub mod arrival;
 pub mod gp;
+pub mod information;
 pub mod input;
 pub mod kernel;
 pub mod learn;

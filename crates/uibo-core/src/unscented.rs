@@ -54,6 +54,8 @@ pub fn sigma_points(mean: &[f64], cov: &DMatrix<f64>, k: f64) -> Result<(DMatrix
 #[derive(Debug, Clone, PartialEq)]
 pub struct SigmaOffsets {
     dim: usize,
+    /// The scaling `k`.
+    k: f64,
     /// Row-major `(2D+1) × D` offsets.
     offsets: Vec<f64>,
     weights: Vec<f64>,
@@ -95,9 +97,15 @@ impl SigmaOffsets {
         weights[0] = k / scale;
         Ok(SigmaOffsets {
             dim,
+            k,
             offsets,
             weights,
         })
+    }
+
+    /// The scaling `k` the offsets were built with.
+    pub fn k(&self) -> f64 {
+        self.k
     }
 
     /// Number of sigma points `2D + 1`.
