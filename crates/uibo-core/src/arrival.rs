@@ -20,6 +20,8 @@
 //! The planner differentiates the acquisition through `Σ_q(x)` and `Σ_e(x)` by central
 //! differences (step `1e-6 · max(1, |x_q|)`), so a model only has to give values.
 
+use std::sync::Arc;
+
 use nalgebra::DMatrix;
 
 use crate::error::{Error, Result, check_dim};
@@ -59,6 +61,34 @@ pub trait ArrivalCovariance: Send + Sync + std::fmt::Debug {
     /// paper's. The default is `None`.
     fn constant(&self) -> Option<&DMatrix<f64>> {
         None
+    }
+}
+
+/// A shared arrival model, as the planner's settings hold it: cheap to clone, compared by
+/// identity (two settings are equal when they hold the same model object).
+#[derive(Debug, Clone)]
+pub struct ArrivalModel(Arc<dyn ArrivalCovariance>);
+
+impl ArrivalModel {
+    /// Wraps `model`.
+    pub fn new(model: impl ArrivalCovariance + 'static) -> Self {
+        ArrivalModel(Arc::new(model))
+    }
+
+    /// Shares an existing model.
+    pub fn from_arc(model: Arc<dyn ArrivalCovariance>) -> Self {
+        ArrivalModel(model)
+    }
+
+    /// The model.
+    pub fn get(&self) -> &dyn ArrivalCovariance {
+        self.0.as_ref()
+    }
+}
+
+impl PartialEq for ArrivalModel {
+    fn eq(&self, other: &Self) -> bool {
+        Arc::ptr_eq(&self.0, &other.0)
     }
 }
 

@@ -57,12 +57,13 @@ use crate::acquisition::{
     Acquisition, ExpectedImprovement, Lcb, Objective, Partials, PointAcquisition, QueryModel,
     Variance,
 };
+use crate::arrival::{ArrivalModel, ArrivalQuery};
 use crate::error::{Error, Result, check_dim, check_finite, check_nonnegative};
 use crate::gp::{FittedGp, Gp, QueryCache};
 use crate::input::{Covariance, GaussianInput, Inputs};
 use crate::kernel::ExpectedKernelGradient;
 use crate::learn::{LearnOptions, LearnReport};
-use crate::safety::SafetyOptions;
+use crate::safety::{PathCovariances, SafetyOptions};
 use crate::unscented::{DEFAULT_UNSCENTED_K, SigmaOffsets};
 
 /// Which model and query the planner uses (the paper's BO, UBO and UIBO).
@@ -164,6 +165,46 @@ pub enum RelearnPolicy {
     Every(usize),
 }
 
+/// What the acquisition reads as the value of information at a target (docs/method.md §8).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Information {
+    /// The posterior variance at the target's query, as in the paper.
+    #[default]
+    Variance,
+    /// `σf² ρ(x)`: the relative reduction of the posterior variance over a reference set of
+    /// [`PlannerConfig::reference_points`] points that an observation at `x`, stored with the
+    /// input covariance it would have, would bring
+    /// ([`VarianceReduction`](crate::information::VarianceReduction)).
+    Reduction,
+}
+
+/// Parses `"variance"` or `"reduction"`; anything else is [`Error::UnknownName`] listing them.
+impl FromStr for Information {
+    type Err = Error;
+
+    fn from_str(name: &str) -> Result<Self> {
+        match name {
+            "variance" => Ok(Information::Variance),
+            "reduction" => Ok(Information::Reduction),
+            other => Err(Error::UnknownName {
+                what: "information".into(),
+                got: other.into(),
+                expected: "variance, reduction".into(),
+            }),
+        }
+    }
+}
+
+/// Writes the name [`FromStr`] accepts: `variance` or `reduction`.
+impl fmt::Display for Information {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Information::Variance => "variance",
+            Information::Reduction => "reduction",
+        })
+    }
+}
+
 /// The planner's settings, unchecked: [`PlannerConfig::new`] gives the paper's defaults
 /// (UIBO-DUCB, `κ = 10`, `γ = 1`, `Σ_x = 0.1² I`, fixed hyperparameters), the `with_*` methods
 /// and the public fields change them, and [`PlannerConfig::check`] (which [`Planner::new`]
@@ -186,6 +227,18 @@ pub struct PlannerConfig<K> {
     pub xi: f64,
     /// The query distribution covariance `Σ_x` (`D × D`, PSD) for UBO and UIBO.
     pub query_covariance: DMatrix<f64>,
+    /// The localisation on arrival (beyond the paper, docs/method.md §8): `None` queries
+    /// every target with `Σ_x`. A model whose [`constant`](crate::arrival::ArrivalCovariance::constant)
+    /// is `Some(Σ)` replaces `Σ_x` by `Σ` at [`PlannerConfig::check`] and keeps the paper's
+    /// fixed-query path; any other model gives each target `x` the query covariance
+    /// `Σ_q(x)` (UBO, UIBO, and the end of the safety path under UIBO) and, with
+    /// [`Information::Reduction`], the stored input covariance `Σ_e(x)`.
+    pub arrival: Option<ArrivalModel>,
+    /// The value of information the acquisition reads (DUCB, ES, UCB and EI alike).
+    pub information: Information,
+    /// The size `G` of the reference set of [`Information::Reduction`]: a shifted Halton set
+    /// over the box (its own seed stream), 256 by default.
+    pub reference_points: usize,
     /// Unscented scaling `k` (`D + k > 0`) for UBO.
     pub unscented_k: f64,
     /// `None`: hyperparameters fixed. `Some`: how [`Planner::relearn`] learns them (its seed is
@@ -261,6 +314,9 @@ impl<K: ExpectedKernelGradient> PlannerConfig<K> {
             gamma: 1.0,
             xi: 0.01,
             query_covariance: DMatrix::from_diagonal_element(dim, dim, 0.01),
+            arrival: None,
+            information: Information::Variance,
+            reference_points: 256,
             unscented_k: DEFAULT_UNSCENTED_K,
             learn: None,
             relearn: RelearnPolicy::Never,
@@ -326,6 +382,18 @@ impl<K: ExpectedKernelGradient> PlannerConfig<K> {
         self
     }
 
+    /// Sets the arrival model (see [`PlannerConfig::arrival`]).
+    pub fn with_arrival(mut self, model: ArrivalModel) -> Self {
+        self.arrival = Some(model);
+        self
+    }
+
+    /// Sets the information the acquisition reads.
+    pub fn with_information(mut self, information: Information) -> Self {
+        self.information = information;
+        self
+    }
+
     /// Turns on path-aware safety.
     pub fn with_safety(mut self, safety: SafetyOptions) -> Self {
         self.safety = Some(safety);
@@ -342,7 +410,10 @@ impl<K: ExpectedKernelGradient> PlannerConfig<K> {
     ///
     /// * `bounds`: one finite `(lower, upper)` with `lower ≤ upper` per dimension of the GP;
     /// * `kappa`, `gamma`, `xi`: finite and `≥ 0`;
-    /// * `query_covariance`: `D × D`, finite, symmetric and positive semi-definite;
+    /// * `query_covariance`: `D × D`, finite, symmetric and positive semi-definite (replaced by
+    ///   a constant arrival model's covariance, which is checked the same way);
+    /// * `arrival`: the model's dimension is the GP's;
+    /// * `reference_points`: at least one with [`Information::Reduction`];
     /// * `unscented_k`: finite with `D + k > 0` (checked for every method);
     /// * `learn`: bounds and mask for every hyperparameter, `0 < lower ≤ upper`, at least one
     ///   evaluation (what [`Gp::learn`] would refuse at the first relearn);
@@ -351,8 +422,20 @@ impl<K: ExpectedKernelGradient> PlannerConfig<K> {
     /// * `safety`: see [`SafetyOptions::check`].
     ///
     /// The method, acquisition, seed and `large_posterior` take any value.
-    pub fn check(self) -> Result<CheckedPlannerConfig<K>> {
+    pub fn check(mut self) -> Result<CheckedPlannerConfig<K>> {
         let dim = self.gp.dim();
+        if let Some(model) = &self.arrival {
+            check_dim("arrival model dimension", dim, model.get().dim())?;
+            if let Some(c) = model.get().constant() {
+                self.query_covariance = c.clone();
+            }
+        }
+        if self.information == Information::Reduction && self.reference_points == 0 {
+            return Err(Error::Invalid {
+                what: "reference_points".into(),
+                reason: "must be ≥ 1 with information = reduction".into(),
+            });
+        }
         if dim == 0 {
             return Err(Error::Empty {
                 what: "input dimension".into(),
@@ -629,8 +712,9 @@ impl<K: ExpectedKernelGradient> Planner<K> {
         self.suggest_inner(estimate, None)
     }
 
-    /// As [`Planner::suggest`], with the estimate's covariance `Σ_e`. Only path-aware safety
-    /// under UIBO reads it (path samples are `N(p_t, (1-t) Σ_e + t Σ_x)`).
+    /// As [`Planner::suggest`], with the estimate's covariance `Σ_e`. Path-aware safety under
+    /// UIBO reads it (path samples are `N(p_t, (1-t) Σ_e + t Σ_x)`), and so does an arrival
+    /// model (the localisation on arrival depends on the localisation at the start).
     pub fn suggest_with_covariance(
         &self,
         estimate: &[f64],
@@ -656,7 +740,10 @@ impl<K: ExpectedKernelGradient> Planner<K> {
                 safe: true,
             });
         };
-        let acq = self.acquisition(post, &here)?;
+        let zero = DMatrix::zeros(dim, dim);
+        let from_cov = estimate_cov.unwrap_or(&zero);
+        let arrival = self.arrival_query(&here, from_cov)?;
+        let acq = self.acquisition(post, &here, arrival)?;
         let mut options = AcqOptimOptions {
             seed: self.config.seed,
             ..self.config.optimiser.clone()
@@ -678,9 +765,11 @@ impl<K: ExpectedKernelGradient> Planner<K> {
         };
         // Under UIBO the path samples are Gaussian, blending the estimate's covariance (zero if
         // not given) into the query distribution's (see the safety module).
-        let zero = DMatrix::zeros(dim, dim);
-        let path_covariances = (self.config.method == Method::Uibo)
-            .then(|| (estimate_cov.unwrap_or(&zero), &self.config.query_covariance));
+        let path_covariances = match (self.config.method, arrival) {
+            (Method::Uibo, Some(a)) => PathCovariances::Arrival(from_cov, a),
+            (Method::Uibo, None) => PathCovariances::Fixed(from_cov, &self.config.query_covariance),
+            _ => PathCovariances::Points,
+        };
         safety.suggest(
             &acq,
             post,
@@ -688,6 +777,32 @@ impl<K: ExpectedKernelGradient> Planner<K> {
             path_covariances,
             &self.config.bounds,
             &options,
+        )
+    }
+
+    /// The arrival model bound to the estimate, when it depends on the target (a constant one
+    /// was folded into `Σ_x` by [`PlannerConfig::check`]).
+    fn arrival_query<'m>(
+        &'m self,
+        here: &'m [f64],
+        from_cov: &'m DMatrix<f64>,
+    ) -> Result<Option<ArrivalQuery<'m>>> {
+        match &self.config.arrival {
+            Some(model) if model.get().constant().is_none() => {
+                Ok(Some(ArrivalQuery::new(model.get(), here, from_cov)?))
+            }
+            _ => Ok(None),
+        }
+    }
+
+    /// The reference set of [`Information::Reduction`]: a Halton set over the box on a seed
+    /// stream of its own (the planner seed with its top bit flipped).
+    fn reference_points(&self) -> Result<DMatrix<f64>> {
+        candidates(
+            &self.config.bounds,
+            self.config.reference_points,
+            crate::acq_optim::CandidateSet::Halton,
+            self.config.seed ^ (1 << 63),
         )
     }
 
@@ -718,11 +833,13 @@ impl<K: ExpectedKernelGradient> Planner<K> {
             .collect())
     }
 
-    /// The acquisition `h` that [`Planner::suggest`] maximises from `here` (already clamped).
+    /// The acquisition `h` that [`Planner::suggest`] maximises from `here` (already clamped),
+    /// with the target-dependent arrival covariances of `arrival` if any.
     fn acquisition<'a>(
         &self,
         post: &'a FittedGp<K>,
         here: &[f64],
+        arrival: Option<ArrivalQuery<'a>>,
     ) -> Result<Acquisition<'a, K, Chosen>> {
         let point = match self.config.acquisition {
             AcquisitionKind::Ducb | AcquisitionKind::Ucb => Chosen::Lcb(Lcb {
@@ -738,6 +855,12 @@ impl<K: ExpectedKernelGradient> Planner<K> {
         if self.config.acquisition == AcquisitionKind::Ducb {
             acq = acq.with_distance(here, self.config.gamma)?;
         }
+        if let Some(a) = arrival {
+            acq = acq.with_arrival(a)?;
+        }
+        if self.config.information == Information::Reduction {
+            acq = acq.with_information(&self.reference_points()?)?;
+        }
         Ok(acq)
     }
 
@@ -752,6 +875,12 @@ impl<K: ExpectedKernelGradient> Planner<K> {
         options: &AcqOptimOptions,
     ) -> Result<AcqOptimum> {
         let bounds = &self.config.bounds;
+        if acq.is_target_dependent() {
+            // The queries move with the estimate: nothing to keep between suggests.
+            let scan = scan_points(bounds, &[here.to_vec()], options)?;
+            let values = acq.values(&scan)?;
+            return refine_from_scan(acq, bounds, &scan, &values, None, options);
+        }
         let key = ScanKey {
             bounds: bounds.clone(),
             count: options.candidates,
@@ -785,7 +914,9 @@ impl<K: ExpectedKernelGradient> Planner<K> {
     }
 
     /// The acquisition `h(x)` that [`Planner::suggest`] maximises from the location estimate
-    /// `estimate`, at the rows of `points` (`m × D`), e.g. to draw it on a map.
+    /// `estimate`, at the rows of `points` (`m × D`), e.g. to draw it on a map. An arrival
+    /// model reads the estimate's covariance as zero (see
+    /// [`Planner::acquisition_values_with_covariance`]).
     ///
     /// This is exactly the function the optimiser sees without safety: the method's query model
     /// (point, unscented average or expected over `N(x, Σ_x)`) applied to the chosen point
@@ -796,12 +927,26 @@ impl<K: ExpectedKernelGradient> Planner<K> {
     /// Errors if `estimate` or the columns of `points` do not have the GP's dimension, or if
     /// `estimate` is not finite.
     pub fn acquisition_values(&self, estimate: &[f64], points: &DMatrix<f64>) -> Result<Vec<f64>> {
+        let dim = self.gp.dim();
+        self.acquisition_values_with_covariance(estimate, &DMatrix::zeros(dim, dim), points)
+    }
+
+    /// As [`Planner::acquisition_values`], from an estimate with covariance `covariance` (what
+    /// [`Planner::suggest_with_covariance`] maximises).
+    pub fn acquisition_values_with_covariance(
+        &self,
+        estimate: &[f64],
+        covariance: &DMatrix<f64>,
+        points: &DMatrix<f64>,
+    ) -> Result<Vec<f64>> {
         let here = self.clamped_estimate(estimate)?;
         check_dim("target dimension", self.gp.dim(), points.ncols())?;
+        Covariance::from_matrix(covariance, self.gp.dim(), None)?;
         let Some(post) = &self.posterior else {
             return Ok(vec![0.0; points.nrows()]);
         };
-        self.acquisition(post, &here)?.values(points)
+        let arrival = self.arrival_query(&here, covariance)?;
+        self.acquisition(post, &here, arrival)?.values(points)
     }
 }
 
@@ -911,6 +1056,110 @@ mod tests {
             assert!(
                 at_target >= best - tol,
                 "{method}-{acq}: grid maximum {best} exceeds h(target) = {at_target}"
+            );
+        }
+    }
+
+    /// `Σ(x) = (0.0004 + 0.01 |x - from|²) I`: localisation degrading with the distance driven.
+    #[derive(Debug)]
+    struct Degrading;
+
+    impl crate::arrival::ArrivalCovariance for Degrading {
+        fn dim(&self) -> usize {
+            2
+        }
+        fn arrival_covariance(&self, from: &[f64], c: &DMatrix<f64>, x: &[f64]) -> DMatrix<f64> {
+            let d2 = (x[0] - from[0]).powi(2) + (x[1] - from[1]).powi(2);
+            DMatrix::from_diagonal_element(2, 2, 0.0004 + 0.01 * d2) + c * 0.5
+        }
+    }
+
+    fn drive(planner: &mut Planner<SquaredExponential>, steps: usize) -> Vec<Suggestion> {
+        let f = |x: &[f64]| 3.0 + (6.0 * x[0]).sin() * (4.0 * x[1]).cos();
+        let cov = DMatrix::from_diagonal_element(2, 2, 0.03 * 0.03);
+        let mut here = vec![0.3, 0.6];
+        let mut out = Vec::new();
+        for _ in 0..steps {
+            let s = planner.suggest_with_covariance(&here, &cov).unwrap();
+            planner
+                .observe_with_covariance(&s.target, &cov, f(&s.target))
+                .unwrap();
+            here = s.target.clone();
+            out.push(s);
+        }
+        out
+    }
+
+    #[test]
+    fn a_constant_arrival_model_gives_the_same_bits_as_the_query_covariance() {
+        let gp = GpParams::new(SquaredExponential::isotropic(2, 0.2, 1.0).unwrap(), 0.1)
+            .with_mean(3.0)
+            .check()
+            .unwrap();
+        let cov = DMatrix::from_row_slice(2, 2, &[0.004, 0.001, 0.001, 0.006]);
+        for method in ["bo", "ubo", "uibo"] {
+            let mut base = PlannerConfig::new(gp.clone(), vec![(0.0, 1.0), (0.0, 1.0)])
+                .with_method_name(method)
+                .unwrap();
+            base.query_covariance = cov.clone();
+            let mut with_model = PlannerConfig::new(gp.clone(), vec![(0.0, 1.0), (0.0, 1.0)])
+                .with_method_name(method)
+                .unwrap()
+                .with_arrival(ArrivalModel::new(
+                    crate::arrival::ConstantArrival::new(cov.clone()).unwrap(),
+                ));
+            with_model.safety = None;
+            let a = drive(&mut Planner::new(base).unwrap(), 12);
+            let b = drive(&mut Planner::new(with_model).unwrap(), 12);
+            assert_eq!(a, b, "{method}");
+        }
+    }
+
+    #[test]
+    fn an_aware_planner_maximises_its_own_acquisition() {
+        let gp = GpParams::new(SquaredExponential::isotropic(2, 0.2, 1.0).unwrap(), 0.1)
+            .with_mean(3.0)
+            .check()
+            .unwrap();
+        let cov = DMatrix::from_diagonal_element(2, 2, 0.03 * 0.03);
+        for (method, acq, info) in [
+            ("uibo", "ducb", Information::Reduction),
+            ("uibo", "es", Information::Reduction),
+            ("uibo", "ducb", Information::Variance),
+            ("ubo", "ducb", Information::Reduction),
+            ("bo", "es", Information::Reduction),
+        ] {
+            let config = PlannerConfig::new(gp.clone(), vec![(0.0, 1.0), (0.0, 1.0)])
+                .with_method_name(method)
+                .unwrap()
+                .with_acquisition_name(acq)
+                .unwrap()
+                .with_arrival(ArrivalModel::new(Degrading))
+                .with_information(info);
+            let mut planner = Planner::new(config).unwrap();
+            drive(&mut planner, 6);
+            let here = [0.7, 0.2];
+            let s = planner.suggest_with_covariance(&here, &cov).unwrap();
+            let values = |p: &DMatrix<f64>| {
+                planner
+                    .acquisition_values_with_covariance(&here, &cov, p)
+                    .unwrap()
+            };
+            let at = values(&DMatrix::from_row_slice(1, 2, &s.target))[0];
+            assert!(
+                (at - s.value).abs() <= 1e-9 * (1.0 + at.abs()),
+                "{method}-{acq}-{info}: {at} vs {}",
+                s.value
+            );
+            let g = 21;
+            let grid = DMatrix::from_fn(g * g, 2, |k, q| {
+                let i = if q == 0 { k % g } else { k / g };
+                i as f64 / (g - 1) as f64
+            });
+            let best = values(&grid).into_iter().fold(f64::NEG_INFINITY, f64::max);
+            assert!(
+                at >= best - 1e-6 * (1.0 + best.abs()),
+                "{method}-{acq}-{info}: grid maximum {best} exceeds h(target) = {at}"
             );
         }
     }

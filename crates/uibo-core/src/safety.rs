@@ -22,10 +22,13 @@
 //! the best safe candidate if the refinement slid past the threshold, or the least risky
 //! candidate, flagged unsafe, when no candidate is safe.
 
+use std::borrow::Cow;
+
 use nalgebra::DMatrix;
 
 use crate::acq_optim::{AcqOptimOptions, refine_from_scan, scan_points};
 use crate::acquisition::Objective;
+use crate::arrival::{ArrivalQuery, covariance_gradient};
 use crate::error::{Error, Result, check_dim, check_finite, check_positive};
 use crate::gp::FittedGp;
 use crate::input::{CovRef, Covariance, InputRef, Inputs};
@@ -108,14 +111,14 @@ impl SafetyOptions {
     /// The planner's target under these (checked) settings: the maximiser of `acquisition`
     /// over `bounds` (scanned with `options`, the current estimate `here` included) as
     /// penalised or constrained by the risk of the straight path from `here` on `posterior`
-    /// (see the [module docs](self)). `path_covariances` is `Some((Σ_e, Σ_x))` when path
-    /// samples are Gaussian (UIBO), `None` for points.
+    /// (see the [module docs](self)). `path_covariances` says how path samples are spread
+    /// ([`PathCovariances`]).
     pub(crate) fn suggest<K: ExpectedKernelGradient>(
         &self,
         acquisition: &dyn Objective,
         posterior: &FittedGp<K>,
         here: &[f64],
-        path_covariances: Option<(&DMatrix<f64>, &DMatrix<f64>)>,
+        path_covariances: PathCovariances<'_>,
         bounds: &[(f64, f64)],
         options: &AcqOptimOptions,
     ) -> Result<Suggestion> {
@@ -183,26 +186,40 @@ impl SafetyOptions {
     }
 }
 
+/// How the samples of a path are spread: `N(p_t, (1 - t) Σ_e + t Σ_x)` at fraction `t`.
+#[derive(Debug, Clone, Copy)]
+pub enum PathCovariances<'a> {
+    /// Points (BO, UBO).
+    Points,
+    /// `Σ_e` (the estimate's) and a constant `Σ_x` (UIBO).
+    Fixed(&'a DMatrix<f64>, &'a DMatrix<f64>),
+    /// `Σ_e` and `Σ_x = Σ_q(x)` of an arrival model at each target (UIBO with an arrival
+    /// model); the risk's gradient adds the part through `Σ_q(x)` by central differences.
+    Arrival(&'a DMatrix<f64>, ArrivalQuery<'a>),
+}
+
 /// The straight path from a start to targets, scored by the upper bound of the cost.
 #[derive(Debug, Clone)]
 pub struct PathRisk<'a, K> {
     posterior: &'a FittedGp<K>,
     start: Vec<f64>,
-    /// Covariance of path sample `t` (zero for point models).
+    /// Covariance of path sample `t` (zero for point models; for an arrival model, those of
+    /// a target with `Σ_q = 0`, recomputed per target).
     covs: Vec<Covariance>,
+    /// `(Σ_e, model)` when the end covariance depends on the target.
+    arrival: Option<(DMatrix<f64>, ArrivalQuery<'a>)>,
     fractions: Vec<f64>,
     beta: f64,
 }
 
 impl<'a, K: ExpectedKernelGradient> PathRisk<'a, K> {
-    /// Path samples from `start` with `samples` points; `covariances` is `None` for point
-    /// queries (BO, UBO) or `Some((Σ_e, Σ_x))` for UIBO.
+    /// Path samples from `start` with `samples` points, spread as `covariances` says.
     pub fn new(
         posterior: &'a FittedGp<K>,
         start: &[f64],
         samples: usize,
         beta: f64,
-        covariances: Option<(&DMatrix<f64>, &DMatrix<f64>)>,
+        covariances: PathCovariances<'a>,
     ) -> Result<Self> {
         let dim = posterior.gp().dim();
         check_dim("path start", dim, start.len())?;
@@ -216,20 +233,35 @@ impl<'a, K: ExpectedKernelGradient> PathRisk<'a, K> {
             });
         }
         let fractions: Vec<f64> = (1..=samples).map(|s| s as f64 / samples as f64).collect();
-        let covs = match covariances {
-            None => vec![Covariance::Zero; samples],
-            Some((est, query)) => fractions
-                .iter()
-                .map(|&t| Covariance::from_matrix(&(est * (1.0 - t) + query * t), dim, None))
-                .collect::<Result<_>>()?,
+        let (covs, arrival) = match covariances {
+            PathCovariances::Points => (vec![Covariance::Zero; samples], None),
+            PathCovariances::Fixed(est, query) => (blend(&fractions, est, query, dim)?, None),
+            PathCovariances::Arrival(est, model) => {
+                check_dim("arrival model dimension", dim, model.dim())?;
+                (Vec::new(), Some((est.clone(), model)))
+            }
         };
         Ok(PathRisk {
             posterior,
             start: start.to_vec(),
             covs,
+            arrival,
             fractions,
             beta,
         })
+    }
+
+    /// The sample covariances of the path to `x`.
+    fn covs_to(&self, x: &[f64]) -> Result<Cow<'_, [Covariance]>> {
+        match &self.arrival {
+            None => Ok(Cow::Borrowed(&self.covs)),
+            Some((est, model)) => Ok(Cow::Owned(blend(
+                &self.fractions,
+                est,
+                &model.at(x)?.query,
+                x.len(),
+            )?)),
+        }
     }
 
     fn sample_mean(&self, x: &[f64], s: usize, out: &mut [f64]) {
@@ -253,9 +285,10 @@ impl<'a, K: ExpectedKernelGradient> PathRisk<'a, K> {
             for q in 0..dim {
                 x[q] = targets[(j, q)];
             }
+            let covs = self.covs_to(&x)?;
             for s in 0..samples {
                 self.sample_mean(&x, s, &mut u);
-                let g = match &self.covs[s] {
+                let g = match &covs[s] {
                     Covariance::Zero => crate::input::GaussianInput::point(&u)?,
                     c => crate::input::GaussianInput::new(
                         &nalgebra::DVector::from_column_slice(&u),
@@ -283,6 +316,30 @@ impl<'a, K: ExpectedKernelGradient> PathRisk<'a, K> {
     /// `Σ_t max(0, u_t - τ)²` along the path to `x` with its gradient added into `grad` times
     /// `scale`: `∂u_t/∂x = t (∂m/∂p + β/(2 sqrt(v)) ∂v/∂p)`.
     fn excess(&self, x: &[f64], threshold: f64, grad: &mut [f64], scale: f64) -> Result<f64> {
+        let Some((est, model)) = &self.arrival else {
+            return self.excess_with(&self.covs, x, threshold, grad, scale);
+        };
+        let at_x = model.at(x)?;
+        let dim = x.len();
+        let covs = blend(&self.fractions, est, &at_x.query, dim)?;
+        let total = self.excess_with(&covs, x, threshold, grad, scale)?;
+        let mut scratch = vec![0.0; dim];
+        covariance_gradient(model, x, &at_x, grad, |c| {
+            let covs = blend(&self.fractions, est, &c.query, dim)?;
+            Ok(scale * self.excess_with(&covs, x, threshold, &mut scratch, 0.0)?)
+        })?;
+        Ok(total)
+    }
+
+    /// [`PathRisk::excess`] with the sample covariances held at `covs`.
+    fn excess_with(
+        &self,
+        covs: &[Covariance],
+        x: &[f64],
+        threshold: f64,
+        grad: &mut [f64],
+        scale: f64,
+    ) -> Result<f64> {
         let dim = self.start.len();
         let samples = self.fractions.len();
         let mut means = vec![0.0; samples * dim];
@@ -292,7 +349,7 @@ impl<'a, K: ExpectedKernelGradient> PathRisk<'a, K> {
         let queries: Vec<InputRef<'_>> = (0..samples)
             .map(|s| InputRef {
                 mean: &means[s * dim..(s + 1) * dim],
-                cov: match &self.covs[s] {
+                cov: match &covs[s] {
                     Covariance::Zero => CovRef::Zero,
                     c => c.as_ref(),
                 },
@@ -319,6 +376,19 @@ impl<'a, K: ExpectedKernelGradient> PathRisk<'a, K> {
         }
         Ok(total)
     }
+}
+
+/// `(1 - t) Σ_e + t Σ_x` at each fraction `t`, checked as covariances.
+fn blend(
+    fractions: &[f64],
+    est: &DMatrix<f64>,
+    query: &DMatrix<f64>,
+    dim: usize,
+) -> Result<Vec<Covariance>> {
+    fractions
+        .iter()
+        .map(|&t| Covariance::from_matrix(&(est * (1.0 - t) + query * t), dim, None))
+        .collect()
 }
 
 /// `h(x) - (w / S) Σ_t max(0, u_t(x) - τ)²`: an objective penalised by the excess of the cost's
@@ -407,6 +477,44 @@ mod tests {
             .unwrap()
     }
 
+    /// `Σ_q(x) = (0.002 + 0.02 |x - from|²) I`.
+    #[derive(Debug)]
+    struct Growing;
+
+    impl crate::arrival::ArrivalCovariance for Growing {
+        fn dim(&self) -> usize {
+            2
+        }
+        fn arrival_covariance(&self, from: &[f64], _: &DMatrix<f64>, x: &[f64]) -> DMatrix<f64> {
+            let d2 = (x[0] - from[0]).powi(2) + (x[1] - from[1]).powi(2);
+            DMatrix::from_diagonal_element(2, 2, 0.002 + 0.02 * d2)
+        }
+    }
+
+    #[test]
+    fn with_an_arrival_model_each_path_ends_at_the_targets_own_covariance() {
+        // Independent reference: a fixed-covariance path built with the model's Σ_q(x).
+        let post = posterior();
+        let est = DMatrix::from_diagonal_element(2, 2, 0.004);
+        let from = [0.2, 0.3];
+        let model = Growing;
+        let aware = PathRisk::new(
+            &post,
+            &from,
+            6,
+            2.0,
+            PathCovariances::Arrival(&est, ArrivalQuery::new(&model, &from, &est).unwrap()),
+        )
+        .unwrap();
+        for x in [[0.9, 0.1], [0.3, 0.35], [0.5, 0.95]] {
+            let sx = crate::arrival::ArrivalCovariance::query_covariance(&model, &from, &est, &x);
+            let fixed =
+                PathRisk::new(&post, &from, 6, 2.0, PathCovariances::Fixed(&est, &sx)).unwrap();
+            let t = DMatrix::from_row_slice(1, 2, &x);
+            assert_eq!(aware.risks(&t).unwrap(), fixed.risks(&t).unwrap());
+        }
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(32))]
 
@@ -414,12 +522,18 @@ mod tests {
         fn penalised_gradient_matches_finite_differences(
             x0 in 0.0f64..1.0,
             x1 in 0.0f64..1.0,
-            uncertain in proptest::bool::ANY,
+            mode in 0usize..3,
         ) {
             let post = posterior();
             let est = DMatrix::from_diagonal_element(2, 2, 0.004);
             let sx = DMatrix::from_diagonal_element(2, 2, 0.01);
-            let covs = uncertain.then_some((&est, &sx));
+            let model = Growing;
+            let from = [0.2, 0.3];
+            let covs = match mode {
+                0 => PathCovariances::Points,
+                1 => PathCovariances::Fixed(&est, &sx),
+                _ => PathCovariances::Arrival(&est, ArrivalQuery::new(&model, &from, &est).unwrap()),
+            };
             let path = PathRisk::new(&post, &[0.2, 0.3], 8, 2.0, covs).unwrap();
             let acq = Acquisition::new(&post, Lcb { kappa: 1.0 }, QueryModel::Point).unwrap();
             // threshold 3.5 is crossed on part of the domain, so the penalty is active somewhere
@@ -447,7 +561,7 @@ mod tests {
     fn risk_of_a_path_is_the_largest_upper_bound_along_it() {
         // Independent reference: predict at the path samples directly.
         let post = posterior();
-        let path = PathRisk::new(&post, &[0.1, 0.1], 4, 1.5, None).unwrap();
+        let path = PathRisk::new(&post, &[0.1, 0.1], 4, 1.5, PathCovariances::Points).unwrap();
         let risk = path
             .risks(&DMatrix::from_row_slice(1, 2, &[0.9, 0.5]))
             .unwrap()[0];
