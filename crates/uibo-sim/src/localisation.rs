@@ -183,9 +183,15 @@ fn walk_step(
 ///
 /// The prediction is exact for the simulator's localiser when the robot drives the planned
 /// straight path (it is deterministic given the path); execution noise bends the true path.
+///
+/// As an [`ArrivalCovariance`](uibo_core::arrival::ArrivalCovariance): `Σ_e(x) = v I` and
+/// `Σ_q(x) = (σ_exec² + v) I`, the recorded position being the target plus the execution
+/// error (`N(0, σ_exec² I)`, [`GpsDeniedArrival::with_execution_std`]) plus the localisation
+/// error (`N(0, v I)`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct GpsDeniedArrival {
     dim: usize,
+    execution_var: f64,
     gps_std: f64,
     growth_per_metre: f64,
     zones: Vec<Zone>,
@@ -204,6 +210,7 @@ impl GpsDeniedArrival {
                 step,
             } => Some(GpsDeniedArrival {
                 dim,
+                execution_var: 0.0,
                 gps_std: *gps_std,
                 growth_per_metre: *growth_per_metre,
                 zones: zones.clone(),
@@ -211,6 +218,12 @@ impl GpsDeniedArrival {
             }),
             LocalisationModel::Isotropic { .. } => None,
         }
+    }
+
+    /// The same predictor for a robot whose execution error has std `std` per coordinate.
+    pub fn with_execution_std(mut self, std: f64) -> Self {
+        self.execution_var = std * std;
+        self
     }
 
     fn in_zone(&self, x: &[f64]) -> bool {
@@ -253,6 +266,74 @@ impl uibo_core::arrival::ArrivalCovariance for GpsDeniedArrival {
         let v = self.arrival_variance(from, from_variance, target);
         nalgebra::DMatrix::from_diagonal_element(self.dim, self.dim, v)
     }
+
+    fn query_covariance(
+        &self,
+        from: &[f64],
+        from_cov: &nalgebra::DMatrix<f64>,
+        target: &[f64],
+    ) -> nalgebra::DMatrix<f64> {
+        let mut c = self.arrival_covariance(from, from_cov, target);
+        for q in 0..self.dim {
+            c[(q, q)] += self.execution_var;
+        }
+        c
+    }
+}
+
+/// The arrival model of [`LocalisationModel::Isotropic`]: the same everywhere, `Σ_e = std² I`
+/// and `Σ_q = (σ_exec² + std²) I`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IsotropicArrival {
+    estimate: nalgebra::DMatrix<f64>,
+    query: nalgebra::DMatrix<f64>,
+}
+
+impl uibo_core::arrival::ArrivalCovariance for IsotropicArrival {
+    fn dim(&self) -> usize {
+        self.estimate.nrows()
+    }
+
+    fn arrival_covariance(
+        &self,
+        _: &[f64],
+        _: &nalgebra::DMatrix<f64>,
+        _: &[f64],
+    ) -> nalgebra::DMatrix<f64> {
+        self.estimate.clone()
+    }
+
+    fn query_covariance(
+        &self,
+        _: &[f64],
+        _: &nalgebra::DMatrix<f64>,
+        _: &[f64],
+    ) -> nalgebra::DMatrix<f64> {
+        self.query.clone()
+    }
+}
+
+/// What a localisation-aware planner is told about `model` in dimension `dim` for a robot with
+/// execution error std `execution_std`: [`GpsDeniedArrival`] (the zone map) or
+/// [`IsotropicArrival`].
+pub fn arrival_model(
+    model: &LocalisationModel,
+    dim: usize,
+    execution_std: f64,
+) -> uibo_core::arrival::ArrivalModel {
+    use uibo_core::arrival::ArrivalModel;
+    if let Some(m) = GpsDeniedArrival::of(model, dim) {
+        return ArrivalModel::new(m.with_execution_std(execution_std));
+    }
+    let std = match model {
+        LocalisationModel::Isotropic { std } => *std,
+        LocalisationModel::GpsDenied { gps_std, .. } => *gps_std,
+    };
+    let eye = nalgebra::DMatrix::identity(dim, dim);
+    ArrivalModel::new(IsotropicArrival {
+        estimate: &eye * (std * std),
+        query: &eye * (std * std + execution_std * execution_std),
+    })
 }
 
 impl Localiser {

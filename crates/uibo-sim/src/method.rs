@@ -1,4 +1,7 @@
-//! Method names: `<model>-<acquisition>`, e.g. `uibo-ducb`.
+//! Method names: `<model>-<acquisition>`, e.g. `uibo-ducb`, optionally followed by `-aware`
+//! (beyond the paper): the planner knows the localisation it will have on arrival (the
+//! experiment's [`arrival_model`](crate::localisation::arrival_model)) and values targets by
+//! the variance reduction an observation there would bring (docs/method.md §8).
 
 use uibo_core::planner::{AcquisitionKind, Method};
 
@@ -13,6 +16,8 @@ pub struct MethodSpec {
     pub method: Method,
     /// DUCB, ES (pure exploration), UCB or EI.
     pub acquisition: AcquisitionKind,
+    /// Localisation-aware: the arrival model and the variance-reduction information term.
+    pub aware: bool,
 }
 
 impl MethodSpec {
@@ -30,25 +35,41 @@ impl MethodSpec {
         MethodSpec::of(Method::Uibo, AcquisitionKind::Es),
     ];
 
-    /// The method `method` with acquisition `acquisition`.
+    /// The localisation-aware methods (beyond the paper): `uibo-ducb-aware`, `uibo-es-aware`.
+    pub const AWARE: [MethodSpec; 2] = [
+        MethodSpec::of(Method::Uibo, AcquisitionKind::Ducb).aware(),
+        MethodSpec::of(Method::Uibo, AcquisitionKind::Es).aware(),
+    ];
+
+    /// The method `method` with acquisition `acquisition` (not aware).
     pub const fn of(method: Method, acquisition: AcquisitionKind) -> Self {
         MethodSpec {
             method,
             acquisition,
+            aware: false,
         }
     }
 
-    /// Parses `bo-ducb`, `ubo-es`, `uibo-ei`, ….
+    /// The same method, localisation-aware.
+    pub const fn aware(mut self) -> Self {
+        self.aware = true;
+        self
+    }
+
+    /// Parses `bo-ducb`, `ubo-es`, `uibo-ei`, `uibo-ducb-aware`, ….
     pub fn parse(name: &str) -> Result<Self> {
-        let (m, a) = name
-            .split_once('-')
-            .ok_or_else(|| Error::UnknownMethod(name.into()))?;
-        let method: Method = m.parse().map_err(|_| Error::UnknownMethod(name.into()))?;
-        let acquisition: AcquisitionKind =
-            a.parse().map_err(|_| Error::UnknownMethod(name.into()))?;
+        let unknown = || Error::UnknownMethod(name.into());
+        let (base, aware) = match name.strip_suffix("-aware") {
+            Some(base) => (base, true),
+            None => (name, false),
+        };
+        let (m, a) = base.split_once('-').ok_or_else(unknown)?;
+        let method: Method = m.parse().map_err(|_| unknown())?;
+        let acquisition: AcquisitionKind = a.parse().map_err(|_| unknown())?;
         Ok(MethodSpec {
             method,
             acquisition,
+            aware,
         })
     }
 
@@ -60,7 +81,11 @@ impl MethodSpec {
 
 impl std::fmt::Display for MethodSpec {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}-{}", self.method, self.acquisition)
+        write!(f, "{}-{}", self.method, self.acquisition)?;
+        if self.aware {
+            f.write_str("-aware")?;
+        }
+        Ok(())
     }
 }
 
@@ -101,10 +126,22 @@ mod tests {
             "uibo-es",
             "uibo-ucb",
             "bo-ei",
+            "uibo-ducb-aware",
+            "uibo-es-aware",
+            "bo-ducb-aware",
         ] {
             assert_eq!(MethodSpec::parse(name).unwrap().name(), name);
         }
-        for bad in ["uibo", "xbo-ducb", "bo-foo", ""] {
+        assert!(MethodSpec::parse("uibo-es-aware").unwrap().aware);
+        assert!(!MethodSpec::parse("uibo-es").unwrap().aware);
+        for bad in [
+            "uibo",
+            "xbo-ducb",
+            "bo-foo",
+            "",
+            "uibo-aware",
+            "uibo-ducb-aware-aware",
+        ] {
             assert!(
                 matches!(MethodSpec::parse(bad), Err(Error::UnknownMethod(_))),
                 "{bad}"

@@ -9,7 +9,8 @@
 use nalgebra::DMatrix;
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
-use uibo_core::planner::RelearnPolicy;
+use uibo_core::arrival::{ArrivalModel, ConstantArrival};
+use uibo_core::planner::{Information, RelearnPolicy};
 use uibo_core::{
     FittedGp, GpParams, Inputs, LearnOptions, Planner, PlannerConfig, SquaredExponential,
 };
@@ -17,7 +18,7 @@ use uibo_core::{
 use crate::config::{Experiment, ExperimentConfig, Hyperparameters, ObservationMode};
 use crate::domain::Domain;
 use crate::error::Result;
-use crate::localisation::Localiser;
+use crate::localisation::{Localiser, arrival_model};
 use crate::method::MethodSpec;
 use crate::metrics;
 use crate::seeds::{self, Stream};
@@ -141,11 +142,28 @@ pub fn planner(
     let config = experiment.config();
     let domain = experiment.domain();
     let gp = gp_params(experiment)?;
+    let dim = domain.dim();
+    let query_variance = config.noise.query_std * config.noise.query_std;
+    // The paper's methods are told one constant Σ_x (through the arrival-model interface, which
+    // folds a constant model into Σ_x); the aware ones the localisation model's own predictor.
+    let arrival = if method.aware {
+        arrival_model(
+            experiment.localisation_model(),
+            dim,
+            config.noise.execution_std,
+        )
+    } else {
+        ArrivalModel::new(ConstantArrival::isotropic(dim, query_variance)?)
+    };
     let mut pc = PlannerConfig::new(gp.clone(), domain.bounds())
         .with_method(method.method)
         .with_acquisition(method.acquisition)
-        .with_query_variance(config.noise.query_std * config.noise.query_std)
+        .with_query_variance(query_variance)
+        .with_arrival(arrival)
         .with_seed(seeds::stream_seed(config.seed, trial, Stream::Planner));
+    if method.aware {
+        pc = pc.with_information(Information::Reduction);
+    }
     pc.kappa = config.planner.kappa;
     pc.gamma = config.planner.gamma;
     pc.unscented_k = config.planner.unscented_k;
@@ -182,6 +200,8 @@ struct World<'a> {
     distance: f64,
     observations: Vec<Observation>,
     estimate_in_world: Vec<f64>,
+    /// The variance localisation reported with `estimate_in_world`.
+    estimate_variance: f64,
 }
 
 impl World<'_> {
@@ -200,6 +220,7 @@ impl World<'_> {
         self.planner
             .observe_with_covariance(&estimate, &cov, value)?;
         self.estimate_in_world = estimate.clone();
+        self.estimate_variance = variance;
         self.observations.push(Observation {
             time: self.time,
             true_in_world: self.true_in_world.clone(),
@@ -276,10 +297,11 @@ impl World<'_> {
                 }
                 if self.imu.is_some() {
                     // The planner plans from where localisation says the robot arrived.
-                    self.estimate_in_world = self
+                    let (estimate, variance) = self
                         .localiser
-                        .estimate(&self.true_in_world, &mut self.loc_rng)
-                        .0;
+                        .estimate(&self.true_in_world, &mut self.loc_rng);
+                    self.estimate_in_world = estimate;
+                    self.estimate_variance = variance;
                 }
             }
         }
@@ -363,6 +385,7 @@ pub fn run_trial_observed(
         distance: 0.0,
         observations: Vec::new(),
         estimate_in_world: start_in_world.to_vec(),
+        estimate_variance: 0.0,
     };
     let z0 = world.noisy_value();
     world.observe(z0, 0)?;
@@ -402,7 +425,16 @@ pub fn run_trial_observed(
     iterations.push(record(&world, 0, start_in_world.to_vec(), 0));
     notify(&world, &iterations[0], observer)?;
     for t in 1..=config.iterations {
-        let suggestion = world.planner.suggest(&world.estimate_in_world)?;
+        let suggestion = if method.aware {
+            // An aware planner predicts the localisation on arrival from the current one.
+            let dim = world.estimate_in_world.len();
+            let cov = DMatrix::from_diagonal_element(dim, dim, world.estimate_variance);
+            world
+                .planner
+                .suggest_with_covariance(&world.estimate_in_world, &cov)?
+        } else {
+            world.planner.suggest(&world.estimate_in_world)?
+        };
         let mut executed: Vec<f64> = suggestion
             .target
             .iter()
