@@ -21,7 +21,7 @@
 //! `∂h/∂x = Σ_i w^i (∂a/∂m ∂m/∂u + ∂a/∂v ∂v/∂u)(Q_i) - γ (x - x̂)/‖x - x̂‖`,
 //! with `∂m/∂u* = Jᵀα` and `∂v/∂u* = -2 Jᵀ K_y⁻¹ k*` (`J = ∂k*/∂u*`).
 //!
-//! Two options go beyond the paper (docs/method.md §8):
+//! Two options go beyond the paper (docs/method.md §9):
 //!
 //! * [`Acquisition::with_arrival`]: the query covariance depends on the target, `Σ_q(x)` from
 //!   an [`ArrivalQuery`], instead of the query model's constant one (UIBO's distribution and

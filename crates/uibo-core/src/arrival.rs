@@ -8,7 +8,7 @@
 //! quality, an EKF's predicted covariance), and `uibo-sim` implements it for its own
 //! localisation models. [`ConstantArrival`] is the paper's case.
 //!
-//! A model answers two questions about a target `x` (docs/method.md §8):
+//! A model answers two questions about a target `x` (docs/method.md §9):
 //!
 //! * [`ArrivalCovariance::query_covariance`] `Σ_q(x)`: the spread of the position at which the
 //!   observation taken at `x` will be recorded, around `x` — the query distribution

@@ -1,4 +1,4 @@
-//! The variance-reduction information term (beyond the paper; docs/method.md §8).
+//! The variance-reduction information term (beyond the paper; docs/method.md §9).
 //!
 //! DUCB and ES value a target by the posterior variance *at* the target. Under localisation
 //! uncertainty that overrates targets whose observation will be stored with a wide input

@@ -165,7 +165,7 @@ pub enum RelearnPolicy {
     Every(usize),
 }
 
-/// What the acquisition reads as the value of information at a target (docs/method.md §8).
+/// What the acquisition reads as the value of information at a target (docs/method.md §9).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Information {
     /// The posterior variance at the target's query, as in the paper.
@@ -227,7 +227,7 @@ pub struct PlannerConfig<K> {
     pub xi: f64,
     /// The query distribution covariance `Σ_x` (`D × D`, PSD) for UBO and UIBO.
     pub query_covariance: DMatrix<f64>,
-    /// The localisation on arrival (beyond the paper, docs/method.md §8): `None` queries
+    /// The localisation on arrival (beyond the paper, docs/method.md §9): `None` queries
     /// every target with `Σ_x`. A model whose [`constant`](crate::arrival::ArrivalCovariance::constant)
     /// is `Some(Σ)` replaces `Σ_x` by `Σ` at [`PlannerConfig::check`] and keeps the paper's
     /// fixed-query path; any other model gives each target `x` the query covariance

@@ -1,6 +1,6 @@
 //! A sparse GP over Gaussian inputs: the collapsed variational bound (Titsias 2009) with the
 //! Ψ statistics of uncertain inputs ([`crate::psi`]), built from sums over observations so
-//! that observations stream in (first part of the sparse model; docs/method.md §9).
+//! that observations stream in (first part of the sparse model; docs/method.md §10).
 //!
 //! With inducing points `Z` (`M × D`), `K_mm = k(Z, Z) + ε I`, noise variance `σ²`, the fixed
 //! constant mean `m0` and `r_i = y_i - m0`, everything depends on the data through

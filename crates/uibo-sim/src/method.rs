@@ -1,7 +1,7 @@
 //! Method names: `<model>-<acquisition>`, e.g. `uibo-ducb`, optionally followed by `-aware`
 //! (beyond the paper): the planner knows the localisation it will have on arrival (the
 //! experiment's [`arrival_model`](crate::localisation::arrival_model)) and values targets by
-//! the variance reduction an observation there would bring (docs/method.md §8).
+//! the variance reduction an observation there would bring (docs/method.md §9).
 
 use uibo_core::planner::{AcquisitionKind, Method};
 
