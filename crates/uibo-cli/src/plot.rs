@@ -5,7 +5,8 @@
 //!   of that trial, regenerated from `DIR/config.toml` and drawn as a heat map with a colour
 //!   bar; a marker at every iteration's arrival (where observations are taken in the default
 //!   `arrival` mode; in `path` mode the observations in between are not in `iterations.csv`),
-//!   the common start as a big X, a legend. Only for 2-D domains.
+//!   the common start as a big X, a legend; with GPS-denied localisation its zones are drawn as
+//!   white dashed boxes. Only for 2-D domains.
 //! - `DIR/figures/vibration.svg` (Figure 3b): the mean experienced vibration per iteration,
 //!   mean ± 1 sample std over trials, one curve and band per method. The `vibration` column of
 //!   `iterations.csv` is the true vibration at iteration `t` (the mean over that iteration's
@@ -199,6 +200,14 @@ struct PathsFigure {
     range: (f64, f64),
     start: (f64, f64),
     paths: Vec<TruePath>,
+    /// GPS-denied zones `(lower, upper)` in the first two coordinates.
+    zones: Vec<((f64, f64), (f64, f64))>,
+}
+
+/// Whether `method` is a DUCB method (the paper's or a localisation-aware one).
+fn is_ducb(method: &str) -> bool {
+    uibo_sim::MethodSpec::parse(method)
+        .is_ok_and(|m| m.acquisition == uibo_core::planner::AcquisitionKind::Ducb)
 }
 
 /// One method's true path in the trial of Figure 3a.
@@ -216,10 +225,10 @@ fn paths_figure(config: &Experiment, data: &Iterations, trial: usize) -> Result<
         [x, y] => (x, y),
         _ => bail!("the paths figure needs a 2-D domain"),
     };
-    let any_ducb = data.methods.iter().any(|m| m.ends_with("-ducb"));
+    let any_ducb = data.methods.iter().any(|m| is_ducb(m));
     let mut paths = Vec::new();
     for (m, name) in data.methods.iter().enumerate() {
-        if any_ducb && !name.ends_with("-ducb") {
+        if any_ducb && !is_ducb(name) {
             continue;
         }
         if let Some(rows) = data.runs.get(&(m, trial)) {
@@ -282,6 +291,13 @@ fn paths_figure(config: &Experiment, data: &Iterations, trial: usize) -> Result<
     } else {
         (lo - 0.5, lo + 0.5)
     };
+    let zones = match config.localisation_model() {
+        uibo_sim::localisation::LocalisationModel::GpsDenied { zones, .. } => zones
+            .iter()
+            .map(|z| ((z.lower[0], z.lower[1]), (z.upper[0], z.upper[1])))
+            .collect(),
+        uibo_sim::localisation::LocalisationModel::Isotropic { .. } => Vec::new(),
+    };
     Ok(PathsFigure {
         trial,
         x,
@@ -290,6 +306,7 @@ fn paths_figure(config: &Experiment, data: &Iterations, trial: usize) -> Result<
         range,
         start,
         paths,
+        zones,
     })
 }
 
@@ -336,6 +353,33 @@ fn draw_paths<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, fig: &PathsFigur
             Rectangle::new([a, b], heat(*v, fig.range).filled())
         }))
         .map_err(drawing)?;
+
+    for (k, &(lo, hi)) in fig.zones.iter().enumerate() {
+        let outline = [
+            (lo.0, lo.1),
+            (hi.0, lo.1),
+            (hi.0, hi.1),
+            (lo.0, hi.1),
+            (lo.0, lo.1),
+        ];
+        chart
+            .draw_series(std::iter::once(Rectangle::new(
+                [lo, hi],
+                WHITE.mix(0.18).filled(),
+            )))
+            .map_err(drawing)?;
+        let series = chart
+            .draw_series(DashedLineSeries::new(outline, 8, 5, WHITE.stroke_width(2)))
+            .map_err(drawing)?;
+        if k == 0 {
+            series.label("GPS-denied zone").legend(|(x, y)| {
+                Rectangle::new(
+                    [(x, y - 5), (x + 20, y + 5)],
+                    BLACK.mix(0.4).stroke_width(1),
+                )
+            });
+        }
+    }
 
     for TruePath {
         method,
@@ -578,6 +622,57 @@ mod tests {
 
     fn err(dir: &Path) -> String {
         format!("{:#}", plot(dir, false).unwrap_err())
+    }
+
+    #[test]
+    fn paths_of_a_gps_denied_run_draw_the_zones_and_the_aware_ducb_method() {
+        let tmp = tempfile::tempdir().unwrap();
+        let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let config = config_io::resolve(&config_io::Overrides {
+            config: Some(repo.join("experiments/gps-degraded.toml")),
+            trials: Some(1),
+            iterations: Some(3),
+            methods: Some(vec![
+                "uibo-ducb".into(),
+                "uibo-ducb-aware".into(),
+                "uibo-es-aware".into(),
+            ]),
+            ..Default::default()
+        })
+        .unwrap();
+        let zones = match config.localisation_model() {
+            uibo_sim::localisation::LocalisationModel::GpsDenied { zones, .. } => zones.clone(),
+            other => panic!("gps-degraded.toml is not GPS-denied: {other:?}"),
+        };
+        let options = uibo_io::run::RunOptions {
+            out: tmp.path().to_path_buf(),
+            formats: vec![Format::Csv],
+            resume: false,
+            shard: None,
+            jobs: Some(1),
+        };
+        uibo_io::run::run(config.clone(), &options, &|_, _| {}).unwrap();
+        let data = read_iterations(&tmp.path().join("iterations.csv")).unwrap();
+        let fig = paths_figure(&config, &data, 0).unwrap();
+        let drawn: Vec<_> = fig
+            .zones
+            .iter()
+            .map(|&(lo, hi)| (vec![lo.0, lo.1], vec![hi.0, hi.1]))
+            .collect();
+        let want: Vec<_> = zones
+            .iter()
+            .map(|z| (z.lower.clone(), z.upper.clone()))
+            .collect();
+        assert_eq!(drawn, want);
+        let names: Vec<&str> = fig.paths.iter().map(|p| p.name.as_str()).collect();
+        assert_eq!(
+            names,
+            ["uibo-ducb", "uibo-ducb-aware"],
+            "the DUCB methods only"
+        );
+        plot(tmp.path(), false).unwrap();
+        let svg = fs::read_to_string(tmp.path().join("figures/paths.svg")).unwrap();
+        assert!(svg.contains("GPS-denied zone") && svg.contains("UIBO-DUCB-AWARE"));
     }
 
     #[test]

@@ -7,6 +7,8 @@
 //! into the [`Experiment`] that the runners take (a configuration is data; an `Experiment` is a
 //! configuration known to be runnable).
 
+use std::collections::BTreeMap;
+
 use serde::{Deserialize, Serialize};
 
 use crate::domain::Domain;
@@ -197,6 +199,33 @@ pub struct PlannerConfig {
     pub mean: Option<f64>,
     /// Unscented-transform parameter `k`.
     pub unscented_k: f64,
+    /// Per-method settings that replace `kappa` or `gamma` for one method of `methods`,
+    /// `[planner.methods."uibo-ducb-aware"]` (empty: every method uses the values above).
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub methods: BTreeMap<String, MethodSettings>,
+}
+
+/// `[planner.methods."<method>"]`: what one method sets differently from `[planner]`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MethodSettings {
+    /// `κ` of this method.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kappa: Option<f64>,
+    /// `γ` of this method.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gamma: Option<f64>,
+}
+
+impl PlannerConfig {
+    /// `(κ, γ)` of `method`: its `[planner.methods]` entry, else `kappa` and `gamma`.
+    pub fn weights(&self, method: &str) -> (f64, f64) {
+        let own = self.methods.get(method);
+        (
+            own.and_then(|m| m.kappa).unwrap_or(self.kappa),
+            own.and_then(|m| m.gamma).unwrap_or(self.gamma),
+        )
+    }
 }
 
 impl Default for PlannerConfig {
@@ -211,6 +240,7 @@ impl Default for PlannerConfig {
             noise_std: None,
             mean: None,
             unscented_k: 1.0,
+            methods: BTreeMap::new(),
         }
     }
 }
@@ -462,6 +492,22 @@ impl ExperimentConfig {
         }
         finite_nonneg("planner.kappa", self.planner.kappa)?;
         finite_nonneg("planner.gamma", self.planner.gamma)?;
+        for (name, own) in &self.planner.methods {
+            let key = format!("planner.methods.{name}");
+            if !self.methods.iter().any(|m| m.name() == *name) {
+                return Err(invalid(
+                    &key,
+                    format!("{name:?}"),
+                    "is not one of `methods`",
+                ));
+            }
+            if let Some(k) = own.kappa {
+                finite_nonneg(&format!("{key}.kappa"), k)?;
+            }
+            if let Some(g) = own.gamma {
+                finite_nonneg(&format!("{key}.gamma"), g)?;
+            }
+        }
         if self.planner.relearn_every == 0 {
             return Err(invalid("planner.relearn_every", 0, "must be ≥ 1"));
         }

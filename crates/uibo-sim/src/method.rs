@@ -1,11 +1,35 @@
-//! Method names: `<model>-<acquisition>`, e.g. `uibo-ducb`, optionally followed by `-aware`
-//! (beyond the paper): the planner knows the localisation it will have on arrival (the
-//! experiment's [`arrival_model`](crate::localisation::arrival_model)) and values targets by
-//! the variance reduction an observation there would bring (docs/method.md §9).
+//! Method names: `<model>-<acquisition>`, e.g. `uibo-ducb`, optionally followed by a
+//! localisation-awareness suffix (beyond the paper, docs/method.md §9, [`Awareness`]):
+//! `-arrival` (the planner knows the localisation it will have on arrival, the experiment's
+//! [`arrival_model`](crate::localisation::arrival_model)) or `-aware` (that, and targets are
+//! valued by the variance reduction an observation there would bring).
 
 use uibo_core::planner::{AcquisitionKind, Method};
 
 use crate::error::{Error, Result};
+
+/// What a method knows about the localisation it will have on arrival (beyond the paper).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Awareness {
+    /// The paper's: one constant query covariance `Σ_x` (`noise.query_std`).
+    #[default]
+    None,
+    /// `-arrival`: the arrival model's per-target covariances.
+    Arrival,
+    /// `-aware`: the arrival model and the variance-reduction information term.
+    Full,
+}
+
+impl Awareness {
+    /// The name suffix: empty, `-arrival` or `-aware`.
+    pub const fn suffix(self) -> &'static str {
+        match self {
+            Awareness::None => "",
+            Awareness::Arrival => "-arrival",
+            Awareness::Full => "-aware",
+        }
+    }
+}
 
 /// A method of the experiment: which model/query treatment and which acquisition. Written and
 /// read (serde, `FromStr`, `Display`) as its name, e.g. `uibo-ducb`.
@@ -16,8 +40,8 @@ pub struct MethodSpec {
     pub method: Method,
     /// DUCB, ES (pure exploration), UCB or EI.
     pub acquisition: AcquisitionKind,
-    /// Localisation-aware: the arrival model and the variance-reduction information term.
-    pub aware: bool,
+    /// What it knows about the localisation on arrival.
+    pub awareness: Awareness,
 }
 
 impl MethodSpec {
@@ -46,30 +70,35 @@ impl MethodSpec {
         MethodSpec {
             method,
             acquisition,
-            aware: false,
+            awareness: Awareness::None,
         }
     }
 
-    /// The same method, localisation-aware.
-    pub const fn aware(mut self) -> Self {
-        self.aware = true;
+    /// The same method, fully localisation-aware (`-aware`).
+    pub const fn aware(self) -> Self {
+        self.with_awareness(Awareness::Full)
+    }
+
+    /// The same method with `awareness`.
+    pub const fn with_awareness(mut self, awareness: Awareness) -> Self {
+        self.awareness = awareness;
         self
     }
 
-    /// Parses `bo-ducb`, `ubo-es`, `uibo-ei`, `uibo-ducb-aware`, ….
+    /// Parses `bo-ducb`, `ubo-es`, `uibo-ei`, `uibo-ducb-aware`, `uibo-ducb-arrival`, ….
     pub fn parse(name: &str) -> Result<Self> {
         let unknown = || Error::UnknownMethod(name.into());
-        let (base, aware) = match name.strip_suffix("-aware") {
-            Some(base) => (base, true),
-            None => (name, false),
-        };
+        let (base, awareness) = [Awareness::Full, Awareness::Arrival]
+            .into_iter()
+            .find_map(|a| name.strip_suffix(a.suffix()).map(|b| (b, a)))
+            .unwrap_or((name, Awareness::None));
         let (m, a) = base.split_once('-').ok_or_else(unknown)?;
         let method: Method = m.parse().map_err(|_| unknown())?;
         let acquisition: AcquisitionKind = a.parse().map_err(|_| unknown())?;
         Ok(MethodSpec {
             method,
             acquisition,
-            aware,
+            awareness,
         })
     }
 
@@ -81,11 +110,13 @@ impl MethodSpec {
 
 impl std::fmt::Display for MethodSpec {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}-{}", self.method, self.acquisition)?;
-        if self.aware {
-            f.write_str("-aware")?;
-        }
-        Ok(())
+        write!(
+            f,
+            "{}-{}{}",
+            self.method,
+            self.acquisition,
+            self.awareness.suffix()
+        )
     }
 }
 
@@ -116,7 +147,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_six_paper_methods_parse_and_round_trip() {
+    fn method_names_parse_and_round_trip() {
         for name in [
             "bo-ducb",
             "ubo-ducb",
@@ -129,11 +160,14 @@ mod tests {
             "uibo-ducb-aware",
             "uibo-es-aware",
             "bo-ducb-aware",
+            "uibo-ducb-arrival",
         ] {
             assert_eq!(MethodSpec::parse(name).unwrap().name(), name);
         }
-        assert!(MethodSpec::parse("uibo-es-aware").unwrap().aware);
-        assert!(!MethodSpec::parse("uibo-es").unwrap().aware);
+        let awareness = |n| MethodSpec::parse(n).unwrap().awareness;
+        assert_eq!(awareness("uibo-es-aware"), Awareness::Full);
+        assert_eq!(awareness("uibo-ducb-arrival"), Awareness::Arrival);
+        assert_eq!(awareness("uibo-es"), Awareness::None);
         for bad in [
             "uibo",
             "xbo-ducb",
@@ -141,6 +175,7 @@ mod tests {
             "",
             "uibo-aware",
             "uibo-ducb-aware-aware",
+            "uibo-ducb-arrival-aware",
         ] {
             assert!(
                 matches!(MethodSpec::parse(bad), Err(Error::UnknownMethod(_))),

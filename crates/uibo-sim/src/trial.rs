@@ -19,7 +19,7 @@ use crate::config::{Experiment, ExperimentConfig, Hyperparameters, ObservationMo
 use crate::domain::Domain;
 use crate::error::Result;
 use crate::localisation::{Localiser, arrival_model};
-use crate::method::MethodSpec;
+use crate::method::{Awareness, MethodSpec};
 use crate::metrics;
 use crate::seeds::{self, Stream};
 use crate::terrain::{RkhsTerrain, Terrain};
@@ -146,7 +146,7 @@ pub fn planner(
     let query_variance = config.noise.query_std * config.noise.query_std;
     // The paper's methods are told one constant Σ_x (through the arrival-model interface, which
     // folds a constant model into Σ_x); the aware ones the localisation model's own predictor.
-    let arrival = if method.aware {
+    let arrival = if method.awareness != Awareness::None {
         arrival_model(
             experiment.localisation_model(),
             dim,
@@ -161,11 +161,10 @@ pub fn planner(
         .with_query_variance(query_variance)
         .with_arrival(arrival)
         .with_seed(seeds::stream_seed(config.seed, trial, Stream::Planner));
-    if method.aware {
+    if method.awareness == Awareness::Full {
         pc = pc.with_information(Information::Reduction);
     }
-    pc.kappa = config.planner.kappa;
-    pc.gamma = config.planner.gamma;
+    (pc.kappa, pc.gamma) = config.planner.weights(&method.name());
     pc.unscented_k = config.planner.unscented_k;
     if config.planner.hyperparameters == Hyperparameters::Learnt {
         let options = LearnOptions::for_gp(&gp).with_restarts(2, 0);
@@ -425,7 +424,7 @@ pub fn run_trial_observed(
     iterations.push(record(&world, 0, start_in_world.to_vec(), 0));
     notify(&world, &iterations[0], observer)?;
     for t in 1..=config.iterations {
-        let suggestion = if method.aware {
+        let suggestion = if method.awareness != Awareness::None {
             // An aware planner predicts the localisation on arrival from the current one.
             let dim = world.estimate_in_world.len();
             let cov = DMatrix::from_diagonal_element(dim, dim, world.estimate_variance);

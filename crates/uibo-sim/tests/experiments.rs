@@ -164,6 +164,92 @@ fn bad_configs_name_the_key() {
 }
 
 #[test]
+fn a_method_of_its_own_kappa_plans_as_that_kappa_for_every_method_would() {
+    // `[planner.methods."bo-ducb"] kappa = 3` against `planner.kappa = 3` for all: bo-ducb's
+    // trial is the same; uibo-ducb keeps the file's κ.
+    let base = ExperimentConfig {
+        trials: 2,
+        iterations: 5,
+        methods: vec!["bo-ducb".parse().unwrap(), "uibo-ducb".parse().unwrap()],
+        ..ExperimentConfig::default()
+    };
+    let mut own = base.clone();
+    own.planner.methods.insert(
+        "bo-ducb".into(),
+        uibo_sim::config::MethodSettings {
+            kappa: Some(3.0),
+            gamma: None,
+        },
+    );
+    let mut all = base.clone();
+    all.planner.kappa = 3.0;
+    let (base, own, all) = (
+        base.check().unwrap(),
+        own.check().unwrap(),
+        all.check().unwrap(),
+    );
+    let bo = MethodSpec::parse("bo-ducb").unwrap();
+    let uibo = MethodSpec::parse("uibo-ducb").unwrap();
+    for t in 0..2 {
+        let mine = run_trial(&own, bo, t).unwrap();
+        assert_eq!(mine.iterations, run_trial(&all, bo, t).unwrap().iterations);
+        assert_ne!(mine.iterations, run_trial(&base, bo, t).unwrap().iterations);
+        assert_eq!(
+            run_trial(&own, uibo, t).unwrap().iterations,
+            run_trial(&base, uibo, t).unwrap().iterations
+        );
+    }
+    // An entry for a method the experiment does not run, or a bad value, names its key.
+    let mut stray = ExperimentConfig::default();
+    stray
+        .planner
+        .methods
+        .insert("uibo-ducb-aware".into(), Default::default());
+    let e = stray.validate().unwrap_err().to_string();
+    assert!(
+        e.contains("planner.methods.uibo-ducb-aware") && e.contains("not one of"),
+        "{e}"
+    );
+    let mut negative = ExperimentConfig::default();
+    negative.planner.methods.insert(
+        "uibo-es".into(),
+        uibo_sim::config::MethodSettings {
+            kappa: None,
+            gamma: Some(-1.0),
+        },
+    );
+    let e = negative.validate().unwrap_err().to_string();
+    assert!(e.contains("planner.methods.uibo-es.gamma"), "{e}");
+    let typo = toml::from_str::<ExperimentConfig>("[planner.methods.\"bo-ducb\"]\nkapa = 3.0\n")
+        .unwrap_err()
+        .to_string();
+    assert!(typo.contains("kapa"), "{typo}");
+}
+
+#[test]
+fn the_aware_methods_run_on_both_gps_layouts() {
+    for text in [
+        uibo_sim::presets::GPS_DEGRADED,
+        uibo_sim::presets::GPS_CANYON,
+    ] {
+        let mut config: ExperimentConfig = toml::from_str(text).unwrap();
+        config.trials = 1;
+        config.iterations = 4;
+        config.methods = ["uibo-ducb-aware", "uibo-ducb-arrival", "uibo-es-aware"]
+            .iter()
+            .map(|m| m.parse().unwrap())
+            .collect();
+        config.planner.methods.clear();
+        let config = config.check().unwrap();
+        let r = run_experiment(&config, &|| {}).unwrap();
+        assert_eq!(r.summary.len(), 3);
+        for row in &r.summary {
+            assert!(row.rmse.0.is_finite() && row.distance.0 > 0.0, "{row:?}");
+        }
+    }
+}
+
+#[test]
 fn field_mode_with_a_simulated_imu_posts_estimates_that_track_the_terrain() {
     // Path mode through the IMU and the vibration estimator, at field scale (a 30 m square,
     // terrain lengthscale 3 m, 0.5 m/s inside the estimator's speed band): each posted value is
