@@ -178,6 +178,11 @@ _Diagonal: TypeAlias = Literal["same-input", "embedding"]
 """The diagonal convention of the expected kernel."""
 _Method: TypeAlias = Literal["bo", "ubo", "uibo"]
 """A planner method."""
+_ArrivalModel: TypeAlias = Callable[
+    [NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]],
+    ArrayLike | tuple[ArrayLike, ArrayLike],
+]
+"""An arrival model: ``(estimate, estimate_cov, target) -> cov`` or ``(query_cov, estimate_cov)``."""
 _Acquisition: TypeAlias = Literal["ducb", "es", "ucb", "ei"]
 """An acquisition as the planner reports it (``"lcb"`` is accepted as ``"ucb"``)."""
 _Learner: TypeAlias = Literal["lbfgs", "l-bfgs", "l-bfgs-b", "cobyla"]
@@ -1041,6 +1046,9 @@ class Planner:
         unscented_k: float = 1.0,
         relearn_every: int | None = None,
         candidates: int | None = None,
+        arrival: _ArrivalModel | None = None,
+        information: Literal["variance", "reduction"] = "variance",
+        reference_points: int = 256,
     ) -> Self: ...
     def suggest(self, estimate: ArrayLike, estimate_cov: ArrayLike | None = None) -> Suggestion:
         """Suggests the next target from the location estimate.
@@ -1050,7 +1058,7 @@ class Planner:
         estimate : array-like of shape (d,)
             The location estimate ``x̂`` (the origin of DUCB's distance and of the safety path).
         estimate_cov : array-like of shape (d,) or (d, d), optional
-            Its covariance ``Σ_e``; only path-aware safety under UIBO reads it.
+            Its covariance ``Σ_e``; path-aware safety under UIBO and an ``arrival`` model read it.
 
         Returns
         -------
@@ -1141,7 +1149,9 @@ class Planner:
         >>> mean.shape
         (2,)
         """
-    def acquisition_values(self, estimate: ArrayLike, points: ArrayLike) -> NDArray[np.float64]:
+    def acquisition_values(
+        self, estimate: ArrayLike, points: ArrayLike, estimate_cov: ArrayLike | None = None
+    ) -> NDArray[np.float64]:
         """Evaluates the acquisition that :meth:`suggest` maximises at given points.
 
         Parameters
@@ -1150,6 +1160,9 @@ class Planner:
             The location estimate ``x̂`` (the origin of DUCB's distance term).
         points : array-like of shape (m, d)
             The targets at which to evaluate the acquisition.
+        estimate_cov : array-like of shape (d,) or (d, d), optional
+            The estimate's covariance, as given to :meth:`suggest` (an ``arrival`` model reads
+            it; ``None`` is zero).
 
         Returns
         -------

@@ -134,6 +134,21 @@ class Planner(_uibo.Planner):
         observations; ``None`` keeps the model's.
     candidates : int or None, default=None
         Candidates of the acquisition scan (``None``: the library default).
+    arrival : callable or None, default=None
+        The localisation the robot will have on arrival (beyond the paper): called as
+        ``arrival(estimate, estimate_cov, target)`` with arrays of shapes ``(d,)``, ``(d, d)``
+        and ``(d,)``, it returns the covariance ``(d, d)`` of the position an observation at
+        ``target`` will be recorded with, or a pair ``(query_cov, estimate_cov)``: the spread of
+        the recorded position around the target (the query distribution of UIBO, the sigma
+        points of UBO) and the input covariance the GP will store. ``None`` uses ``query_cov``
+        everywhere. An exception raised by it is raised by the call that met it.
+    information : {"variance", "reduction"}, default="variance"
+        What the acquisition reads as the value of observing at a target: the posterior
+        variance there (the paper's), or ``σf² ρ(x)``, the relative reduction of the posterior
+        variance over ``reference_points`` points covering the box that the observation (with
+        its stored input covariance) would bring.
+    reference_points : int, default=256
+        The size of the reference set of ``information="reduction"``.
 
     Attributes
     ----------
@@ -228,7 +243,7 @@ class Planner(_uibo.Planner):
             The location estimate ``x̂`` (the origin of DUCB's distance and of the safety
             path); clamped into the bounds.
         estimate_cov : array-like of shape (d,) or (d, d), optional
-            Its covariance ``Σ_e``; only path-aware safety under UIBO reads it.
+            Its covariance ``Σ_e``; path-aware safety under UIBO and an ``arrival`` model read it.
 
         Returns
         -------

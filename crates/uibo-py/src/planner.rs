@@ -4,10 +4,14 @@
 //! The Python class `uibo.Planner` (python/uibo/planner.py) derives from this one and keeps the
 //! old positional signature for one release, with a `DeprecationWarning`.
 
+use std::sync::{Arc, Mutex};
+
+use nalgebra::DMatrix;
 use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
-use uibo_core::planner::{AcquisitionKind, Method, RelearnPolicy};
+use uibo_core::arrival::{ArrivalCovariance, ArrivalModel};
+use uibo_core::planner::{AcquisitionKind, Information, Method, RelearnPolicy};
 use uibo_core::safety::SafetyMode;
 use uibo_core::{LearnOptions, PlannerConfig, SafetyOptions, SquaredExponential};
 
@@ -26,6 +30,130 @@ use crate::gp::GaussianProcess;
 #[pyclass(module = "uibo._uibo", name = "Planner", subclass)]
 pub struct Planner {
     inner: uibo_core::Planner<SquaredExponential>,
+    /// The Python arrival model, if any (its first error is raised by the call that met it).
+    arrival: Option<Arc<PyArrival>>,
+}
+
+/// A Python callable as an arrival model: `arrival(estimate, estimate_cov, target)` returns a
+/// `(d, d)` covariance (both `Σ_q` and `Σ_e`) or a pair `(query_cov, estimate_cov)`. An
+/// exception or a malformed result is kept (the first one) and the model answers NaN, which
+/// the planner refuses; the Python call then raises the kept error.
+#[derive(Debug)]
+struct PyArrival {
+    func: Py<PyAny>,
+    dim: usize,
+    error: Mutex<Option<PyErr>>,
+    /// The last answer, `(from, from_cov, target) → (Σ_q, Σ_e)` (the planner asks for both).
+    last: Mutex<Option<ArrivalAnswer>>,
+}
+
+type ArrivalAnswer = (Vec<f64>, Vec<f64>, Vec<f64>, DMatrix<f64>, DMatrix<f64>);
+
+impl PyArrival {
+    fn answer(
+        &self,
+        from: &[f64],
+        from_cov: &DMatrix<f64>,
+        target: &[f64],
+    ) -> (DMatrix<f64>, DMatrix<f64>) {
+        if let Ok(last) = self.last.lock()
+            && let Some((f, c, t, q, e)) = last.as_ref()
+            && f == from
+            && c == from_cov.as_slice()
+            && t == target
+        {
+            return (q.clone(), e.clone());
+        }
+        let nan = DMatrix::from_element(self.dim, self.dim, f64::NAN);
+        let result = Python::attach(|py| -> PyResult<(DMatrix<f64>, DMatrix<f64>)> {
+            let args = (
+                PyArray1::from_slice(py, from),
+                convert::to_array2(py, from_cov),
+                PyArray1::from_slice(py, target),
+            );
+            let out = self.func.bind(py).call1(args)?;
+            let read = |o: &Bound<'_, PyAny>, what: &str| {
+                convert::covariance(Some(o), self.dim, what).map_err(PyErr::from)
+            };
+            if let Ok(pair) = out.cast::<PyTuple>() {
+                if pair.len() != 2 {
+                    return Err(pyo3::exceptions::PyValueError::new_err(format!(
+                        "arrival must return a (d, d) covariance or a pair (query_cov, \
+                         estimate_cov), got a tuple of {}",
+                        pair.len()
+                    )));
+                }
+                Ok((
+                    read(&pair.get_item(0)?, "arrival query_cov")?,
+                    read(&pair.get_item(1)?, "arrival estimate_cov")?,
+                ))
+            } else {
+                let c = read(&out, "arrival covariance")?;
+                Ok((c.clone(), c))
+            }
+        });
+        match result {
+            Ok((q, e)) => {
+                if let Ok(mut last) = self.last.lock() {
+                    *last = Some((
+                        from.to_vec(),
+                        from_cov.as_slice().to_vec(),
+                        target.to_vec(),
+                        q.clone(),
+                        e.clone(),
+                    ));
+                }
+                (q, e)
+            }
+            Err(err) => {
+                if let Ok(mut slot) = self.error.lock()
+                    && slot.is_none()
+                {
+                    *slot = Some(err);
+                }
+                (nan.clone(), nan)
+            }
+        }
+    }
+
+    /// The kept error, if any (taken, so the next call starts clean).
+    fn take_error(&self) -> Option<PyErr> {
+        self.error.lock().ok().and_then(|mut e| e.take())
+    }
+}
+
+impl ArrivalCovariance for PyArrival {
+    fn dim(&self) -> usize {
+        self.dim
+    }
+
+    fn arrival_covariance(
+        &self,
+        from: &[f64],
+        from_cov: &DMatrix<f64>,
+        target: &[f64],
+    ) -> DMatrix<f64> {
+        self.answer(from, from_cov, target).1
+    }
+
+    fn query_covariance(
+        &self,
+        from: &[f64],
+        from_cov: &DMatrix<f64>,
+        target: &[f64],
+    ) -> DMatrix<f64> {
+        self.answer(from, from_cov, target).0
+    }
+}
+
+impl Planner {
+    /// `result`, unless the Python arrival model raised meanwhile: then its error.
+    fn checked<T>(&self, result: uibo_core::Result<T>) -> Result<T> {
+        if let Some(err) = self.arrival.as_ref().and_then(|a| a.take_error()) {
+            return Err(Error::Python(err));
+        }
+        Ok(result?)
+    }
 }
 
 /// A target suggested by :meth:`Planner.suggest`.
@@ -180,10 +308,14 @@ impl Planner {
         unscented_k=1.0,
         relearn_every=None,
         candidates=None,
+        arrival=None,
+        information="variance",
+        reference_points=None,
     ),
     text_signature = "(model, bounds, *, method='uibo', acquisition='ducb', kappa=10.0, \
                       gamma=1.0, query_cov=0.01, safety=None, seed=0, xi=0.01, unscented_k=1.0, \
-                      relearn_every=None, candidates=None)"
+                      relearn_every=None, candidates=None, arrival=None, information='variance', \
+                      reference_points=256)"
     )]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -201,6 +333,9 @@ impl Planner {
         unscented_k: f64,
         relearn_every: Option<&Bound<'_, PyAny>>,
         candidates: Option<&Bound<'_, PyAny>>,
+        arrival: Option<&Bound<'_, PyAny>>,
+        information: &str,
+        reference_points: Option<&Bound<'_, PyAny>>,
     ) -> Result<Self> {
         let model = model.cast::<GaussianProcess>().map_err(|_| {
             Error::Python(pyo3::exceptions::PyTypeError::new_err(format!(
@@ -261,6 +396,34 @@ impl Planner {
         if let Some(c) = candidates.filter(|o| !o.is_none()) {
             config.optimiser.candidates = extract_usize(c, "candidates")?;
         }
+        config.information = information.parse::<Information>()?;
+        if let Some(r) = reference_points.filter(|o| !o.is_none()) {
+            config.reference_points = extract_usize(r, "reference_points")?;
+        }
+        let arrival = match arrival.filter(|o| !o.is_none()) {
+            None => None,
+            Some(f) if f.is_callable() => Some(Arc::new(PyArrival {
+                func: f.clone().unbind(),
+                dim,
+                error: Mutex::new(None),
+                last: Mutex::new(None),
+            })),
+            Some(f) => {
+                return Err(Error::Python(pyo3::exceptions::PyTypeError::new_err(
+                    format!(
+                        "arrival must be a callable (estimate, estimate_cov, target) -> covariance, \
+                     got {}",
+                        f.get_type()
+                            .name()
+                            .map(|n| n.to_string())
+                            .unwrap_or_default()
+                    ),
+                )));
+            }
+        };
+        if let Some(a) = &arrival {
+            config = config.with_arrival(ArrivalModel::from_arc(a.clone()));
+        }
         let mut inner = uibo_core::Planner::new(config)?;
         // The model's data (if any) become the planner's first observations.
         if let Some(f) = data {
@@ -274,7 +437,7 @@ impl Planner {
                 Ok(())
             })?;
         }
-        Ok(Planner { inner })
+        Ok(Planner { inner, arrival })
     }
 
     /// Suggests the next target from the location estimate.
@@ -284,7 +447,7 @@ impl Planner {
     /// estimate : array-like of shape (d,)
     ///     The location estimate ``x̂`` (the origin of DUCB's distance and of the safety path).
     /// estimate_cov : array-like of shape (d,) or (d, d), optional
-    ///     Its covariance ``Σ_e``; only path-aware safety under UIBO reads it.
+    ///     Its covariance ``Σ_e``; path-aware safety under UIBO and an ``arrival`` model read it.
     ///
     /// Returns
     /// -------
@@ -306,11 +469,13 @@ impl Planner {
         let s = match estimate_cov.filter(|o| !o.is_none()) {
             Some(cov) => {
                 let cov = convert::covariance(Some(cov), here.len(), "estimate_cov")?;
-                crate::threads::run(py, || planner.suggest_with_covariance(&here, &cov))?
+                crate::threads::run(py, || planner.suggest_with_covariance(&here, &cov))
             }
-            None => crate::threads::run(py, || planner.suggest(&here))?,
+            None => crate::threads::run(py, || planner.suggest(&here)),
         };
-        Ok(Suggestion { inner: s })
+        Ok(Suggestion {
+            inner: self.checked(s)?,
+        })
     }
 
     /// Adds the observation ``y`` felt at the uncertain location ``N(x, x_cov)``.
@@ -430,6 +595,9 @@ impl Planner {
     ///     The location estimate ``x̂`` (the origin of DUCB's distance term).
     /// points : array-like of shape (m, d)
     ///     The targets at which to evaluate the acquisition.
+    /// estimate_cov : array-like of shape (d,) or (d, d), optional
+    ///     The estimate's covariance, as given to :meth:`suggest` (an ``arrival`` model reads
+    ///     it; ``None`` is zero).
     ///
     /// Returns
     /// -------
@@ -459,17 +627,26 @@ impl Planner {
     /// >>> planner.observe([0.5, 0.5], 3.2)
     /// >>> planner.acquisition_values([0.5, 0.5], [[0.2, 0.2], [0.8, 0.8]]).shape
     /// (2,)
+    #[pyo3(signature = (estimate, points, estimate_cov=None))]
     fn acquisition_values<'py>(
         &self,
         py: Python<'py>,
         estimate: &Bound<'py, PyAny>,
         points: &Bound<'py, PyAny>,
+        estimate_cov: Option<&Bound<'py, PyAny>>,
     ) -> Result<Bound<'py, PyArray1<f64>>> {
         let here = convert::vector(estimate, "estimate")?;
         let points = convert::matrix(points, "points")?;
+        let dim = here.len();
+        let cov = match estimate_cov.filter(|o| !o.is_none()) {
+            Some(c) => convert::covariance(Some(c), dim, "estimate_cov")?,
+            None => DMatrix::zeros(dim, dim),
+        };
         let planner = &self.inner;
-        let values = crate::threads::run(py, || planner.acquisition_values(&here, &points))?;
-        Ok(to_array1(py, &values))
+        let values = crate::threads::run(py, || {
+            planner.acquisition_values_with_covariance(&here, &cov, &points)
+        });
+        Ok(to_array1(py, &self.checked(values)?))
     }
 
     /// Relearns the hyperparameters now, if the planner was built with ``relearn_every``.
