@@ -30,9 +30,14 @@ pub fn load(path: &Path) -> Result<ExperimentConfig> {
     parse(&text, &path.display().to_string())
 }
 
+/// The sections whose keys the user chooses (`[planner.methods."<method>"]`), created by
+/// [`set_value`] when first set.
+const OPEN_TABLES: [&str; 1] = ["planner.methods"];
+
 /// Sets the configuration value at the dotted `key` (e.g. `noise.localisation_std`) to
-/// `value`. Unknown keys and values of the wrong type are errors naming the key. (The tree is
-/// TOML, not JSON, so non-finite values elsewhere in the configuration survive.)
+/// `value`. Unknown keys and values of the wrong type are errors naming the key; the entries
+/// of `planner.methods` are created when first set (`planner.methods.uibo-ducb.kappa`). (The
+/// tree is TOML, not JSON, so non-finite values elsewhere in the configuration survive.)
 pub fn set_value(
     config: &ExperimentConfig,
     key: &str,
@@ -57,10 +62,20 @@ pub fn set_value(
     let mut node = &mut tree;
     for (depth, segment) in parents.iter().enumerate() {
         let path = segments[..=depth].join(".");
+        let parent = segments[..depth].join(".");
+        // Tables keyed by the user (one entry per method) are created when first set.
+        let open = OPEN_TABLES.contains(&path.as_str()) || OPEN_TABLES.contains(&parent.as_str());
         node = match node {
-            toml::Value::Table(map) => map
-                .get_mut(*segment)
-                .ok_or_else(|| bad(format!("unknown configuration key {path:?}")))?,
+            toml::Value::Table(map) => {
+                if open && !map.contains_key(*segment) {
+                    map.insert(
+                        (*segment).to_owned(),
+                        toml::Value::Table(toml::Table::new()),
+                    );
+                }
+                map.get_mut(*segment)
+                    .ok_or_else(|| bad(format!("unknown configuration key {path:?}")))?
+            }
             _ => {
                 return Err(bad(format!(
                     "configuration key {path:?} is a value, not a section"
@@ -265,7 +280,14 @@ mod tests {
                 .lengthscale,
             Some(0.2)
         );
+        // One method's own κ: the entry is created; a second key joins it.
+        let s = apply_set(&c, "planner.methods.uibo-ducb.kappa=3").unwrap();
+        let s = apply_set(&s, "planner.methods.uibo-ducb.gamma=2").unwrap();
+        assert_eq!(s.planner.weights("uibo-ducb"), (3.0, 2.0));
+        assert_eq!(s.planner.weights("bo-ducb"), (10.0, 1.0));
         for (bad, named) in [
+            ("planner.methods.uibo-ducb.kapa=3", "kapa"),
+            ("planner.method.uibo-ducb.kappa=3", "planner.method"),
             ("noise.localisation_sd=0.1", "localisation_sd"),
             ("nosie.localisation_std=0.1", "nosie"),
             ("trials=many", "trials"),
