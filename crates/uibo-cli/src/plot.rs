@@ -652,7 +652,7 @@ mod tests {
             jobs: Some(1),
         };
         uibo_io::run::run(config.clone(), &options, &|_, _| {}).unwrap();
-        let data = read_iterations(&tmp.path().join("iterations.csv")).unwrap();
+        let data = read_iterations(&tmp.path().join("iterations.csv"), 2).unwrap();
         let fig = paths_figure(&config, &data, 0).unwrap();
         let drawn: Vec<_> = fig
             .zones
