@@ -20,7 +20,11 @@ import uibo
 from uibo import distributed
 
 ROOT = Path(__file__).resolve().parents[2]
-SMALL = ["--trials", "3", "--iterations", "5", "--methods", "bo-ducb,uibo-ducb", "--seed", "4"]
+# Includes a localisation-aware method (docs/method.md §9): Ray runs every method the CLI runs.
+SMALL = [
+    "--trials", "3", "--iterations", "5", "--methods", "bo-ducb,uibo-ducb,uibo-ducb-aware",
+    "--seed", "4",
+]  # fmt: skip
 
 
 def cli_run(out: Path, *extra: str) -> None:
@@ -130,13 +134,13 @@ def test_a_ray_sweep_writes_the_cli_files_byte_for_byte(tmp_path, local_ray):
         trials=3,
         iterations=5,
         seed=4,
-        methods=["bo-ducb", "uibo-ducb"],
+        methods=["bo-ducb", "uibo-ducb", "uibo-ducb-aware"],
         out=tmp_path / "ray",
         formats=["csv", "mcap"],
     )
     want, got = tree(tmp_path / "cli"), tree(tmp_path / "ray")
     assert sorted(got) == sorted(want)
-    assert sum(name.endswith(".mcap") for name in got) == 6
+    assert sum(name.endswith(".mcap") for name in got) == 9
     for name in want:
         assert got[name] == want[name], f"{name} differs from the CLI's"
     # The returned columns are summary.csv's.
@@ -152,7 +156,7 @@ def test_a_grid_gives_one_cli_folder_per_point_and_a_combined_summary(tmp_path, 
         trials=3,
         iterations=5,
         seed=4,
-        methods=["bo-ducb", "uibo-ducb"],
+        methods=["bo-ducb", "uibo-ducb", "uibo-ducb-aware"],
         out=tmp_path / "grid",
         grid={"noise.localisation_std": values},
     )
@@ -162,12 +166,12 @@ def test_a_grid_gives_one_cli_folder_per_point_and_a_combined_summary(tmp_path, 
         assert tree(point) == tree(tmp_path / f"cli-{v}")
     with open(tmp_path / "grid" / "summary.csv", newline="") as f:
         rows = list(csv.DictReader(f))
-    assert [r["noise.localisation_std"] for r in rows] == ["0.03", "0.03", "0.12", "0.12"]
-    assert [r["method"] for r in rows] == ["bo-ducb", "uibo-ducb"] * 2
-    np.testing.assert_array_equal(summary["noise.localisation_std"], [0.03, 0.03, 0.12, 0.12])
+    assert [r["noise.localisation_std"] for r in rows] == ["0.03"] * 3 + ["0.12"] * 3
+    assert [r["method"] for r in rows] == ["bo-ducb", "uibo-ducb", "uibo-ducb-aware"] * 2
+    np.testing.assert_array_equal(summary["noise.localisation_std"], [0.03] * 3 + [0.12] * 3)
     np.testing.assert_array_equal(summary["wrmse_mean"], [float(r["wrmse_mean"]) for r in rows])
     # More localisation noise cannot leave every method's result unchanged.
-    assert not np.array_equal(summary["rmse_mean"][:2], summary["rmse_mean"][2:])
+    assert not np.array_equal(summary["rmse_mean"][:3], summary["rmse_mean"][3:])
 
 
 def test_resume_runs_only_the_missing_trials(tmp_path, local_ray):

@@ -512,6 +512,45 @@ mod tests {
     }
 
     #[test]
+    fn the_query_covariance_is_the_spread_of_the_recorded_position_around_the_target() {
+        // Monte Carlo of the trial's own sequence: the robot aims at the target, arrives at the
+        // target plus N(0, σ_exec² I) (the path bent accordingly), and the observation is
+        // recorded at the localisation estimate; its spread around the target is Σ_q.
+        let model = two_zones();
+        // σ_exec² = 0.0064 is well above the tolerance below, so leaving it out would fail.
+        let exec = 0.08;
+        let predictor = GpsDeniedArrival::of(&model, 2)
+            .unwrap()
+            .with_execution_std(exec);
+        let (from, target) = ([0.5, 0.0], [1.6, 0.2]);
+        let zero = nalgebra::DMatrix::zeros(2, 2);
+        let q = predictor.query_covariance(&from, &zero, &target);
+        let e = predictor.arrival_covariance(&from, &zero, &target);
+        assert_eq!(q[(0, 1)], 0.0);
+        assert!((q[(0, 0)] - e[(0, 0)] - exec * exec).abs() < 1e-15);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+        let runs = 6000;
+        let mut sum_sq = 0.0;
+        for _ in 0..runs {
+            let mut loc = Localiser::new(model.clone(), 2, &from);
+            let mut normal = || -> f64 { StandardNormal.sample(&mut rng) };
+            let reached = [target[0] + exec * normal(), target[1] + exec * normal()];
+            loc.travel(&from, &reached, &mut rng);
+            let (est, _) = loc.estimate(&reached, &mut rng);
+            sum_sq += (est[0] - target[0]).powi(2) + (est[1] - target[1]).powi(2);
+        }
+        let empirical = sum_sq / (2.0 * runs as f64);
+        let predicted = q[(0, 0)];
+        let se = predicted * (2.0 / (2.0 * runs as f64)).sqrt();
+        // The bent path differs from the planned one by the execution error (a few path
+        // samples at the zone's edge): a tolerance of 4 standard errors plus one step's growth.
+        assert!(
+            (empirical - predicted).abs() < 4.0 * se + 0.05 * 0.01 * 2.0,
+            "empirical {empirical} vs predicted {predicted} (se {se})"
+        );
+    }
+
+    #[test]
     fn no_predictor_for_the_isotropic_model() {
         assert!(GpsDeniedArrival::of(&LocalisationModel::Isotropic { std: 0.1 }, 2).is_none());
     }
