@@ -388,12 +388,18 @@ fn draw_paths<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, fig: &PathsFigur
     } in &fig.paths
     {
         let c = colour(*method);
+        // Segment by segment: the bitmap backend joins a wide polyline with mitre joins, which
+        // spike far out of the chart where a path turns back on itself (many short moves).
+        let segments = |style: ShapeStyle| {
+            pts.windows(2)
+                .map(move |w| PathElement::new(vec![w[0], w[1]], style))
+        };
         // A white halo keeps every colour readable over any part of the map.
         chart
-            .draw_series(LineSeries::new(pts.iter().copied(), WHITE.stroke_width(5)))
+            .draw_series(segments(WHITE.stroke_width(5)))
             .map_err(drawing)?;
         chart
-            .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
+            .draw_series(segments(c.stroke_width(2)))
             .map_err(drawing)?
             .label(label(name))
             .legend(move |(x, y)| {
