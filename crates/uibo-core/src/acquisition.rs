@@ -621,6 +621,7 @@ impl<K: ExpectedKernelGradient, A: PointAcquisition> Acquisition<'_, K, A> {
 pub(crate) mod tests {
     use super::*;
     use crate::arrival::ArrivalCovariance;
+    use crate::arrival::test_models::Growing;
     use crate::gp::GpParams;
     use crate::kernel::{Kernel, SquaredExponential};
     use crate::unscented::sigma_points;
@@ -779,25 +780,15 @@ pub(crate) mod tests {
         }
     }
 
-    /// A smooth target-dependent test model: `Σ_e(x) = (a + b |x - from|²) I` (rotated by a
-    /// fixed correlation), `Σ_q = Σ_e + 0.001 I`.
-    #[derive(Debug)]
-    struct GrowingArrival {
-        a: f64,
-        b: f64,
-    }
-
-    impl crate::arrival::ArrivalCovariance for GrowingArrival {
-        fn dim(&self) -> usize {
-            2
-        }
-        fn arrival_covariance(&self, from: &[f64], _: &DMatrix<f64>, x: &[f64]) -> DMatrix<f64> {
-            let d2 = (x[0] - from[0]).powi(2) + (x[1] - from[1]).powi(2);
-            let v = self.a + self.b * d2;
-            DMatrix::from_row_slice(2, 2, &[v, 0.3 * v, 0.3 * v, 0.8 * v])
-        }
-        fn query_covariance(&self, from: &[f64], c: &DMatrix<f64>, x: &[f64]) -> DMatrix<f64> {
-            self.arrival_covariance(from, c, x) + DMatrix::from_diagonal_element(2, 2, 0.001)
+    /// A smooth target-dependent test model, correlated, with `Σ_q = Σ_e + 0.001 I`.
+    fn growing(a: f64, b: f64) -> Growing {
+        Growing {
+            a,
+            b,
+            c: 0.0,
+            e: 0.001,
+            r: 0.3,
+            s: 0.8,
         }
     }
 
@@ -835,7 +826,7 @@ pub(crate) mod tests {
             b in 0.0f64..0.02,
         ) {
             let post = random_posterior(seed, n, seed % 2 == 0);
-            let model = GrowingArrival { a: 0.0005, b };
+            let model = growing(0.0005, b);
             let from = [from0, from1];
             let from_cov = DMatrix::from_diagonal_element(2, 2, 0.001);
             let arrival = ArrivalQuery::new(&model, &from, &from_cov).unwrap();
@@ -912,7 +903,7 @@ pub(crate) mod tests {
     fn the_information_term_reads_the_reduction_of_the_stored_input() {
         // ES with the information term is σf² ρ(x), ρ of the observation stored with Σ_e(x).
         let post = random_posterior(5, 12, true);
-        let model = GrowingArrival { a: 0.002, b: 0.01 };
+        let model = growing(0.002, 0.01);
         let from = [0.5, 0.5];
         let zero = DMatrix::zeros(2, 2);
         let arrival = ArrivalQuery::new(&model, &from, &zero).unwrap();

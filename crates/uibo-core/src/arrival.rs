@@ -233,6 +233,55 @@ impl ArrivalCovariance for ConstantArrival {
     }
 }
 
+/// Target-dependent models for the crate's tests.
+#[cfg(test)]
+pub(crate) mod test_models {
+    use nalgebra::DMatrix;
+
+    /// Localisation degrading with the squared distance driven:
+    /// `Σ_e(x) = (a + b |x - from|²) R + c Σ_from` with `R = [[1, r], [r, s]]`, and
+    /// `Σ_q = Σ_e + e I`.
+    #[derive(Debug, Clone, Copy)]
+    pub(crate) struct Growing {
+        pub a: f64,
+        pub b: f64,
+        pub c: f64,
+        pub e: f64,
+        pub r: f64,
+        pub s: f64,
+    }
+
+    impl Growing {
+        /// `(a + b d²) I`.
+        pub(crate) fn isotropic(a: f64, b: f64) -> Self {
+            Growing {
+                a,
+                b,
+                c: 0.0,
+                e: 0.0,
+                r: 0.0,
+                s: 1.0,
+            }
+        }
+    }
+
+    impl super::ArrivalCovariance for Growing {
+        fn dim(&self) -> usize {
+            2
+        }
+
+        fn arrival_covariance(&self, from: &[f64], cov: &DMatrix<f64>, x: &[f64]) -> DMatrix<f64> {
+            let d2 = (x[0] - from[0]).powi(2) + (x[1] - from[1]).powi(2);
+            let v = self.a + self.b * d2;
+            DMatrix::from_row_slice(2, 2, &[v, self.r * v, self.r * v, self.s * v]) + cov * self.c
+        }
+
+        fn query_covariance(&self, from: &[f64], cov: &DMatrix<f64>, x: &[f64]) -> DMatrix<f64> {
+            self.arrival_covariance(from, cov, x) + DMatrix::from_diagonal_element(2, 2, self.e)
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1060,17 +1060,12 @@ mod tests {
         }
     }
 
-    /// `Σ(x) = (0.0004 + 0.01 |x - from|²) I`: localisation degrading with the distance driven.
-    #[derive(Debug)]
-    struct Degrading;
-
-    impl crate::arrival::ArrivalCovariance for Degrading {
-        fn dim(&self) -> usize {
-            2
-        }
-        fn arrival_covariance(&self, from: &[f64], c: &DMatrix<f64>, x: &[f64]) -> DMatrix<f64> {
-            let d2 = (x[0] - from[0]).powi(2) + (x[1] - from[1]).powi(2);
-            DMatrix::from_diagonal_element(2, 2, 0.0004 + 0.01 * d2) + c * 0.5
+    /// `Σ(x) = (0.0004 + 0.01 |x - from|²) I + Σ_from / 2`: localisation degrading with the
+    /// distance driven.
+    fn degrading() -> crate::arrival::test_models::Growing {
+        crate::arrival::test_models::Growing {
+            c: 0.5,
+            ..crate::arrival::test_models::Growing::isotropic(0.0004, 0.01)
         }
     }
 
@@ -1134,7 +1129,7 @@ mod tests {
                 .unwrap()
                 .with_acquisition_name(acq)
                 .unwrap()
-                .with_arrival(ArrivalModel::new(Degrading))
+                .with_arrival(ArrivalModel::new(degrading()))
                 .with_information(info);
             let mut planner = Planner::new(config).unwrap();
             drive(&mut planner, 6);

@@ -478,17 +478,8 @@ mod tests {
     }
 
     /// `Σ_q(x) = (0.002 + 0.02 |x - from|²) I`.
-    #[derive(Debug)]
-    struct Growing;
-
-    impl crate::arrival::ArrivalCovariance for Growing {
-        fn dim(&self) -> usize {
-            2
-        }
-        fn arrival_covariance(&self, from: &[f64], _: &DMatrix<f64>, x: &[f64]) -> DMatrix<f64> {
-            let d2 = (x[0] - from[0]).powi(2) + (x[1] - from[1]).powi(2);
-            DMatrix::from_diagonal_element(2, 2, 0.002 + 0.02 * d2)
-        }
+    fn growing() -> crate::arrival::test_models::Growing {
+        crate::arrival::test_models::Growing::isotropic(0.002, 0.02)
     }
 
     #[test]
@@ -497,7 +488,7 @@ mod tests {
         let post = posterior();
         let est = DMatrix::from_diagonal_element(2, 2, 0.004);
         let from = [0.2, 0.3];
-        let model = Growing;
+        let model = growing();
         let aware = PathRisk::new(
             &post,
             &from,
@@ -527,7 +518,7 @@ mod tests {
             let post = posterior();
             let est = DMatrix::from_diagonal_element(2, 2, 0.004);
             let sx = DMatrix::from_diagonal_element(2, 2, 0.01);
-            let model = Growing;
+            let model = growing();
             let from = [0.2, 0.3];
             let covs = match mode {
                 0 => PathCovariances::Points,
