@@ -198,16 +198,22 @@ pub enum PathCovariances<'a> {
     Arrival(&'a DMatrix<f64>, ArrivalQuery<'a>),
 }
 
+/// The covariances of a path's samples: the same for every target, or blended per target from
+/// `Σ_e` and the arrival model's `Σ_q(x)`.
+#[derive(Debug, Clone)]
+enum Spread<'a> {
+    /// Covariance of path sample `t` (zero for point models).
+    Fixed(Vec<Covariance>),
+    /// `(Σ_e, model)`: the end covariance depends on the target.
+    Arrival(DMatrix<f64>, ArrivalQuery<'a>),
+}
+
 /// The straight path from a start to targets, scored by the upper bound of the cost.
 #[derive(Debug, Clone)]
 pub struct PathRisk<'a, K> {
     posterior: &'a FittedGp<K>,
     start: Vec<f64>,
-    /// Covariance of path sample `t` (zero for point models; for an arrival model, those of
-    /// a target with `Σ_q = 0`, recomputed per target).
-    covs: Vec<Covariance>,
-    /// `(Σ_e, model)` when the end covariance depends on the target.
-    arrival: Option<(DMatrix<f64>, ArrivalQuery<'a>)>,
+    spread: Spread<'a>,
     fractions: Vec<f64>,
     beta: f64,
 }
@@ -233,19 +239,20 @@ impl<'a, K: ExpectedKernelGradient> PathRisk<'a, K> {
             });
         }
         let fractions: Vec<f64> = (1..=samples).map(|s| s as f64 / samples as f64).collect();
-        let (covs, arrival) = match covariances {
-            PathCovariances::Points => (vec![Covariance::Zero; samples], None),
-            PathCovariances::Fixed(est, query) => (blend(&fractions, est, query, dim)?, None),
+        let spread = match covariances {
+            PathCovariances::Points => Spread::Fixed(vec![Covariance::Zero; samples]),
+            PathCovariances::Fixed(est, query) => {
+                Spread::Fixed(blend(&fractions, est, query, dim)?)
+            }
             PathCovariances::Arrival(est, model) => {
                 check_dim("arrival model dimension", dim, model.dim())?;
-                (Vec::new(), Some((est.clone(), model)))
+                Spread::Arrival(est.clone(), model)
             }
         };
         Ok(PathRisk {
             posterior,
             start: start.to_vec(),
-            covs,
-            arrival,
+            spread,
             fractions,
             beta,
         })
@@ -253,9 +260,9 @@ impl<'a, K: ExpectedKernelGradient> PathRisk<'a, K> {
 
     /// The sample covariances of the path to `x`.
     fn covs_to(&self, x: &[f64]) -> Result<Cow<'_, [Covariance]>> {
-        match &self.arrival {
-            None => Ok(Cow::Borrowed(&self.covs)),
-            Some((est, model)) => Ok(Cow::Owned(blend(
+        match &self.spread {
+            Spread::Fixed(covs) => Ok(Cow::Borrowed(covs)),
+            Spread::Arrival(est, model) => Ok(Cow::Owned(blend(
                 &self.fractions,
                 est,
                 &model.at(x)?.query,
@@ -316,8 +323,9 @@ impl<'a, K: ExpectedKernelGradient> PathRisk<'a, K> {
     /// `Σ_t max(0, u_t - τ)²` along the path to `x` with its gradient added into `grad` times
     /// `scale`: `∂u_t/∂x = t (∂m/∂p + β/(2 sqrt(v)) ∂v/∂p)`.
     fn excess(&self, x: &[f64], threshold: f64, grad: &mut [f64], scale: f64) -> Result<f64> {
-        let Some((est, model)) = &self.arrival else {
-            return self.excess_with(&self.covs, x, threshold, grad, scale);
+        let (est, model) = match &self.spread {
+            Spread::Fixed(covs) => return self.excess_with(covs, x, threshold, grad, scale),
+            Spread::Arrival(est, model) => (est, model),
         };
         let at_x = model.at(x)?;
         let dim = x.len();
