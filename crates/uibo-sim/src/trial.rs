@@ -424,16 +424,13 @@ pub fn run_trial_observed(
     iterations.push(record(&world, 0, start_in_world.to_vec(), 0));
     notify(&world, &iterations[0], observer)?;
     for t in 1..=config.iterations {
-        let suggestion = if method.awareness != Awareness::None {
-            // An aware planner predicts the localisation on arrival from the current one.
-            let dim = world.estimate_in_world.len();
-            let cov = DMatrix::from_diagonal_element(dim, dim, world.estimate_variance);
-            world
-                .planner
-                .suggest_with_covariance(&world.estimate_in_world, &cov)?
-        } else {
-            world.planner.suggest(&world.estimate_in_world)?
-        };
+        // The planner is told the estimate's covariance; an arrival model predicts the
+        // localisation on arrival from it (the paper's methods do not read it).
+        let dim = world.estimate_in_world.len();
+        let cov = DMatrix::from_diagonal_element(dim, dim, world.estimate_variance);
+        let suggestion = world
+            .planner
+            .suggest_with_covariance(&world.estimate_in_world, &cov)?;
         let mut executed: Vec<f64> = suggestion
             .target
             .iter()
