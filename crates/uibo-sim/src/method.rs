@@ -59,12 +59,6 @@ impl MethodSpec {
         MethodSpec::of(Method::Uibo, AcquisitionKind::Es),
     ];
 
-    /// The localisation-aware methods (beyond the paper): `uibo-ducb-aware`, `uibo-es-aware`.
-    pub const AWARE: [MethodSpec; 2] = [
-        MethodSpec::of(Method::Uibo, AcquisitionKind::Ducb).aware(),
-        MethodSpec::of(Method::Uibo, AcquisitionKind::Es).aware(),
-    ];
-
     /// The method `method` with acquisition `acquisition` (not aware).
     pub const fn of(method: Method, acquisition: AcquisitionKind) -> Self {
         MethodSpec {
@@ -72,17 +66,6 @@ impl MethodSpec {
             acquisition,
             awareness: Awareness::None,
         }
-    }
-
-    /// The same method, fully localisation-aware (`-aware`).
-    pub const fn aware(self) -> Self {
-        self.with_awareness(Awareness::Full)
-    }
-
-    /// The same method with `awareness`.
-    pub const fn with_awareness(mut self, awareness: Awareness) -> Self {
-        self.awareness = awareness;
-        self
     }
 
     /// Parses `bo-ducb`, `ubo-es`, `uibo-ei`, `uibo-ducb-aware`, `uibo-ducb-arrival`, ….
