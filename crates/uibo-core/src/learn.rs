@@ -82,7 +82,7 @@ pub struct LearnOptions {
 impl LearnOptions {
     /// Learns every hyperparameter of `gp` with L-BFGS and 5 restarts (seed 0), bounds
     /// lengthscales and signal std in `[1e-3, 1e3]` and noise std in `[1e-4, 1e2]`.
-    pub fn for_gp<K: ExpectedKernelGradient>(gp: &Gp<K>) -> Self {
+    pub fn for_gp(gp: &impl Hyperparameters) -> Self {
         let names = gp.param_names();
         let bounds = names
             .iter()
@@ -119,7 +119,7 @@ impl LearnOptions {
 
     /// Holds the named hyperparameter (`"signal_std"`, `"noise_std"`, `"lengthscale[q]"`, or
     /// `"lengthscale"` for all lengthscales) fixed.
-    pub fn fix<K: ExpectedKernelGradient>(mut self, gp: &Gp<K>, name: &str) -> Result<Self> {
+    pub fn fix(mut self, gp: &impl Hyperparameters, name: &str) -> Result<Self> {
         for i in matching(gp, name)? {
             self.learnt[i] = false;
         }
@@ -127,9 +127,9 @@ impl LearnOptions {
     }
 
     /// Sets the bounds of the named hyperparameter(s) (natural units).
-    pub fn bound<K: ExpectedKernelGradient>(
+    pub fn bound(
         mut self,
-        gp: &Gp<K>,
+        gp: &impl Hyperparameters,
         name: &str,
         lower: f64,
         upper: f64,
@@ -143,13 +143,13 @@ impl LearnOptions {
     /// Validates these options for `gp`'s hyperparameters, as [`Gp::learn`] does before it
     /// starts: a bound and a mask entry per hyperparameter, finite `0 < lower ≤ upper`, and
     /// `max_evaluations ≥ 1`.
-    pub fn check<K: ExpectedKernelGradient>(&self, gp: &Gp<K>) -> Result<()> {
+    pub fn check(&self, gp: &impl Hyperparameters) -> Result<()> {
         let current = gp.log_params();
         validate(self, current.len(), &current).map(|_| ())
     }
 }
 
-fn matching<K: ExpectedKernelGradient>(gp: &Gp<K>, name: &str) -> Result<Vec<usize>> {
+fn matching(gp: &impl Hyperparameters, name: &str) -> Result<Vec<usize>> {
     let names = gp.param_names();
     let idx: Vec<usize> = names
         .iter()
@@ -226,6 +226,136 @@ fn validate(options: &LearnOptions, n_params: usize, current: &[f64]) -> Result<
     Ok(log_bounds)
 }
 
+/// A model whose log-hyperparameters can be learnt: the exact GP ([`Gp`]) and the sparse one
+/// ([`crate::sparse::SparseGp`]). [`LearnOptions`] names and bounds them through this.
+pub trait Hyperparameters {
+    /// The log-hyperparameters `θ`.
+    fn log_params(&self) -> Vec<f64>;
+
+    /// One name per entry of `θ`.
+    fn param_names(&self) -> Vec<String>;
+}
+
+impl<K: ExpectedKernelGradient> Hyperparameters for Gp<K> {
+    fn log_params(&self) -> Vec<f64> {
+        Gp::log_params(self)
+    }
+
+    fn param_names(&self) -> Vec<String> {
+        Gp::param_names(self)
+    }
+}
+
+/// The best start of [`maximise`].
+pub(crate) struct Maximum {
+    /// All log-hyperparameters (fixed ones at their current values).
+    pub(crate) theta: Vec<f64>,
+    pub(crate) evaluations: usize,
+    pub(crate) converged: bool,
+    pub(crate) successful_starts: usize,
+}
+
+/// Minimises `objective(θ, gradient)` (a negative log likelihood or bound over all
+/// log-hyperparameters; `+∞` where the model cannot be built) over the free entries of `θ`
+/// within the options' bounds, from `theta0` and the options' random restarts. `Ok(None)` from
+/// the caller's view is an error here: no start gave a finite value.
+pub(crate) fn maximise(
+    theta0: &[f64],
+    options: &LearnOptions,
+    objective: impl Fn(&[f64], Option<&mut [f64]>) -> f64,
+) -> Result<Maximum> {
+    let np = theta0.len();
+    let log_bounds = validate(options, np, theta0)?;
+    let free: Vec<usize> = (0..np).filter(|&i| options.learnt[i]).collect();
+    if free.is_empty() {
+        return Ok(Maximum {
+            theta: theta0.to_vec(),
+            evaluations: 1,
+            converged: true,
+            successful_starts: 1,
+        });
+    }
+    let free_bounds: Vec<(f64, f64)> = free.iter().map(|&i| log_bounds[i]).collect();
+    let full = |x: &[f64]| {
+        let mut theta = theta0.to_vec();
+        for (k, &i) in free.iter().enumerate() {
+            theta[i] = x[k];
+        }
+        theta
+    };
+    let on_free = |x: &[f64], grad: Option<&mut [f64]>| -> f64 {
+        let theta = full(x);
+        match grad {
+            Some(g) => {
+                let mut all = vec![0.0; np];
+                let v = objective(&theta, Some(&mut all));
+                for (k, &i) in free.iter().enumerate() {
+                    g[k] = all[i];
+                }
+                v
+            }
+            None => objective(&theta, None),
+        }
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
+    let mut starts = vec![
+        free.iter()
+            .map(|&i| theta0[i].clamp(log_bounds[i].0, log_bounds[i].1))
+            .collect::<Vec<_>>(),
+    ];
+    for _ in 0..options.restarts {
+        starts.push(
+            free_bounds
+                .iter()
+                .map(|&(lo, hi)| lo + (hi - lo) * rng.random::<f64>())
+                .collect(),
+        );
+    }
+    let mut best: Option<(Vec<f64>, f64, bool)> = None;
+    let mut evaluations = 0;
+    let mut successful = 0;
+    for x0 in &starts {
+        let outcome = match options.learner {
+            Learner::Lbfgs => {
+                let opts = BoundedOptions {
+                    max_evaluations: options.max_evaluations,
+                    ..BoundedOptions::default()
+                };
+                minimize_bounded(|x, g| on_free(x, Some(g)), x0, &free_bounds, &opts)
+                    .map(|r| (r.x, r.value, r.converged, r.evaluations))
+            }
+            Learner::Cobyla => run_cobyla(
+                &|x: &[f64]| on_free(x, None),
+                x0,
+                &free_bounds,
+                options.max_evaluations,
+            ),
+        };
+        let Some((x, value, converged, evals)) = outcome else {
+            evaluations += 1;
+            continue;
+        };
+        evaluations += evals;
+        if value.is_finite() {
+            successful += 1;
+            if best.as_ref().is_none_or(|b| value < b.1) {
+                best = Some((x, value, converged));
+            }
+        }
+    }
+    let Some((x, _, converged)) = best else {
+        return Err(Error::Numerical {
+            what: "hyperparameter learning: no start gave a finite likelihood".into(),
+        });
+    };
+    Ok(Maximum {
+        theta: full(&x),
+        evaluations,
+        converged,
+        successful_starts: successful,
+    })
+}
+
 impl<K: ExpectedKernelGradient> Gp<K> {
     /// Learns the hyperparameters on `(inputs, targets)` by maximising the log marginal
     /// likelihood, and returns the posterior fitted with them plus a report.
@@ -238,14 +368,11 @@ impl<K: ExpectedKernelGradient> Gp<K> {
         // Fitting once validates the data and gives the baseline.
         let baseline = self.fit(inputs, targets)?;
         let theta0 = self.log_params();
-        let np = theta0.len();
-        let log_bounds = validate(options, np, &theta0)?;
-        let free: Vec<usize> = (0..np).filter(|&i| options.learnt[i]).collect();
         let names = self.param_names();
-        if free.is_empty() {
-            let lml = baseline.log_marginal_likelihood();
+        validate(options, theta0.len(), &theta0)?;
+        if !options.learnt.iter().any(|&l| l) {
             let report = LearnReport {
-                log_marginal_likelihood: lml,
+                log_marginal_likelihood: baseline.log_marginal_likelihood(),
                 params: theta0.iter().map(|v| v.exp()).collect(),
                 names,
                 evaluations: 1,
@@ -254,18 +381,9 @@ impl<K: ExpectedKernelGradient> Gp<K> {
             };
             return Ok((baseline, report));
         }
-        let free_bounds: Vec<(f64, f64)> = free.iter().map(|&i| log_bounds[i]).collect();
-        let full = |x: &[f64]| {
-            let mut theta = theta0.clone();
-            for (k, &i) in free.iter().enumerate() {
-                theta[i] = x[k];
-            }
-            theta
-        };
-        // Negative LML (and gradient) at free log-parameters; +∞ where the fit fails.
-        let objective = |x: &[f64], grad: Option<&mut [f64]>| -> f64 {
-            let theta = full(x);
-            let Ok(gp) = self.with_log_params(&theta) else {
+        // Negative LML (and gradient) at log-parameters; +∞ where the fit fails.
+        let objective = |theta: &[f64], grad: Option<&mut [f64]>| -> f64 {
+            let Ok(gp) = self.with_log_params(theta) else {
                 return f64::INFINITY;
             };
             let Ok(fitted) = gp.fit(inputs, targets) else {
@@ -274,75 +392,24 @@ impl<K: ExpectedKernelGradient> Gp<K> {
             match grad {
                 Some(g) => {
                     let ll = fitted.log_marginal_likelihood_with_gradient();
-                    for (k, &i) in free.iter().enumerate() {
-                        g[k] = -ll.gradient[i];
+                    for (gi, v) in g.iter_mut().zip(&ll.gradient) {
+                        *gi = -v;
                     }
                     -ll.value
                 }
                 None => -fitted.log_marginal_likelihood(),
             }
         };
-        let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
-        let mut starts = vec![
-            free.iter()
-                .map(|&i| theta0[i].clamp(log_bounds[i].0, log_bounds[i].1))
-                .collect::<Vec<_>>(),
-        ];
-        for _ in 0..options.restarts {
-            starts.push(
-                free_bounds
-                    .iter()
-                    .map(|&(lo, hi)| lo + (hi - lo) * rng.random::<f64>())
-                    .collect(),
-            );
-        }
-        let mut best: Option<(Vec<f64>, f64, bool)> = None;
-        let mut evaluations = 0;
-        let mut successful = 0;
-        for x0 in &starts {
-            let outcome = match options.learner {
-                Learner::Lbfgs => {
-                    let opts = BoundedOptions {
-                        max_evaluations: options.max_evaluations,
-                        ..BoundedOptions::default()
-                    };
-                    minimize_bounded(|x, g| objective(x, Some(g)), x0, &free_bounds, &opts)
-                        .map(|r| (r.x, r.value, r.converged, r.evaluations))
-                }
-                Learner::Cobyla => run_cobyla(
-                    &|x: &[f64]| objective(x, None),
-                    x0,
-                    &free_bounds,
-                    options.max_evaluations,
-                ),
-            };
-            let Some((x, value, converged, evals)) = outcome else {
-                evaluations += 1;
-                continue;
-            };
-            evaluations += evals;
-            if value.is_finite() {
-                successful += 1;
-                if best.as_ref().is_none_or(|b| value < b.1) {
-                    best = Some((x, value, converged));
-                }
-            }
-        }
-        let Some((x, _, converged)) = best else {
-            return Err(Error::Numerical {
-                what: "hyperparameter learning: no start gave a finite likelihood".into(),
-            });
-        };
-        let theta = full(&x);
-        let gp = self.with_log_params(&theta)?;
+        let best = maximise(&theta0, options, objective)?;
+        let gp = self.with_log_params(&best.theta)?;
         let fitted = gp.fit(inputs, targets)?;
         let report = LearnReport {
             log_marginal_likelihood: fitted.log_marginal_likelihood(),
-            params: theta.iter().map(|v| v.exp()).collect(),
+            params: best.theta.iter().map(|v| v.exp()).collect(),
             names,
-            evaluations,
-            converged,
-            successful_starts: successful,
+            evaluations: best.evaluations,
+            converged: best.converged,
+            successful_starts: best.successful_starts,
         };
         Ok((fitted, report))
     }

@@ -42,13 +42,15 @@ fn the_bound_and_predictions_equal_gpy() {
             .collect();
         let inputs = Inputs::from_covariances(&x, &covs).unwrap();
         let y = floats(&case["y"]);
-        let mut sparse = SparseGp::with_jitter(
+        // No truncation: GPy keeps every term.
+        let mut sparse = SparseGp::new(
             kernel,
             case["noise_std"].as_f64().unwrap(),
             0.0,
             matrix(&case["Z"]),
-            case["jitter"].as_f64().unwrap(),
         )
+        .and_then(|m| m.with_jitter(case["jitter"].as_f64().unwrap()))
+        .and_then(|m| m.with_truncation(0.0))
         .unwrap();
         sparse.add_all(&inputs, &y).unwrap();
         close(
@@ -93,13 +95,13 @@ fn streaming_in_any_order_gives_the_same_model() {
         uibo_core::GaussianInput::new(&x.row(i).transpose(), &cov).unwrap()
     };
     for i in 0..x.nrows() {
-        forward.add(input(i).as_ref(), y[i]).unwrap();
+        forward.add(&input(i), y[i]).unwrap();
         if i == 10 {
             forward.bound().unwrap(); // a refresh in between changes nothing
         }
     }
     for i in (0..x.nrows()).rev() {
-        backward.add(input(i).as_ref(), y[i]).unwrap();
+        backward.add(&input(i), y[i]).unwrap();
     }
     assert_eq!(forward.len(), x.nrows());
     let (a, b) = (forward.bound().unwrap(), backward.bound().unwrap());
@@ -121,18 +123,12 @@ fn bad_settings_and_inputs_are_errors() {
     assert!(SparseGp::new(kernel.clone(), 0.1, f64::NAN, z.clone()).is_err());
     assert!(SparseGp::new(kernel.clone(), 0.1, 0.0, DMatrix::zeros(0, 2)).is_err());
     assert!(SparseGp::new(kernel.clone(), 0.1, 0.0, DMatrix::zeros(2, 3)).is_err());
-    assert!(SparseGp::with_jitter(kernel.clone(), 0.1, 0.0, z.clone(), -1e-8).is_err());
-    let mut gp = SparseGp::new(kernel, 0.1, 0.0, z).unwrap();
-    assert!(
-        gp.add(uibo_core::input::InputRef::point(&[0.5]), 1.0)
-            .is_err()
-    );
-    assert!(
-        gp.add(
-            uibo_core::input::InputRef::point(&[0.5, 0.5]),
-            f64::INFINITY
-        )
-        .is_err()
-    );
+    let gp = SparseGp::new(kernel, 0.1, 0.0, z).unwrap();
+    assert!(gp.clone().with_jitter(-1e-8).is_err());
+    assert!(gp.clone().with_truncation(f64::NAN).is_err());
+    let mut gp = gp;
+    let point = |u: &[f64]| uibo_core::GaussianInput::point(u).unwrap();
+    assert!(gp.add(&point(&[0.5]), 1.0).is_err());
+    assert!(gp.add(&point(&[0.5, 0.5]), f64::INFINITY).is_err());
     assert!(gp.is_empty());
 }

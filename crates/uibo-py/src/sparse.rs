@@ -90,7 +90,7 @@ impl SparseGaussianProcess {
                     "jitter must be finite and ≥ 0, got {j}"
                 )));
             }
-            Some(j) => SparseGp::with_jitter(kernel, noise_std, mean, z, j)?,
+            Some(j) => SparseGp::new(kernel, noise_std, mean, z)?.with_jitter(j)?,
             None => SparseGp::new(kernel, noise_std, mean, z)?,
         };
         Ok(SparseGaussianProcess {
@@ -150,7 +150,7 @@ impl SparseGaussianProcess {
     ) -> Result<()> {
         let input = convert::gaussian(x, x_cov, "x")?;
         let target = convert::scalar(y, "y")?;
-        Ok(self.model.add(input.as_ref(), target)?)
+        Ok(self.model.add(&input, target)?)
     }
 
     /// Posterior mean at ``N(X[i], X_cov[i])``, with the latent std if asked.
@@ -185,7 +185,7 @@ impl SparseGaussianProcess {
             ));
         }
         let queries = convert::inputs(X, X_cov)?;
-        let model = &mut self.model;
+        let model = &self.model;
         let (mean, var) = crate::threads::run(py, || model.predict(&queries))?;
         let mean = to_array1(py, &mean).into_any();
         if !return_std {
@@ -207,7 +207,7 @@ impl SparseGaussianProcess {
                 "this SparseGaussianProcess has no data yet: call fit first".into(),
             ));
         }
-        let model = &mut self.model;
+        let model = &self.model;
         Ok(crate::threads::run(py, || model.bound())?)
     }
 

@@ -1,0 +1,1219 @@
+//! A sparse GP over Gaussian inputs: the collapsed variational bound (Titsias 2009) with the
+//! Ψ statistics of uncertain inputs ([`crate::psi`]), built from sums over observations so
+//! that observations stream in (docs/method.md §10).
+//!
+//! With inducing points `Z` (`M × D`), `K = K_mm = k(Z, Z) + ε I`, noise variance `σ² = 1/β`,
+//! the fixed constant mean `m0` and `r_i = y_i - m0`, everything depends on the data through
+//! `n`, `ψ0 = n sf²`, `c = Ψ1ᵀ r`, `Ψ2` and `rᵀr`. With `A = K + β Ψ2`:
+//!
+//! `F = -n/2 log(2π σ²) - β rᵀr / 2 + ½ log|K| - ½ log|A| + β² cᵀ A⁻¹ c / 2
+//!      - β ψ0 / 2 + β tr(K⁻¹ Ψ2) / 2`,
+//!
+//! a lower bound on the log marginal likelihood of the uncertain-input model (at point inputs
+//! with `Z` = the inputs it equals the exact one). The posterior of the inducing values gives,
+//! at a query `q` (a point or a distribution, through the expected kernel as in the exact GP):
+//!
+//! `mean(q) = m0 + k_qᵀ w`, `w = β A⁻¹ c`; `var(q) = k(q, q) - k_qᵀ P k_q`, `P = K⁻¹ - A⁻¹`,
+//!
+//! with `k_q = E[k(q, Z)]` and `k(q, q)` the expected kernel's diagonal (same-input: `sf²`).
+//!
+//! **Locality.** Every term of an observation `x ~ N(u, S)` is bounded per dimension:
+//! `Ψ2_x[a, b] ≤ sf⁴ exp(-(u_q - z_aq)² / (2 (l_q² + 2 S_qq)))` for each `q` (Cauchy–Schwarz
+//! and `‖x - z‖²_Λ⁻¹ ≥ (x_q - z_q)²/l_q²`), and `Ψ1` likewise. With a truncation tolerance
+//! `τ > 0` only the inducing points inside the box `|u_q - z_q| ≤ R √(l_q² + 2 S_qq)`,
+//! `R = √(2 ln(1/τ))`, are touched: every dropped entry is below `τ sf⁴` (`τ sf²` for `Ψ1`).
+//! On an [`InducingGrid`] the box is a block of the grid, and with a diagonal `S` its `Ψ2`
+//! term is a Kronecker product of one small matrix per axis, so adding an observation costs
+//! `O(W²)` for a block of `W` points instead of `O(M²)`. Predictions use the same boxes.
+//! `τ = 0` keeps every term (the exact collapsed model).
+//!
+//! **Streaming.** [`SparseGp::add`] updates the sums; the posterior (`w`, `P`, the bound) is
+//! refreshed lazily, once, at the next prediction or bound. The observations themselves are
+//! kept (so hyperparameters can be learnt, [`SparseGp::learn`]) unless
+//! [`SparseGp::discard_observations`] is called, after which memory is `O(M²)` whatever `n`.
+
+use std::sync::OnceLock;
+
+use faer::Accum;
+use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
+
+use crate::error::{Error, Result, check_dim, check_finite, check_nonnegative, check_positive};
+use crate::input::{CovRef, GaussianInput, InputRef, Inputs};
+use crate::kernel::{Diagonal, ExpectedKernel, Kernel, SquaredExponential};
+use crate::learn::{Hyperparameters, LearnOptions, LearnReport, maximise};
+use crate::linalg::{Factor, par_for, view, view_mut};
+use crate::psi::check_inducing;
+
+/// Relative jitter added to `K_mm`'s diagonal (times `sf²`).
+pub const DEFAULT_JITTER: f64 = 1e-10;
+
+/// Default truncation tolerance `τ` of the local terms (module docs): entries below
+/// `1e-10 sf⁴` are dropped, `R ≈ 6.8` box half-widths.
+pub const DEFAULT_TRUNCATION: f64 = 1e-10;
+
+/// Default spacing of [`InducingGrid::covering`], in lengthscales.
+pub const DEFAULT_SPACING: f64 = 0.7;
+
+/// Observations per block of the hyperparameter-gradient pass (fixed, so the sum's order does
+/// not depend on the number of threads).
+const GRADIENT_BLOCK: usize = 256;
+
+/// Inducing points on a tensor grid: one strictly increasing list of coordinates per axis.
+/// The points are the grid's nodes in row-major order (the last axis varies fastest).
+#[derive(Debug, Clone, PartialEq)]
+pub struct InducingGrid {
+    axes: Vec<Vec<f64>>,
+}
+
+impl InducingGrid {
+    /// A grid from its axes (`D ≥ 1` axes, each non-empty, finite and strictly increasing).
+    pub fn new(axes: Vec<Vec<f64>>) -> Result<Self> {
+        if axes.is_empty() {
+            return Err(Error::Empty {
+                what: "inducing grid axes".into(),
+            });
+        }
+        for (q, axis) in axes.iter().enumerate() {
+            if axis.is_empty() {
+                return Err(Error::Empty {
+                    what: format!("inducing grid axis {q}"),
+                });
+            }
+            for (i, &v) in axis.iter().enumerate() {
+                check_finite(&format!("inducing grid axis {q}"), Some(i), v)?;
+                if i > 0 && v <= axis[i - 1] {
+                    return Err(Error::Invalid {
+                        what: format!("inducing grid axis {q}"),
+                        reason: format!("coordinates must increase strictly (index {i})"),
+                    });
+                }
+            }
+        }
+        Ok(InducingGrid { axes })
+    }
+
+    /// `counts[q]` evenly spaced coordinates from `bounds[q].0` to `bounds[q].1` per axis
+    /// (one count of 1 puts the axis at the middle).
+    pub fn regular(bounds: &[(f64, f64)], counts: &[usize]) -> Result<Self> {
+        check_dim("inducing grid counts", bounds.len(), counts.len())?;
+        let mut axes = Vec::with_capacity(bounds.len());
+        for (q, (&(lo, hi), &k)) in bounds.iter().zip(counts).enumerate() {
+            check_bounds(q, lo, hi)?;
+            if k == 0 {
+                return Err(Error::Empty {
+                    what: format!("inducing grid axis {q}"),
+                });
+            }
+            axes.push(if k == 1 {
+                vec![0.5 * (lo + hi)]
+            } else {
+                (0..k)
+                    .map(|i| lo + (hi - lo) * i as f64 / (k - 1) as f64)
+                    .collect()
+            });
+        }
+        InducingGrid::new(axes)
+    }
+
+    /// The default placement: a regular grid over `bounds` whose spacing along axis `q` is at
+    /// most `spacing · l_q` (`counts[q] = ⌈(hi - lo) / (spacing · l_q)⌉ + 1`), so the grid
+    /// tracks the lengthscales. [`DEFAULT_SPACING`] = 0.7 lengthscales.
+    pub fn covering(bounds: &[(f64, f64)], lengthscales: &[f64], spacing: f64) -> Result<Self> {
+        check_dim("lengthscales", bounds.len(), lengthscales.len())?;
+        check_positive("inducing grid spacing", None, spacing)?;
+        let mut counts = Vec::with_capacity(bounds.len());
+        for (q, (&(lo, hi), &l)) in bounds.iter().zip(lengthscales).enumerate() {
+            check_bounds(q, lo, hi)?;
+            check_positive("lengthscale", Some(q), l)?;
+            let k = ((hi - lo) / (spacing * l)).ceil() + 1.0;
+            if k.is_nan() || k > 1e7 {
+                return Err(Error::Invalid {
+                    what: format!("inducing grid axis {q}"),
+                    reason: format!("{k} points: spacing too small for the bounds"),
+                });
+            }
+            counts.push(k as usize);
+        }
+        InducingGrid::regular(bounds, &counts)
+    }
+
+    /// The coordinates of each axis.
+    pub fn axes(&self) -> &[Vec<f64>] {
+        &self.axes
+    }
+
+    /// Number of points `M = Π_q n_q`.
+    pub fn len(&self) -> usize {
+        self.axes.iter().map(Vec::len).product()
+    }
+
+    /// Whether the grid has no points (never: every axis has one).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The points as rows (`M × D`), row-major over the grid.
+    pub fn points(&self) -> DMatrix<f64> {
+        let d = self.axes.len();
+        let m = self.len();
+        let mut out = DMatrix::zeros(m, d);
+        for a in 0..m {
+            let mut rest = a;
+            for q in (0..d).rev() {
+                let n = self.axes[q].len();
+                out[(a, q)] = self.axes[q][rest % n];
+                rest /= n;
+            }
+        }
+        out
+    }
+
+    /// The flat index stride of each axis (the last axis has stride 1).
+    fn strides(&self) -> Vec<usize> {
+        let d = self.axes.len();
+        let mut s = vec![1; d];
+        for q in (0..d.saturating_sub(1)).rev() {
+            s[q] = s[q + 1] * self.axes[q + 1].len();
+        }
+        s
+    }
+}
+
+fn check_bounds(q: usize, lo: f64, hi: f64) -> Result<()> {
+    if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+        return Err(Error::Invalid {
+            what: format!("bounds of axis {q}"),
+            reason: format!("need finite lower ≤ upper, got ({lo}, {hi})"),
+        });
+    }
+    Ok(())
+}
+
+/// The sums over observations.
+#[derive(Debug, Clone)]
+struct Stats {
+    n: usize,
+    /// `c = Ψ1ᵀ r`.
+    c: DVector<f64>,
+    /// `Ψ2`, upper triangle only (the lower one is never read).
+    psi2: DMatrix<f64>,
+    /// `rᵀ r`.
+    rr: f64,
+}
+
+impl Stats {
+    fn new(m: usize) -> Self {
+        Stats {
+            n: 0,
+            c: DVector::zeros(m),
+            psi2: DMatrix::zeros(m, m),
+            rr: 0.0,
+        }
+    }
+}
+
+/// The refreshed posterior and the pieces of the bound.
+#[derive(Debug, Clone)]
+struct Posterior {
+    /// `w = β A⁻¹ c`.
+    w: DVector<f64>,
+    /// `P = K⁻¹ - A⁻¹`, full symmetric.
+    p: DMatrix<f64>,
+    /// The bound `F`.
+    bound: f64,
+    /// `tr(B⁻¹)` and `tr(B)` of `B = I + β L⁻¹ Ψ2 L⁻ᵀ`.
+    trace_binv: f64,
+    trace_b: f64,
+}
+
+/// A sparse GP over Gaussian inputs with the SE kernel: the sums of its observations and its
+/// lazily refreshed posterior (module docs).
+#[derive(Debug, Clone)]
+pub struct SparseGp {
+    kernel: SquaredExponential,
+    noise_std: f64,
+    mean: f64,
+    /// Relative jitter `ε / sf²`.
+    jitter: f64,
+    inducing: DMatrix<f64>,
+    /// The inducing points row by row (`M·D`, row-major).
+    z: Vec<f64>,
+    grid: Option<InducingGrid>,
+    truncation: f64,
+    kmm: Factor,
+    stats: Stats,
+    data: Option<(Inputs, Vec<f64>)>,
+    posterior: OnceLock<Posterior>,
+}
+
+fn radius(truncation: f64) -> f64 {
+    if truncation > 0.0 {
+        (2.0 * (1.0 / truncation).ln()).max(0.0).sqrt()
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// The inducing points near one input (module docs: the box), their `Ψ1` values and, on a
+/// grid, the block's index ranges.
+#[derive(Debug, Default)]
+struct Local {
+    idx: Vec<usize>,
+    psi1: Vec<f64>,
+    /// On a grid: `(first index, count)` per axis.
+    ranges: Vec<(usize, usize)>,
+    /// On a grid with a diagonal covariance: per axis, the `Ψ1` factors (`count`) and the
+    /// `Ψ2` factors (`count × count`, column-major).
+    f1: Vec<Vec<f64>>,
+    f2: Vec<Vec<f64>>,
+}
+
+/// The diagonal of `S` if `S` is diagonal (or zero).
+fn diagonal_of(cov: CovRef<'_>, dim: usize) -> Option<Vec<f64>> {
+    match cov {
+        CovRef::Zero => Some(vec![0.0; dim]),
+        CovRef::Diagonal(v) => Some(v.to_vec()),
+        CovRef::Full(_) => None,
+    }
+}
+
+impl SparseGp {
+    /// An empty model with the kernel, the noise std `σ > 0`, the fixed prior mean `m0` and the
+    /// inducing points (rows of `inducing`), truncation [`DEFAULT_TRUNCATION`].
+    pub fn new(
+        kernel: SquaredExponential,
+        noise_std: f64,
+        mean: f64,
+        inducing: DMatrix<f64>,
+    ) -> Result<Self> {
+        SparseGp::build(
+            kernel,
+            noise_std,
+            mean,
+            inducing,
+            None,
+            DEFAULT_JITTER,
+            DEFAULT_TRUNCATION,
+        )
+    }
+
+    /// An empty model whose inducing points are the nodes of `grid` (the fast path of the
+    /// module docs).
+    pub fn on_grid(
+        kernel: SquaredExponential,
+        noise_std: f64,
+        mean: f64,
+        grid: InducingGrid,
+    ) -> Result<Self> {
+        check_dim("inducing grid dimension", kernel.dim(), grid.axes.len())?;
+        let z = grid.points();
+        SparseGp::build(
+            kernel,
+            noise_std,
+            mean,
+            z,
+            Some(grid),
+            DEFAULT_JITTER,
+            DEFAULT_TRUNCATION,
+        )
+    }
+
+    /// The same empty model with the absolute jitter `ε ≥ 0` added to `K_mm`'s diagonal
+    /// (default `1e-10 sf²`; GPy's VarDTC adds `1e-8`). The jitter scales with `sf²` when the
+    /// hyperparameters change. Errors if the model has observations.
+    pub fn with_jitter(self, jitter: f64) -> Result<Self> {
+        check_nonnegative("jitter", jitter)?;
+        self.check_empty("set the jitter")?;
+        let rel = jitter / self.kernel.variance();
+        SparseGp::build(
+            self.kernel,
+            self.noise_std,
+            self.mean,
+            self.inducing,
+            self.grid,
+            rel,
+            self.truncation,
+        )
+    }
+
+    /// The same empty model with the truncation tolerance `τ ∈ [0, 1)` of the local terms
+    /// (module docs; `0` keeps every term). Errors if the model has observations.
+    pub fn with_truncation(mut self, truncation: f64) -> Result<Self> {
+        check_nonnegative("truncation", truncation)?;
+        if truncation >= 1.0 {
+            return Err(Error::Invalid {
+                what: "truncation".into(),
+                reason: format!("must be < 1, got {truncation}"),
+            });
+        }
+        self.check_empty("set the truncation")?;
+        self.truncation = truncation;
+        Ok(self)
+    }
+
+    fn check_empty(&self, what: &str) -> Result<()> {
+        if self.stats.n > 0 {
+            return Err(Error::Invalid {
+                what: format!("cannot {what}"),
+                reason: "the sparse GP already has observations".into(),
+            });
+        }
+        Ok(())
+    }
+
+    fn build(
+        kernel: SquaredExponential,
+        noise_std: f64,
+        mean: f64,
+        inducing: DMatrix<f64>,
+        grid: Option<InducingGrid>,
+        jitter: f64,
+        truncation: f64,
+    ) -> Result<Self> {
+        check_positive("noise std", None, noise_std)?;
+        check_finite("prior mean", None, mean)?;
+        check_inducing(&kernel, &inducing)?;
+        let (m, d) = inducing.shape();
+        let z: Vec<f64> = (0..m)
+            .flat_map(|a| (0..d).map(move |q| (a, q)))
+            .map(|(a, q)| inducing[(a, q)])
+            .collect();
+        let sf2 = kernel.variance();
+        let kmm = Factor::new(m, sf2, |j, col| {
+            let zj = &z[j * d..(j + 1) * d];
+            for (r, v) in col.iter_mut().enumerate().skip(j) {
+                *v = kernel.eval(&z[r * d..(r + 1) * d], zj);
+            }
+            col[j] += jitter * sf2;
+        })
+        .map_err(|_| Error::Numerical {
+            what: "K_mm of the inducing points (are two of them equal?)".into(),
+        })?;
+        Ok(SparseGp {
+            stats: Stats::new(m),
+            data: Some((Inputs::empty(d)?, Vec::new())),
+            posterior: OnceLock::new(),
+            kernel,
+            noise_std,
+            mean,
+            jitter,
+            inducing,
+            z,
+            grid,
+            truncation,
+            kmm,
+        })
+    }
+
+    /// The kernel.
+    pub fn kernel(&self) -> &SquaredExponential {
+        &self.kernel
+    }
+
+    /// The noise std `σ`.
+    pub fn noise_std(&self) -> f64 {
+        self.noise_std
+    }
+
+    /// The prior mean `m0`.
+    pub fn mean(&self) -> f64 {
+        self.mean
+    }
+
+    /// The truncation tolerance `τ`.
+    pub fn truncation(&self) -> f64 {
+        self.truncation
+    }
+
+    /// The inducing points `Z` (`M × D`).
+    pub fn inducing_points(&self) -> &DMatrix<f64> {
+        &self.inducing
+    }
+
+    /// The grid of the inducing points, if they are one.
+    pub fn grid(&self) -> Option<&InducingGrid> {
+        self.grid.as_ref()
+    }
+
+    /// Number of observations.
+    pub fn len(&self) -> usize {
+        self.stats.n
+    }
+
+    /// Whether there are no observations.
+    pub fn is_empty(&self) -> bool {
+        self.stats.n == 0
+    }
+
+    /// The observations added so far (`None` after [`SparseGp::discard_observations`]).
+    pub fn observations(&self) -> Option<(&Inputs, &[f64])> {
+        self.data.as_ref().map(|(x, y)| (x, y.as_slice()))
+    }
+
+    /// Drops the stored observations: memory becomes `O(M²)` whatever `n`, and the model can
+    /// still stream, predict and give its bound, but no longer change its hyperparameters.
+    pub fn discard_observations(&mut self) {
+        self.data = None;
+    }
+
+    /// `Ψ2 = Σ_i E[k(Z, x_i) k(x_i, Z)]` (full symmetric `M × M`, truncated as configured).
+    pub fn psi2(&self) -> DMatrix<f64> {
+        symmetric(&self.stats.psi2)
+    }
+
+    /// `c = Ψ1ᵀ (y - m0)`.
+    pub fn psi1_residuals(&self) -> &DVector<f64> {
+        &self.stats.c
+    }
+
+    /// Adds the observation `y` at the Gaussian input `x`: `O(W²)` for the `W` inducing points
+    /// near it (module docs); the posterior is refreshed at the next bound or prediction.
+    pub fn add(&mut self, x: &GaussianInput, y: f64) -> Result<()> {
+        check_dim("input dimension", self.kernel.dim(), x.dim())?;
+        check_finite("target", None, y)?;
+        let mut local = Local::default();
+        self.add_unchecked(x.as_ref(), y, &mut local)?;
+        if let Some((inputs, targets)) = &mut self.data {
+            inputs.push(x)?;
+            targets.push(y);
+        }
+        Ok(())
+    }
+
+    /// Adds every observation of a batch, in order (the same sums as adding them one by one).
+    pub fn add_all(&mut self, inputs: &Inputs, targets: &[f64]) -> Result<()> {
+        check_dim("input dimension", self.kernel.dim(), inputs.dim())?;
+        check_dim("number of targets", inputs.len(), targets.len())?;
+        for (i, &y) in targets.iter().enumerate() {
+            check_finite("target", Some(i), y)?;
+        }
+        let mut local = Local::default();
+        for (i, &y) in targets.iter().enumerate() {
+            self.add_unchecked(inputs.get(i), y, &mut local)?;
+        }
+        if let Some((stored, stored_y)) = &mut self.data {
+            stored.means.extend_from_slice(&inputs.means);
+            stored.covs.extend(inputs.covs.iter().cloned());
+            stored_y.extend_from_slice(targets);
+        }
+        Ok(())
+    }
+
+    fn add_unchecked(&mut self, x: InputRef<'_>, y: f64, local: &mut Local) -> Result<()> {
+        // The one fallible step first, so that an error leaves the sums untouched.
+        let pre = Psi2Input::new(&self.kernel, x)?;
+        let r = y - self.mean;
+        self.stats.rr += r * r;
+        self.stats.n += 1;
+        self.posterior = OnceLock::new();
+        let m = self.inducing.nrows();
+        if self.local_psi1(x, local, true) {
+            for (&a, &v) in local.idx.iter().zip(&local.psi1) {
+                self.stats.c[a] += r * v;
+            }
+            let mut psi2 = std::mem::replace(&mut self.stats.psi2, DMatrix::zeros(0, 0));
+            if local.f2.is_empty() {
+                let slice = psi2.as_mut_slice();
+                self.psi2_pairs(&pre, x, &local.idx, |a, b, t| slice[b * m + a] += t);
+            } else {
+                let strides = self.grid.as_ref().map(InducingGrid::strides);
+                kron_accumulate(
+                    psi2.as_mut_slice(),
+                    m,
+                    &strides.unwrap_or_default(),
+                    &local.ranges,
+                    &local.f2,
+                    self.kernel.variance().powi(2),
+                );
+            }
+            self.stats.psi2 = psi2;
+        }
+        Ok(())
+    }
+
+    /// Box half-widths `R √(l_q² + 2 S_qq)` of an input.
+    fn half_widths(&self, x: InputRef<'_>) -> Vec<f64> {
+        let r = radius(self.truncation);
+        let d = self.kernel.dim();
+        self.kernel
+            .lengthscales()
+            .iter()
+            .enumerate()
+            .map(|(q, l)| r * (l * l + 2.0 * x.cov.entry(q, q, d)).sqrt())
+            .collect()
+    }
+
+    /// Fills `local` with the inducing points near `x` and their `Ψ1` values
+    /// `E[k(x, z_a)]`; with `with_psi2`, also the per-axis `Ψ2` factors on a grid with a
+    /// diagonal covariance. Returns whether any point is near.
+    fn local_psi1(&self, x: InputRef<'_>, local: &mut Local, with_psi2: bool) -> bool {
+        let d = self.kernel.dim();
+        let half = self.half_widths(x);
+        local.idx.clear();
+        local.psi1.clear();
+        local.ranges.clear();
+        local.f1.clear();
+        local.f2.clear();
+        let Some(grid) = &self.grid else {
+            let m = self.inducing.nrows();
+            for a in 0..m {
+                let za = &self.z[a * d..(a + 1) * d];
+                if (0..d).all(|q| (x.mean[q] - za[q]).abs() <= half[q]) {
+                    local.idx.push(a);
+                    local
+                        .psi1
+                        .push(self.kernel.expected(x, InputRef::point(za)));
+                }
+            }
+            return !local.idx.is_empty();
+        };
+        for (q, axis) in grid.axes.iter().enumerate() {
+            let lo = axis.partition_point(|&g| g < x.mean[q] - half[q]);
+            let hi = axis.partition_point(|&g| g <= x.mean[q] + half[q]);
+            if hi <= lo {
+                return false;
+            }
+            local.ranges.push((lo, hi - lo));
+        }
+        let strides = grid.strides();
+        // The block's flat indices, row-major (ascending).
+        local.idx.push(0);
+        for q in 0..d {
+            let (lo, w) = local.ranges[q];
+            let prev = std::mem::take(&mut local.idx);
+            local.idx.reserve(prev.len() * w);
+            for base in prev {
+                for i in 0..w {
+                    local.idx.push(base + (lo + i) * strides[q]);
+                }
+            }
+        }
+        match diagonal_of(x.cov, d) {
+            Some(s) => {
+                let sf2 = self.kernel.variance();
+                let ls = self.kernel.lengthscales();
+                for q in 0..d {
+                    let (lo, w) = local.ranges[q];
+                    let g = &grid.axes[q][lo..lo + w];
+                    let l2 = ls[q] * ls[q];
+                    let c1 = l2 + s[q];
+                    let norm1 = (l2 / c1).sqrt();
+                    local.f1.push(
+                        g.iter()
+                            .map(|&gi| norm1 * (-0.5 * (x.mean[q] - gi).powi(2) / c1).exp())
+                            .collect(),
+                    );
+                    if with_psi2 {
+                        let c2 = 0.5 * l2 + s[q];
+                        let norm2 = (0.5 * l2 / c2).sqrt();
+                        let mut f = vec![0.0; w * w];
+                        for j in 0..w {
+                            for i in 0..=j {
+                                let e = x.mean[q] - 0.5 * (g[i] + g[j]);
+                                let v = norm2
+                                    * (-0.25 * (g[i] - g[j]).powi(2) / l2 - 0.5 * e * e / c2).exp();
+                                f[j * w + i] = v;
+                                f[i * w + j] = v;
+                            }
+                        }
+                        local.f2.push(f);
+                    }
+                }
+                // Ψ1 of the block: the Kronecker product of the axis factors.
+                local.psi1.push(sf2);
+                for q in 0..d {
+                    let prev = std::mem::take(&mut local.psi1);
+                    for base in prev {
+                        for &v in &local.f1[q] {
+                            local.psi1.push(base * v);
+                        }
+                    }
+                }
+            }
+            None => {
+                for &a in &local.idx {
+                    let za = &self.z[a * d..(a + 1) * d];
+                    local
+                        .psi1
+                        .push(self.kernel.expected(x, InputRef::point(za)));
+                }
+            }
+        }
+        true
+    }
+
+    /// Calls `f(a, b, T_ab)` for every pair `a ≤ b` of `idx` (ascending) with the `Ψ2` term
+    /// `T_ab = E[k(z_a, x) k(x, z_b)]` of one input (any covariance; [`crate::psi`]).
+    fn psi2_pairs(
+        &self,
+        pre: &Psi2Input,
+        x: InputRef<'_>,
+        idx: &[usize],
+        mut f: impl FnMut(usize, usize, f64),
+    ) {
+        let d = self.kernel.dim();
+        let mut e = vec![0.0; d];
+        for (kb, &b) in idx.iter().enumerate() {
+            let zb = &self.z[b * d..(b + 1) * d];
+            for &a in &idx[..=kb] {
+                let za = &self.z[a * d..(a + 1) * d];
+                f(a, b, pre.term(x.mean, za, zb, &mut e));
+            }
+        }
+    }
+
+    fn noise_var(&self) -> f64 {
+        self.noise_std * self.noise_std
+    }
+
+    /// The posterior, refreshed if the data changed (`O(M³)`).
+    fn posterior(&self) -> Result<&Posterior> {
+        if let Some(p) = self.posterior.get() {
+            return Ok(p);
+        }
+        let p = self.refresh()?;
+        Ok(self.posterior.get_or_init(|| p))
+    }
+
+    /// `B = I + β L⁻¹ Ψ2 L⁻ᵀ` (so `A = L B Lᵀ`), its factor, and from them `w`, `P` and the
+    /// bound. Working with `B` instead of `A` keeps everything accurate when `K_mm` is
+    /// ill-conditioned (inducing points closer than a lengthscale).
+    fn refresh(&self) -> Result<Posterior> {
+        let m = self.inducing.nrows();
+        let beta = 1.0 / self.noise_var();
+        let mut w = symmetric(&self.stats.psi2);
+        self.kmm.solve_lower_in_place(&mut w);
+        w.transpose_mut();
+        self.kmm.solve_lower_in_place(&mut w);
+        let b = Factor::new(m, 1.0, |j, col| {
+            for r in j..m {
+                col[r] = 0.5 * beta * (w[(r, j)] + w[(j, r)]) + if r == j { 1.0 } else { 0.0 };
+            }
+        })
+        .map_err(|_| Error::Numerical {
+            what: "I + L⁻¹ Ψ2 L⁻ᵀ / σ² of the sparse GP (K_mm is too ill-conditioned for this \
+                   noise: inducing points much closer than a lengthscale; space them wider or \
+                   raise the jitter)"
+                .into(),
+        })?;
+        let trace_b = m as f64 + beta * (0..m).map(|i| w[(i, i)]).sum::<f64>();
+        drop(w);
+        // P = L⁻ᵀ (I - B⁻¹) L⁻¹.
+        let mut p = b.inverse();
+        let trace_binv = (0..m).map(|i| p[(i, i)]).sum::<f64>();
+        p.neg_mut();
+        for i in 0..m {
+            p[(i, i)] += 1.0;
+        }
+        self.kmm.solve_lower_transpose_in_place(&mut p);
+        p.transpose_mut();
+        self.kmm.solve_lower_transpose_in_place(&mut p);
+        let p = symmetric_average(p);
+        // w = β L⁻ᵀ B⁻¹ L⁻¹ c; the bound's quadratic term |L_B⁻¹ L⁻¹ c|².
+        let mut v = DMatrix::from_column_slice(m, 1, self.stats.c.as_slice());
+        self.kmm.solve_lower_in_place(&mut v);
+        b.solve_lower_in_place(&mut v);
+        let quad = v.norm_squared();
+        b.solve_lower_transpose_in_place(&mut v);
+        self.kmm.solve_lower_transpose_in_place(&mut v);
+        let weights = DVector::from_column_slice(v.as_slice()) * beta;
+        let n = self.stats.n as f64;
+        let psi0 = n * self.kernel.variance();
+        let bound = -0.5 * n * (2.0 * std::f64::consts::PI / beta).ln()
+            - 0.5 * beta * self.stats.rr
+            - b.half_log_det()
+            + 0.5 * beta * beta * quad
+            - 0.5 * beta * psi0
+            + 0.5 * (trace_b - m as f64);
+        if !bound.is_finite() || weights.iter().any(|v| !v.is_finite()) {
+            return Err(Error::Numerical {
+                what: "the sparse GP's posterior".into(),
+            });
+        }
+        Ok(Posterior {
+            w: weights,
+            p,
+            bound,
+            trace_binv,
+            trace_b,
+        })
+    }
+
+    /// The collapsed bound `F` of the module docs (a lower bound on the log marginal
+    /// likelihood), evaluated as `-n/2 log(2πσ²) - β rᵀr/2 - ½ log|B| + β² |L_B⁻¹ L⁻¹ c|²/2
+    /// - β ψ0/2 + tr(B - I)/2` with `B = I + β L⁻¹ Ψ2 L⁻ᵀ`.
+    pub fn bound(&self) -> Result<f64> {
+        Ok(self.posterior()?.bound)
+    }
+
+    /// Posterior mean and latent variance at each query (points or distributions):
+    /// `m0 + k_qᵀ w` and `k(q, q) - k_qᵀ P k_q` over the inducing points near `q`.
+    pub fn predict(&self, queries: &Inputs) -> Result<(Vec<f64>, Vec<f64>)> {
+        check_dim("query dimension", self.kernel.dim(), queries.dim())?;
+        let post = self.posterior()?;
+        let m = self.inducing.nrows();
+        let out: Vec<(f64, f64)> = (0..queries.len())
+            .into_par_iter()
+            .map_init(Local::default, |local, j| {
+                let q = queries.get(j);
+                let prior = self.kernel.expected_diag(q, Diagonal::SameInput);
+                if !self.local_psi1(q, local, false) {
+                    return (self.mean, prior);
+                }
+                let (idx, k) = (&local.idx, &local.psi1);
+                let mean = self.mean + idx.iter().zip(k).map(|(&a, v)| post.w[a] * v).sum::<f64>();
+                let p = post.p.as_slice();
+                let mut quad = 0.0;
+                for (&b, &kb) in idx.iter().zip(k) {
+                    let col = &p[b * m..(b + 1) * m];
+                    let s: f64 = idx.iter().zip(k).map(|(&a, &ka)| col[a] * ka).sum();
+                    quad += kb * s;
+                }
+                (mean, prior - quad)
+            })
+            .collect();
+        Ok(out.into_iter().unzip())
+    }
+
+    /// All log-hyperparameters `θ = (log l_1 … log l_D, log sf, log σ)`.
+    pub fn log_params(&self) -> Vec<f64> {
+        let mut p = self.kernel.log_params();
+        p.push(self.noise_std.ln());
+        p
+    }
+
+    /// Names of [`SparseGp::log_params`] entries (without the `log`), as for the exact GP.
+    pub fn param_names(&self) -> Vec<String> {
+        let mut n = self.kernel.param_names();
+        n.push("noise_std".into());
+        n
+    }
+
+    /// The same model (inducing points, jitter, truncation, mean) with new log-hyperparameters,
+    /// its sums recomputed from the stored observations (`O(n W²)`). Errors after
+    /// [`SparseGp::discard_observations`] if there were observations.
+    pub fn with_log_params(&self, log_params: &[f64]) -> Result<SparseGp> {
+        let nk = self.kernel.log_params().len();
+        check_dim("hyperparameters", nk + 1, log_params.len())?;
+        for (i, &v) in log_params.iter().enumerate() {
+            check_finite("log hyperparameter", Some(i), v)?;
+        }
+        let kernel = self.kernel.with_log_params(&log_params[..nk])?;
+        let noise_std = log_params[nk].exp();
+        let mut out = SparseGp::build(
+            kernel,
+            noise_std,
+            self.mean,
+            self.inducing.clone(),
+            self.grid.clone(),
+            self.jitter,
+            self.truncation,
+        )?;
+        self.refill(&mut out)?;
+        Ok(out)
+    }
+
+    /// The same model with another prior mean, its sums recomputed from the stored
+    /// observations.
+    pub fn with_mean(&self, mean: f64) -> Result<SparseGp> {
+        check_finite("prior mean", None, mean)?;
+        let mut out = SparseGp::build(
+            self.kernel.clone(),
+            self.noise_std,
+            mean,
+            self.inducing.clone(),
+            self.grid.clone(),
+            self.jitter,
+            self.truncation,
+        )?;
+        self.refill(&mut out)?;
+        Ok(out)
+    }
+
+    fn refill(&self, out: &mut SparseGp) -> Result<()> {
+        match &self.data {
+            Some((inputs, targets)) => out.add_all(inputs, targets),
+            None if self.stats.n == 0 => {
+                out.data = None;
+                Ok(())
+            }
+            None => Err(Error::Invalid {
+                what: "changing the sparse GP's hyperparameters".into(),
+                reason: "its observations were discarded".into(),
+            }),
+        }
+    }
+
+    /// The bound `F` and its gradient with respect to [`SparseGp::log_params`] (docs/method.md
+    /// §10): with `a = A⁻¹ c`, `G2 = ∂F/∂Ψ2 = β/2 (P - β² a aᵀ)`, `∂F/∂c = β² a` and
+    /// `GK = ∂F/∂K = ½ P - β²/2 a aᵀ - β/2 K⁻¹ Ψ2 K⁻¹`, each kernel hyperparameter's derivative
+    /// is `GK : ∂K/∂θ + Σ_i [r_i β² aᵀ ∂Ψ1_i/∂θ + G2 : ∂Ψ2_i/∂θ] - β/2 ∂ψ0/∂θ` (one pass over
+    /// the stored observations), and the noise's comes from `∂F/∂β` in closed form.
+    pub fn bound_with_gradient(&self) -> Result<(f64, Vec<f64>)> {
+        let Some((inputs, targets)) = &self.data else {
+            return Err(Error::Invalid {
+                what: "the sparse GP's bound gradient".into(),
+                reason: "its observations were discarded".into(),
+            });
+        };
+        let post = self.posterior()?;
+        let m = self.inducing.nrows();
+        let d = self.kernel.dim();
+        let beta = 1.0 / self.noise_var();
+        let sf2 = self.kernel.variance();
+        let kinv = self.kmm.inverse();
+        // a = A⁻¹ c = w / β.
+        let a = &post.w / beta;
+        let psi2 = symmetric(&self.stats.psi2);
+        // K⁻¹ Ψ2 K⁻¹.
+        let mut t = DMatrix::zeros(m, m);
+        let mut kpk = DMatrix::zeros(m, m);
+        let par = par_for(m);
+        faer::linalg::matmul::matmul(
+            view_mut(&mut t),
+            Accum::Replace,
+            view(&kinv),
+            view(&psi2),
+            1.0,
+            par,
+        );
+        faer::linalg::matmul::matmul(
+            view_mut(&mut kpk),
+            Accum::Replace,
+            view(&t),
+            view(&kinv),
+            1.0,
+            par,
+        );
+        drop(t);
+        let b2 = beta * beta;
+        let g2 = DMatrix::from_fn(m, m, |r, c| {
+            0.5 * beta * (post.p[(r, c)] - b2 * a[r] * a[c])
+        });
+        let gk = DMatrix::from_fn(m, m, |r, c| {
+            0.5 * post.p[(r, c)] - 0.5 * b2 * a[r] * a[c] - 0.5 * beta * kpk[(r, c)]
+        });
+        drop(kpk);
+        let np = d + 2;
+        let mut grad = vec![0.0; np];
+        // K_mm: ∂K_ab/∂log l_q = k(z_a, z_b) (z_aq - z_bq)² / l_q²; ∂K/∂log sf = 2K.
+        let ls = self.kernel.lengthscales();
+        let jitter = self.jitter * sf2 + self.kmm.jitter();
+        for c in 0..m {
+            let zc = &self.z[c * d..(c + 1) * d];
+            for r in 0..m {
+                let zr = &self.z[r * d..(r + 1) * d];
+                let k = self.kernel.eval(zr, zc);
+                let g = gk[(r, c)];
+                for q in 0..d {
+                    grad[q] += g * k * (zr[q] - zc[q]).powi(2) / (ls[q] * ls[q]);
+                }
+                grad[d] += g * 2.0 * (k + if r == c { jitter } else { 0.0 });
+            }
+        }
+        // Ψ terms of log sf: Ψ1 ∝ sf², Ψ2 ∝ sf⁴, ψ0 ∝ sf².
+        let n = self.stats.n as f64;
+        grad[d] += b2 * a.dot(&self.stats.c) * 2.0;
+        grad[d] += 4.0 * g2.component_mul(&psi2).sum();
+        grad[d] -= beta * n * sf2;
+        // Ψ terms of the lengthscales: one pass over the observations, in fixed blocks.
+        let blocks: Vec<Result<Vec<f64>>> = (0..inputs.len().div_ceil(GRADIENT_BLOCK))
+            .into_par_iter()
+            .map(|blk| {
+                let mut acc = vec![0.0; d];
+                let mut local = Local::default();
+                let start = blk * GRADIENT_BLOCK;
+                let end = (start + GRADIENT_BLOCK).min(inputs.len());
+                for i in start..end {
+                    let x = inputs.get(i);
+                    let r = targets[i] - self.mean;
+                    self.lengthscale_terms(x, r, &a, b2, &g2, &mut local, &mut acc)?;
+                }
+                Ok(acc)
+            })
+            .collect();
+        for blk in blocks {
+            for (g, v) in grad.iter_mut().zip(blk?) {
+                *g += v;
+            }
+        }
+        // Noise: ∂F/∂β = n/(2β) - rᵀr/2 - ½ tr(A⁻¹Ψ2) + β cᵀa - β²/2 aᵀΨ2a - ψ0/2 + ½ tr(K⁻¹Ψ2),
+        // tr(A⁻¹Ψ2) = (M - tr B⁻¹)/β, tr(K⁻¹Ψ2) = (tr B - M)/β; ∂/∂log σ = -2β ∂/∂β.
+        let mf = m as f64;
+        let psi2a = &psi2 * &a;
+        let dbeta = n / (2.0 * beta) - 0.5 * self.stats.rr - 0.5 * (mf - post.trace_binv) / beta
+            + beta * self.stats.c.dot(&a)
+            - 0.5 * b2 * a.dot(&psi2a)
+            - 0.5 * n * sf2
+            + 0.5 * (post.trace_b - mf) / beta;
+        grad[d + 1] = -2.0 * beta * dbeta;
+        if grad.iter().any(|g| !g.is_finite()) {
+            return Err(Error::Numerical {
+                what: "the sparse GP's bound gradient".into(),
+            });
+        }
+        Ok((post.bound, grad))
+    }
+
+    /// Adds one observation's lengthscale terms `r β² aᵀ ∂Ψ1/∂log l_q + G2 : ∂Ψ2/∂log l_q`
+    /// to `acc`: `∂ log Ψ1_a/∂log l_q = 1 - Λ_qq (C⁻¹)_qq + Λ_qq ((C⁻¹ d_a)_q)²` with
+    /// `C = Λ + S`, `d_a = u - z_a`, and `∂ log T_ab/∂log l_q = ½ δ_q²/Λ_qq + 1 -
+    /// ½ Λ_qq (C₂⁻¹)_qq + ½ Λ_qq ((C₂⁻¹ e)_q)²` with `C₂ = Λ/2 + S`, `δ = z_a - z_b`,
+    /// `e = u - (z_a + z_b)/2`.
+    #[allow(clippy::too_many_arguments)]
+    fn lengthscale_terms(
+        &self,
+        x: InputRef<'_>,
+        r: f64,
+        a: &DVector<f64>,
+        b2: f64,
+        g2: &DMatrix<f64>,
+        local: &mut Local,
+        acc: &mut [f64],
+    ) -> Result<()> {
+        let d = self.kernel.dim();
+        if !self.local_psi1(x, local, false) {
+            return Ok(());
+        }
+        let ls = self.kernel.lengthscales();
+        let lam: Vec<f64> = ls.iter().map(|l| l * l).collect();
+        let c1 = Psi2Input::inverse_of(&lam, 1.0, x, d)?;
+        let mut cd = vec![0.0; d];
+        for (&ia, &v) in local.idx.iter().zip(&local.psi1) {
+            let za = &self.z[ia * d..(ia + 1) * d];
+            mat_vec(&c1, d, |q| x.mean[q] - za[q], &mut cd);
+            let coef = r * b2 * a[ia] * v;
+            for q in 0..d {
+                acc[q] += coef * (1.0 - lam[q] * c1[q * d + q] + lam[q] * cd[q] * cd[q]);
+            }
+        }
+        let pre = Psi2Input::new(&self.kernel, x)?;
+        let mut e = vec![0.0; d];
+        let mut ce = vec![0.0; d];
+        for (kb, &ib) in local.idx.iter().enumerate() {
+            let zb = &self.z[ib * d..(ib + 1) * d];
+            for &ia in &local.idx[..=kb] {
+                let za = &self.z[ia * d..(ia + 1) * d];
+                let t = pre.term(x.mean, za, zb, &mut e);
+                let weight = if ia == ib { 1.0 } else { 2.0 } * g2[(ia, ib)] * t;
+                mat_vec(&pre.inv, d, |q| e[q], &mut ce);
+                for q in 0..d {
+                    let delta = za[q] - zb[q];
+                    acc[q] += weight
+                        * (0.5 * delta * delta / lam[q] + 1.0 - 0.5 * lam[q] * pre.inv[q * d + q]
+                            + 0.5 * lam[q] * ce[q] * ce[q]);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Learns the hyperparameters by maximising the bound with the exact GP's learners and
+    /// options ([`LearnOptions`], bounds and mask in the order of [`SparseGp::param_names`]),
+    /// from the current values plus the options' random restarts, with the inducing points,
+    /// mean, jitter and truncation held. Returns the model refitted with the best values.
+    pub fn learn(&self, options: &LearnOptions) -> Result<(SparseGp, LearnReport)> {
+        if self.is_empty() {
+            return Err(Error::Empty {
+                what: "observations to learn from".into(),
+            });
+        }
+        if self.data.is_none() {
+            return Err(Error::Invalid {
+                what: "learning the sparse GP's hyperparameters".into(),
+                reason: "its observations were discarded".into(),
+            });
+        }
+        let theta0 = self.log_params();
+        let objective = |theta: &[f64], grad: Option<&mut [f64]>| -> f64 {
+            let Ok(model) = self.with_log_params(theta) else {
+                return f64::INFINITY;
+            };
+            match grad {
+                Some(g) => match model.bound_with_gradient() {
+                    Ok((v, dg)) => {
+                        for (gi, di) in g.iter_mut().zip(dg) {
+                            *gi = -di;
+                        }
+                        -v
+                    }
+                    Err(_) => f64::INFINITY,
+                },
+                None => model.bound().map_or(f64::INFINITY, |v| -v),
+            }
+        };
+        let best = maximise(&theta0, options, objective)?;
+        let model = self.with_log_params(&best.theta)?;
+        let report = LearnReport {
+            log_marginal_likelihood: model.bound()?,
+            params: best.theta.iter().map(|v| v.exp()).collect(),
+            names: self.param_names(),
+            evaluations: best.evaluations,
+            converged: best.converged,
+            successful_starts: best.successful_starts,
+        };
+        Ok((model, report))
+    }
+}
+
+impl Hyperparameters for SparseGp {
+    fn log_params(&self) -> Vec<f64> {
+        SparseGp::log_params(self)
+    }
+
+    fn param_names(&self) -> Vec<String> {
+        SparseGp::param_names(self)
+    }
+}
+
+/// `out = M v` for a `d × d` row-major (symmetric) `M` and `v_q = v(q)`.
+fn mat_vec(mat: &[f64], d: usize, v: impl Fn(usize) -> f64, out: &mut [f64]) {
+    for (p, o) in out.iter_mut().enumerate() {
+        *o = (0..d).map(|q| mat[p * d + q] * v(q)).sum();
+    }
+}
+
+/// One input's precomputed part of its `Ψ2` terms: `C₂⁻¹ = (Λ/2 + S)⁻¹` and the scale
+/// `sf⁴ |Λ/2|^½ |Λ/2 + S|^-½`.
+struct Psi2Input {
+    inv: Vec<f64>,
+    scale: f64,
+    inv_lambda: Vec<f64>,
+}
+
+impl Psi2Input {
+    fn new(kernel: &SquaredExponential, x: InputRef<'_>) -> Result<Self> {
+        let d = kernel.dim();
+        let lam: Vec<f64> = kernel.lengthscales().iter().map(|l| l * l).collect();
+        let c2 = DMatrix::from_fn(d, d, |r, c| {
+            x.cov.entry(r, c, d) + if r == c { 0.5 * lam[r] } else { 0.0 }
+        });
+        let chol = c2.cholesky().ok_or_else(|| Error::Numerical {
+            what: "Λ/2 + S of a Ψ2 term".into(),
+        })?;
+        let log_det = 2.0 * chol.l().diagonal().iter().map(|v| v.ln()).sum::<f64>();
+        let log_det_half: f64 = lam.iter().map(|v| (0.5 * v).ln()).sum();
+        let inv = chol.inverse();
+        Ok(Psi2Input {
+            inv: (0..d * d).map(|k| inv[(k / d, k % d)]).collect(),
+            scale: kernel.variance().powi(2) * (0.5 * (log_det_half - log_det)).exp(),
+            inv_lambda: lam.iter().map(|v| 1.0 / v).collect(),
+        })
+    }
+
+    /// `(s Λ + S)⁻¹` row-major.
+    fn inverse_of(lam: &[f64], s: f64, x: InputRef<'_>, d: usize) -> Result<Vec<f64>> {
+        let c = DMatrix::from_fn(d, d, |r, k| {
+            x.cov.entry(r, k, d) + if r == k { s * lam[r] } else { 0.0 }
+        });
+        let inv = c.cholesky().ok_or_else(|| Error::Numerical {
+            what: "Λ + S of a Ψ1 term".into(),
+        })?;
+        let inv = inv.inverse();
+        Ok((0..d * d).map(|k| inv[(k / d, k % d)]).collect())
+    }
+
+    /// `T_ab`, leaving `e = u - (z_a + z_b)/2` in `e`.
+    fn term(&self, u: &[f64], za: &[f64], zb: &[f64], e: &mut [f64]) -> f64 {
+        let d = u.len();
+        let mut sep = 0.0;
+        for q in 0..d {
+            let delta = za[q] - zb[q];
+            sep += delta * delta * self.inv_lambda[q];
+            e[q] = u[q] - 0.5 * (za[q] + zb[q]);
+        }
+        let mut quad = 0.0;
+        for p in 0..d {
+            let row = &self.inv[p * d..(p + 1) * d];
+            quad += e[p] * row.iter().zip(e.iter()).map(|(m, v)| m * v).sum::<f64>();
+        }
+        self.scale * (-0.25 * sep - 0.5 * quad).exp()
+    }
+}
+
+/// Adds `scale · ⊗_q F_q` (a grid block's `Ψ2` term, per-axis factors `f2[q]`, column-major
+/// `w_q × w_q`) to the upper triangle of the `m × m` column-major `psi2`. The last axis is
+/// contiguous in the flat index, so each inner loop is one contiguous column segment.
+fn kron_accumulate(
+    psi2: &mut [f64],
+    m: usize,
+    strides: &[usize],
+    ranges: &[(usize, usize)],
+    f2: &[Vec<f64>],
+    scale: f64,
+) {
+    let d = ranges.len();
+    // The outer axes 0..d-1: flat offsets and the Kronecker product of their factors.
+    let mut off = vec![0usize];
+    let mut val = vec![scale];
+    for q in 0..d - 1 {
+        let (lo, w) = ranges[q];
+        let wo = off.len();
+        let nw = wo * w;
+        let mut noff = Vec::with_capacity(nw);
+        for &o in &off {
+            for i in 0..w {
+                noff.push(o + (lo + i) * strides[q]);
+            }
+        }
+        let mut nval = vec![0.0; nw * nw];
+        let f = &f2[q];
+        for kb in 0..wo {
+            for ka in 0..wo {
+                let v = val[kb * wo + ka];
+                for j in 0..w {
+                    for i in 0..w {
+                        nval[(kb * w + j) * nw + ka * w + i] = v * f[j * w + i];
+                    }
+                }
+            }
+        }
+        off = noff;
+        val = nval;
+    }
+    let (lo, w) = ranges[d - 1];
+    let f = &f2[d - 1];
+    let wo = off.len();
+    for kb in 0..wo {
+        let cbase = off[kb] + lo;
+        for ka in 0..=kb {
+            let coef = val[kb * wo + ka];
+            let rbase = off[ka] + lo;
+            for j in 0..w {
+                let len = if ka == kb { j + 1 } else { w };
+                let col = (cbase + j) * m + rbase;
+                let dst = &mut psi2[col..col + len];
+                let src = &f[j * w..j * w + len];
+                for (o, s) in dst.iter_mut().zip(src) {
+                    *o += coef * s;
+                }
+            }
+        }
+    }
+}
+
+/// The full symmetric matrix of an upper triangle.
+fn symmetric(upper: &DMatrix<f64>) -> DMatrix<f64> {
+    let m = upper.nrows();
+    DMatrix::from_fn(
+        m,
+        m,
+        |r, c| if r <= c { upper[(r, c)] } else { upper[(c, r)] },
+    )
+}
+
+fn symmetric_average(mut p: DMatrix<f64>) -> DMatrix<f64> {
+    let m = p.nrows();
+    for c in 1..m {
+        for r in 0..c {
+            let v = 0.5 * (p[(r, c)] + p[(c, r)]);
+            p[(r, c)] = v;
+            p[(c, r)] = v;
+        }
+    }
+    p
+}
+
+#[cfg(test)]
+mod tests;
