@@ -32,7 +32,7 @@
 //! kept (so hyperparameters can be learnt, [`SparseGp::learn`]) unless
 //! [`SparseGp::discard_observations`] is called, after which memory is `O(M²)` whatever `n`.
 
-use std::sync::OnceLock;
+use std::sync::{Mutex, OnceLock};
 
 use faer::Accum;
 use nalgebra::{DMatrix, DVector};
@@ -45,12 +45,15 @@ use crate::learn::{Hyperparameters, LearnOptions, LearnReport, maximise};
 use crate::linalg::{Factor, par_for, view, view_mut};
 use crate::psi::check_inducing;
 
+mod grid;
+use grid::{GridTables, GridTerm};
+
 /// Relative jitter added to `K_mm`'s diagonal (times `sf²`).
 pub const DEFAULT_JITTER: f64 = 1e-10;
 
 /// Default truncation tolerance `τ` of the local terms (module docs): entries below
 /// `1e-10 sf⁴` are dropped, `R ≈ 6.8` box half-widths.
-pub const DEFAULT_TRUNCATION: f64 = 1e-10;
+pub const DEFAULT_TRUNCATION: f64 = 1e-8;
 
 /// Default spacing of [`InducingGrid::covering`], in lengthscales.
 pub const DEFAULT_SPACING: f64 = 0.7;
@@ -64,6 +67,8 @@ const GRADIENT_BLOCK: usize = 256;
 #[derive(Debug, Clone, PartialEq)]
 pub struct InducingGrid {
     axes: Vec<Vec<f64>>,
+    /// The spacing of each axis if every axis is evenly spaced (to 1e-9 of its step).
+    steps: Option<Vec<f64>>,
 }
 
 impl InducingGrid {
@@ -90,7 +95,26 @@ impl InducingGrid {
                 }
             }
         }
-        Ok(InducingGrid { axes })
+        let steps: Option<Vec<f64>> = axes
+            .iter()
+            .map(|axis| {
+                if axis.len() < 2 {
+                    return Some(1.0);
+                }
+                let h = (axis[axis.len() - 1] - axis[0]) / (axis.len() - 1) as f64;
+                let even = axis
+                    .iter()
+                    .enumerate()
+                    .all(|(i, &v)| (v - (axis[0] + i as f64 * h)).abs() <= 1e-9 * h);
+                even.then_some(h)
+            })
+            .collect();
+        Ok(InducingGrid { axes, steps })
+    }
+
+    /// Whether every axis is evenly spaced (the fast path of the module docs).
+    pub fn is_regular(&self) -> bool {
+        self.steps.is_some()
     }
 
     /// `counts[q]` evenly spaced coordinates from `bounds[q].0` to `bounds[q].1` per axis
@@ -196,8 +220,8 @@ struct Stats {
     n: usize,
     /// `c = Ψ1ᵀ r`.
     c: DVector<f64>,
-    /// `Ψ2`, upper triangle only (the lower one is never read).
-    psi2: DMatrix<f64>,
+    /// `Ψ2` and the terms not yet added to it.
+    psi2: Psi2Sum,
     /// `rᵀ r`.
     rr: f64,
 }
@@ -207,9 +231,80 @@ impl Stats {
         Stats {
             n: 0,
             c: DVector::zeros(m),
-            psi2: DMatrix::zeros(m, m),
+            psi2: Psi2Sum(Mutex::new(Psi2State {
+                upper: DMatrix::zeros(m, m),
+                pending: Vec::new(),
+            })),
             rr: 0.0,
         }
+    }
+}
+
+/// `Ψ2` (upper triangle only; the lower one is never read) and the grid terms waiting to be
+/// added. Terms are added in batches of [`PENDING`], sorted by block so that consecutive terms
+/// touch the same memory, in parallel over blocks of columns: every entry receives its terms in
+/// the batch's order whatever the number of threads, so the sums do not depend on it.
+#[derive(Debug)]
+struct Psi2Sum(Mutex<Psi2State>);
+
+#[derive(Debug, Clone)]
+struct Psi2State {
+    upper: DMatrix<f64>,
+    pending: Vec<GridTerm>,
+}
+
+impl Clone for Psi2Sum {
+    fn clone(&self) -> Self {
+        Psi2Sum(Mutex::new(self.lock().clone()))
+    }
+}
+
+impl Psi2Sum {
+    fn lock(&self) -> std::sync::MutexGuard<'_, Psi2State> {
+        // A panic while holding the lock cannot leave a half-added term (terms are added
+        // column block by column block from an immutable batch), so a poisoned lock is usable.
+        self.0
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+}
+
+/// Grid terms per batch.
+const PENDING: usize = 512;
+
+/// Columns per parallel task of a batch.
+const COLUMN_BLOCK: usize = 32;
+
+impl Psi2State {
+    fn flush(&mut self, tables: Option<&GridTables>) {
+        if self.pending.is_empty() {
+            return;
+        }
+        let Some(tables) = tables else {
+            return;
+        };
+        let mut order: Vec<usize> = (0..self.pending.len()).collect();
+        order.sort_by_key(|&k| {
+            self.pending[k]
+                .ranges
+                .iter()
+                .map(|&(lo, _)| lo)
+                .collect::<Vec<_>>()
+        });
+        let m = self.upper.nrows();
+        let pending = &self.pending;
+        self.upper
+            .as_mut_slice()
+            .par_chunks_mut(m * COLUMN_BLOCK)
+            .enumerate()
+            .for_each(|(blk, block)| {
+                let start = blk * COLUMN_BLOCK;
+                let cols = start..start + block.len() / m;
+                for &k in &order {
+                    pending[k].accumulate(tables, block, m, cols.clone());
+                }
+            });
+        self.pending.clear();
     }
 }
 
@@ -240,6 +335,8 @@ pub struct SparseGp {
     /// The inducing points row by row (`M·D`, row-major).
     z: Vec<f64>,
     grid: Option<InducingGrid>,
+    /// The shared tables of a regular grid.
+    tables: Option<GridTables>,
     truncation: f64,
     kmm: Factor,
     stats: Stats,
@@ -263,10 +360,10 @@ struct Local {
     psi1: Vec<f64>,
     /// On a grid: `(first index, count)` per axis.
     ranges: Vec<(usize, usize)>,
-    /// On a grid with a diagonal covariance: per axis, the `Ψ1` factors (`count`) and the
-    /// `Ψ2` factors (`count × count`, column-major).
-    f1: Vec<Vec<f64>>,
-    f2: Vec<Vec<f64>>,
+}
+
+fn ls_squared(kernel: &SquaredExponential) -> Vec<f64> {
+    kernel.lengthscales().iter().map(|l| l * l).collect()
 }
 
 /// The diagonal of `S` if `S` is diagonal (or zero).
@@ -390,7 +487,13 @@ impl SparseGp {
         .map_err(|_| Error::Numerical {
             what: "K_mm of the inducing points (are two of them equal?)".into(),
         })?;
+        let tables = grid.as_ref().and_then(|g| {
+            g.steps
+                .as_ref()
+                .map(|steps| GridTables::new(&g.axes, steps, g.strides(), &kernel))
+        });
         Ok(SparseGp {
+            tables,
             stats: Stats::new(m),
             data: Some((Inputs::empty(d)?, Vec::new())),
             posterior: OnceLock::new(),
@@ -459,7 +562,7 @@ impl SparseGp {
 
     /// `Ψ2 = Σ_i E[k(Z, x_i) k(x_i, Z)]` (full symmetric `M × M`, truncated as configured).
     pub fn psi2(&self) -> DMatrix<f64> {
-        symmetric(&self.stats.psi2)
+        self.with_psi2(symmetric)
     }
 
     /// `c = Ψ1ᵀ (y - m0)`.
@@ -508,28 +611,42 @@ impl SparseGp {
         self.stats.n += 1;
         self.posterior = OnceLock::new();
         let m = self.inducing.nrows();
-        if self.local_psi1(x, local, true) {
-            for (&a, &v) in local.idx.iter().zip(&local.psi1) {
-                self.stats.c[a] += r * v;
-            }
-            let mut psi2 = std::mem::replace(&mut self.stats.psi2, DMatrix::zeros(0, 0));
-            if local.f2.is_empty() {
-                let slice = psi2.as_mut_slice();
-                self.psi2_pairs(&pre, x, &local.idx, |a, b, t| slice[b * m + a] += t);
-            } else {
-                let strides = self.grid.as_ref().map(InducingGrid::strides);
-                kron_accumulate(
-                    psi2.as_mut_slice(),
-                    m,
-                    &strides.unwrap_or_default(),
-                    &local.ranges,
-                    &local.f2,
-                    self.kernel.variance().powi(2),
+        if !self.local_psi1(x, local) {
+            return Ok(());
+        }
+        for (&a, &v) in local.idx.iter().zip(&local.psi1) {
+            self.stats.c[a] += r * v;
+        }
+        let mut state = self.stats.psi2.lock();
+        match &self.tables {
+            Some(tables) => {
+                let term = GridTerm::new(
+                    tables,
+                    &self.kernel,
+                    x,
+                    local.ranges.clone(),
+                    &pre.inv,
+                    pre.scale,
+                    false,
                 );
+                state.pending.push(term);
+                if state.pending.len() >= PENDING {
+                    state.flush(Some(tables));
+                }
             }
-            self.stats.psi2 = psi2;
+            None => {
+                let slice = state.upper.as_mut_slice();
+                self.psi2_pairs(&pre, x, &local.idx, |a, b, t| slice[b * m + a] += t);
+            }
         }
         Ok(())
+    }
+
+    /// Runs `f` on `Ψ2`'s upper triangle with every pending term added.
+    fn with_psi2<R>(&self, f: impl FnOnce(&DMatrix<f64>) -> R) -> R {
+        let mut state = self.stats.psi2.lock();
+        state.flush(self.tables.as_ref());
+        f(&state.upper)
     }
 
     /// Box half-widths `R √(l_q² + 2 S_qq)` of an input.
@@ -545,16 +662,14 @@ impl SparseGp {
     }
 
     /// Fills `local` with the inducing points near `x` and their `Ψ1` values
-    /// `E[k(x, z_a)]`; with `with_psi2`, also the per-axis `Ψ2` factors on a grid with a
-    /// diagonal covariance. Returns whether any point is near.
-    fn local_psi1(&self, x: InputRef<'_>, local: &mut Local, with_psi2: bool) -> bool {
+    /// `E[k(x, z_a)]` (on a grid with a diagonal covariance, the Kronecker product of per-axis
+    /// factors). Returns whether any point is near.
+    fn local_psi1(&self, x: InputRef<'_>, local: &mut Local) -> bool {
         let d = self.kernel.dim();
         let half = self.half_widths(x);
         local.idx.clear();
         local.psi1.clear();
         local.ranges.clear();
-        local.f1.clear();
-        local.f2.clear();
         let Some(grid) = &self.grid else {
             let m = self.inducing.nrows();
             for a in 0..m {
@@ -591,52 +706,58 @@ impl SparseGp {
         }
         match diagonal_of(x.cov, d) {
             Some(s) => {
-                let sf2 = self.kernel.variance();
                 let ls = self.kernel.lengthscales();
+                local.psi1.push(self.kernel.variance());
                 for q in 0..d {
                     let (lo, w) = local.ranges[q];
-                    let g = &grid.axes[q][lo..lo + w];
                     let l2 = ls[q] * ls[q];
                     let c1 = l2 + s[q];
                     let norm1 = (l2 / c1).sqrt();
-                    local.f1.push(
-                        g.iter()
-                            .map(|&gi| norm1 * (-0.5 * (x.mean[q] - gi).powi(2) / c1).exp())
-                            .collect(),
-                    );
-                    if with_psi2 {
-                        let c2 = 0.5 * l2 + s[q];
-                        let norm2 = (0.5 * l2 / c2).sqrt();
-                        let mut f = vec![0.0; w * w];
-                        for j in 0..w {
-                            for i in 0..=j {
-                                let e = x.mean[q] - 0.5 * (g[i] + g[j]);
-                                let v = norm2
-                                    * (-0.25 * (g[i] - g[j]).powi(2) / l2 - 0.5 * e * e / c2).exp();
-                                f[j * w + i] = v;
-                                f[i * w + j] = v;
-                            }
-                        }
-                        local.f2.push(f);
-                    }
-                }
-                // Ψ1 of the block: the Kronecker product of the axis factors.
-                local.psi1.push(sf2);
-                for q in 0..d {
+                    let f: Vec<f64> = grid.axes[q][lo..lo + w]
+                        .iter()
+                        .map(|&gi| norm1 * (-0.5 * (x.mean[q] - gi).powi(2) / c1).exp())
+                        .collect();
                     let prev = std::mem::take(&mut local.psi1);
                     for base in prev {
-                        for &v in &local.f1[q] {
+                        for &v in &f {
                             local.psi1.push(base * v);
                         }
                     }
                 }
             }
             None => {
+                // Ψ1_a = sf² |Λ|^½ |Λ + S|^-½ exp(-½ d_aᵀ (Λ + S)⁻¹ d_a), d_a = u - z_a.
+                let lam: Vec<f64> = ls_squared(&self.kernel);
+                let c = DMatrix::from_fn(d, d, |r, k| {
+                    x.cov.entry(r, k, d) + if r == k { lam[r] } else { 0.0 }
+                });
+                let Some(chol) = c.cholesky() else {
+                    // Λ + S with S PSD is positive definite; fall back to the kernel anyway.
+                    for &a in &local.idx {
+                        let za = &self.z[a * d..(a + 1) * d];
+                        local
+                            .psi1
+                            .push(self.kernel.expected(x, InputRef::point(za)));
+                    }
+                    return true;
+                };
+                let log_det = 2.0 * chol.l().diagonal().iter().map(|v| v.ln()).sum::<f64>();
+                let log_lam: f64 = lam.iter().map(|v| v.ln()).sum();
+                let norm = self.kernel.variance() * (0.5 * (log_lam - log_det)).exp();
+                let inv = chol.inverse();
+                let mut dv = vec![0.0; d];
                 for &a in &local.idx {
                     let za = &self.z[a * d..(a + 1) * d];
-                    local
-                        .psi1
-                        .push(self.kernel.expected(x, InputRef::point(za)));
+                    for q in 0..d {
+                        dv[q] = x.mean[q] - za[q];
+                    }
+                    let mut quad = 0.0;
+                    for p in 0..d {
+                        for q in 0..d {
+                            quad += dv[p] * inv[(p, q)] * dv[q];
+                        }
+                    }
+                    local.psi1.push(norm * (-0.5 * quad).exp());
                 }
             }
         }
@@ -682,7 +803,7 @@ impl SparseGp {
     fn refresh(&self) -> Result<Posterior> {
         let m = self.inducing.nrows();
         let beta = 1.0 / self.noise_var();
-        let mut w = symmetric(&self.stats.psi2);
+        let mut w = self.with_psi2(symmetric);
         self.kmm.solve_lower_in_place(&mut w);
         w.transpose_mut();
         self.kmm.solve_lower_in_place(&mut w);
@@ -758,7 +879,7 @@ impl SparseGp {
             .map_init(Local::default, |local, j| {
                 let q = queries.get(j);
                 let prior = self.kernel.expected_diag(q, Diagonal::SameInput);
-                if !self.local_psi1(q, local, false) {
+                if !self.local_psi1(q, local) {
                     return (self.mean, prior);
                 }
                 let (idx, k) = (&local.idx, &local.psi1);
@@ -865,7 +986,7 @@ impl SparseGp {
         let kinv = self.kmm.inverse();
         // a = A⁻¹ c = w / β.
         let a = &post.w / beta;
-        let psi2 = symmetric(&self.stats.psi2);
+        let psi2 = self.with_psi2(symmetric);
         // K⁻¹ Ψ2 K⁻¹.
         let mut t = DMatrix::zeros(m, m);
         let mut kpk = DMatrix::zeros(m, m);
@@ -973,7 +1094,7 @@ impl SparseGp {
         acc: &mut [f64],
     ) -> Result<()> {
         let d = self.kernel.dim();
-        if !self.local_psi1(x, local, false) {
+        if !self.local_psi1(x, local) {
             return Ok(());
         }
         let ls = self.kernel.lengthscales();
@@ -989,6 +1110,19 @@ impl SparseGp {
             }
         }
         let pre = Psi2Input::new(&self.kernel, x)?;
+        if let Some(tables) = &self.tables {
+            let term = GridTerm::new(
+                tables,
+                &self.kernel,
+                x,
+                local.ranges.clone(),
+                &pre.inv,
+                pre.scale,
+                true,
+            );
+            term.gradient(tables, g2, acc);
+            return Ok(());
+        }
         let mut e = vec![0.0; d];
         let mut ce = vec![0.0; d];
         for (kb, &ib) in local.idx.iter().enumerate() {
@@ -1129,67 +1263,6 @@ impl Psi2Input {
             quad += e[p] * row.iter().zip(e.iter()).map(|(m, v)| m * v).sum::<f64>();
         }
         self.scale * (-0.25 * sep - 0.5 * quad).exp()
-    }
-}
-
-/// Adds `scale · ⊗_q F_q` (a grid block's `Ψ2` term, per-axis factors `f2[q]`, column-major
-/// `w_q × w_q`) to the upper triangle of the `m × m` column-major `psi2`. The last axis is
-/// contiguous in the flat index, so each inner loop is one contiguous column segment.
-fn kron_accumulate(
-    psi2: &mut [f64],
-    m: usize,
-    strides: &[usize],
-    ranges: &[(usize, usize)],
-    f2: &[Vec<f64>],
-    scale: f64,
-) {
-    let d = ranges.len();
-    // The outer axes 0..d-1: flat offsets and the Kronecker product of their factors.
-    let mut off = vec![0usize];
-    let mut val = vec![scale];
-    for q in 0..d - 1 {
-        let (lo, w) = ranges[q];
-        let wo = off.len();
-        let nw = wo * w;
-        let mut noff = Vec::with_capacity(nw);
-        for &o in &off {
-            for i in 0..w {
-                noff.push(o + (lo + i) * strides[q]);
-            }
-        }
-        let mut nval = vec![0.0; nw * nw];
-        let f = &f2[q];
-        for kb in 0..wo {
-            for ka in 0..wo {
-                let v = val[kb * wo + ka];
-                for j in 0..w {
-                    for i in 0..w {
-                        nval[(kb * w + j) * nw + ka * w + i] = v * f[j * w + i];
-                    }
-                }
-            }
-        }
-        off = noff;
-        val = nval;
-    }
-    let (lo, w) = ranges[d - 1];
-    let f = &f2[d - 1];
-    let wo = off.len();
-    for kb in 0..wo {
-        let cbase = off[kb] + lo;
-        for ka in 0..=kb {
-            let coef = val[kb * wo + ka];
-            let rbase = off[ka] + lo;
-            for j in 0..w {
-                let len = if ka == kb { j + 1 } else { w };
-                let col = (cbase + j) * m + rbase;
-                let dst = &mut psi2[col..col + len];
-                let src = &f[j * w..j * w + len];
-                for (o, s) in dst.iter_mut().zip(src) {
-                    *o += coef * s;
-                }
-            }
-        }
     }
 }
 

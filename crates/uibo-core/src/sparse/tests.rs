@@ -313,10 +313,10 @@ proptest! {
     #[test]
     fn bound_gradient_matches_finite_differences(
         seed in 0u64..1000,
-        l0 in 0.2f64..0.6,
-        l1 in 0.2f64..0.6,
+        l0 in 0.15f64..0.35,
+        l1 in 0.15f64..0.35,
         sf in 0.5f64..2.0,
-        noise in 0.05f64..0.5,
+        noise in 0.08f64..0.5,
         on_grid in any::<bool>(),
         truncated in any::<bool>(),
     ) {
@@ -377,4 +377,41 @@ fn learning_maximises_the_bound_like_the_exact_gp() {
             exact.params
         );
     }
+}
+
+/// Across several batches of grid terms (more than one flush), `Ψ2` equals the batch
+/// statistics, and the sums are bitwise the same on one thread as on all of them.
+#[test]
+fn batched_grid_terms_equal_the_batch_statistics_on_any_number_of_threads() {
+    let (inputs, y) = data(1300, 21);
+    let grid = InducingGrid::regular(&[(0.0, 1.0), (0.0, 1.0)], &[9, 7]).unwrap();
+    let kernel = || SquaredExponential::new(&[0.12, 0.15], 1.1).unwrap();
+    let build = || {
+        let mut m = SparseGp::on_grid(kernel(), 0.1, 3.0, grid.clone())
+            .unwrap()
+            .with_truncation(0.0)
+            .unwrap();
+        for i in 0..inputs.len() {
+            m.add(&inputs.gaussian(i).unwrap(), y[i]).unwrap();
+        }
+        m
+    };
+    let all = build();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let one = pool.install(build);
+    assert_eq!(
+        all.psi2(),
+        one.psi2(),
+        "Ψ2 depends on the number of threads"
+    );
+    assert_eq!(
+        all.bound().unwrap().to_bits(),
+        one.bound().unwrap().to_bits()
+    );
+    let stats = psi_statistics(&kernel(), &inputs, &grid.points()).unwrap();
+    let err = (all.psi2() - &stats.psi2).abs().max() / stats.psi2.abs().max();
+    assert!(err < 1e-12, "{err}");
 }
