@@ -3,7 +3,11 @@
 GPy (requirements-test.txt) fits `SparseGPRegression(X, Y, Z=Z, X_variance=S)` (VarDTC with the
 Ψ statistics of the RBF kernel) on the same data, inducing points and fixed hyperparameters;
 the bound must agree to 1e-8 relative and the latent predictions to 1e-8, with GPy's
-1e-8 on K_mm's diagonal on both sides (uibo's default, 1e-10 sf², moves the bound by ~3e-7).
+1e-8 on K_mm's diagonal on both sides (uibo's default, 1e-10 sf², moves the bound by ~3e-7) and
+no truncation (GPy keeps every term). The bound's gradient is checked against central
+differences of GPy's bound, and learning against SciPy maximising GPy's bound: GPy's own
+parameter gradients for this model (``kern.lengthscale.gradient`` with ``X_variance``) disagree
+with differences of its own bound (measured: 164 against 777), so they are not used.
 """
 
 from __future__ import annotations
@@ -37,7 +41,7 @@ def test_bound_and_predictions_equal_gpy(seed, n, m):
     ref_mean, ref_var = ref.predict_noiseless(Xq)
 
     gp = uibo.SparseGaussianProcess(Z, lengthscale, signal_std=signal_std, noise_std=noise_std,
-                                    jitter=1e-8)  # GPy's VarDTC const_jitter
+                                    jitter=1e-8, truncation=0.0)  # GPy's VarDTC const_jitter
     gp.fit(X, y, X_cov=S)
     assert gp.n_samples == n
     np.testing.assert_allclose(gp.log_marginal_likelihood(), float(np.squeeze(ref.log_likelihood())),
@@ -115,3 +119,127 @@ def test_bad_input_is_typed():
         gp.add([0.1, 0.2], 1.0, x_cov=[[1.0, 2.0], [2.0, 1.0]])
     assert gp.n_samples == 0
     assert gp.inducing_points.shape == (2, 2) and "n_samples=0" in repr(gp)
+
+
+def gpy_bound(X, S, y, Z, log_params):
+    import GPy
+
+    ls, sf, sn = np.exp(log_params[:2]), np.exp(log_params[2]), np.exp(log_params[3])
+    kern = GPy.kern.RBF(2, variance=sf**2, lengthscale=ls, ARD=True)
+    ref = GPy.models.SparseGPRegression(X, y[:, None], kernel=kern, Z=Z, X_variance=S)
+    ref.likelihood.variance = sn**2
+    ref.parameters_changed()
+    return float(np.squeeze(ref.log_likelihood()))
+
+
+def test_bound_gradient_equals_differences_of_gpys_bound():
+    X, S, y, Z, _ = data(3, 60, 10)
+    theta = np.log([0.25, 0.4, 1.1, 0.12])
+    gp = uibo.SparseGaussianProcess(Z, np.exp(theta[:2]), signal_std=np.exp(theta[2]),
+                                    noise_std=np.exp(theta[3]), jitter=1e-8, truncation=0.0)
+    value, gradient = gp.fit(X, y, X_cov=S).log_marginal_likelihood(eval_gradient=True)
+    assert gradient.shape == (4,)
+    h = 1e-5
+    for k in range(4):
+        up, down = theta.copy(), theta.copy()
+        up[k] += h
+        down[k] -= h
+        fd = (gpy_bound(X, S, y, Z, up) - gpy_bound(X, S, y, Z, down)) / (2 * h)
+        # GPy's jitter is a constant 1e-8; ours scales with sf² (a 1e-8 × relative difference).
+        np.testing.assert_allclose(gradient[k], fd, rtol=1e-6, atol=1e-5)
+
+
+def test_optimize_finds_the_maximum_of_gpys_bound():
+    from scipy.optimize import minimize
+
+    X, S, y, Z, _ = data(6, 80, 12)
+    start = np.log([0.5, 0.5, 1.0, 0.3])
+    gp = uibo.SparseGaussianProcess(Z, np.exp(start[:2]), signal_std=np.exp(start[2]),
+                                    noise_std=np.exp(start[3]), jitter=1e-8, truncation=0.0)
+    # Bounds where GPy's factorisations stay positive definite (it raises LinAlgError beyond).
+    bounds = {"lengthscale": (0.05, 5.0), "signal_std": (0.1, 10.0), "noise_std": (0.01, 1.0)}
+    gp.fit(X, y, X_cov=S).optimize(restarts=2, seed=1, bounds=bounds)
+    report = gp.optimization_report
+    log_bounds = [np.log(bounds[k]) for k in ("lengthscale", "lengthscale", "signal_std",
+                                               "noise_std")]
+    ref = minimize(lambda t: -gpy_bound(X, S, y, Z, t), start, method="L-BFGS-B",
+                   bounds=log_bounds)
+    assert ref.success
+    ours = [report["params"][k] for k in ("lengthscale[0]", "lengthscale[1]", "signal_std",
+                                           "noise_std")]
+    # Our optimum is at least SciPy's from the same start (measured: higher by 0.012, SciPy
+    # stops early on difference gradients), GPy's bound there is our bound there, and SciPy
+    # started there finds nothing better: a maximum of GPy's bound. (Our jitter scales with
+    # sf², GPy's stays 1e-8: at the optimum the two bounds differ by 1e-4, so GPy's is compared
+    # with a model rebuilt with jitter 1e-8.)
+    assert report["log_marginal_likelihood"] >= -ref.fun - 1e-6
+    rebuilt = uibo.SparseGaussianProcess(Z, ours[:2], signal_std=ours[2], noise_std=ours[3],
+                                         jitter=1e-8, truncation=0.0).fit(X, y, X_cov=S)
+    np.testing.assert_allclose(gpy_bound(X, S, y, Z, np.log(ours)),
+                               rebuilt.log_marginal_likelihood(), rtol=1e-8)
+    np.testing.assert_allclose(rebuilt.log_marginal_likelihood(),
+                               report["log_marginal_likelihood"], rtol=1e-5)
+    again = minimize(lambda t: -gpy_bound(X, S, y, Z, t), np.log(ours), method="L-BFGS-B",
+                     bounds=log_bounds)
+    assert -again.fun <= gpy_bound(X, S, y, Z, np.log(ours)) + 1e-5
+    np.testing.assert_allclose(gp.lengthscale, ours[:2])
+    assert gp.signal_std == ours[2] and gp.noise_std == ours[3]
+    assert gp.log_marginal_likelihood() == report["log_marginal_likelihood"]
+    gp.add([0.5, 0.5], 1.0)
+    assert gp.optimization_report is None
+
+
+def test_grid_bounds_place_a_regular_grid_that_tracks_the_lengthscale():
+    X, S, y, _, Xq = data(5, 200, 1)
+    gp = uibo.SparseGaussianProcess(lengthscale=[0.2, 0.1], grid_bounds=[(0, 1), (0, 1)])
+    Z = gp.inducing_points  # spacing ≤ 0.7 lengthscales: ⌈1 / 0.14⌉ + 1 and ⌈1 / 0.07⌉ + 1
+    assert Z.shape == (9 * 16, 2)
+    assert np.allclose(np.unique(Z[:, 0]), np.linspace(0, 1, 9))
+    assert np.allclose(np.unique(Z[:, 1]), np.linspace(0, 1, 16))
+    # The grid (fast path) and the same points given as a matrix (general path) give the same
+    # model untruncated (measured 9e-13; at spacing 0.5 K_mm's conditioning amplifies the two
+    # paths' rounding to 4e-8), and within the truncation's effect truncated.
+    general = uibo.SparseGaussianProcess(Z, [0.2, 0.1], truncation=0.0).fit(X, y, X_cov=S)
+    exact = uibo.SparseGaussianProcess(lengthscale=[0.2, 0.1], grid_bounds=[(0, 1), (0, 1)],
+                                       truncation=0.0).fit(X, y, X_cov=S)
+    np.testing.assert_allclose(exact.log_marginal_likelihood(), general.log_marginal_likelihood(),
+                               rtol=1e-10)
+    np.testing.assert_allclose(exact.predict(Xq), general.predict(Xq), rtol=0, atol=1e-9)
+    fast = gp.fit(X, y, X_cov=S)
+    np.testing.assert_allclose(fast.log_marginal_likelihood(), general.log_marginal_likelihood(),
+                               rtol=1e-7)
+    np.testing.assert_allclose(fast.predict(Xq), general.predict(Xq), rtol=0, atol=2e-5)
+
+
+def test_setting_inducing_points_refits_on_the_same_observations():
+    X, S, y, Z, Xq = data(7, 50, 8)
+    gp = uibo.SparseGaussianProcess(grid(5), 0.3, truncation=0.0).fit(X, y, X_cov=S)
+    gp.inducing_points = Z
+    fresh = uibo.SparseGaussianProcess(Z, 0.3, truncation=0.0).fit(X, y, X_cov=S)
+    assert gp.n_samples == 50
+    np.testing.assert_array_equal(gp.inducing_points, Z)
+    np.testing.assert_allclose(gp.predict(Xq), fresh.predict(Xq), rtol=1e-12, atol=1e-12)
+    with pytest.raises(uibo.ShapeError):
+        gp.inducing_points = np.zeros((3, 3))
+    np.testing.assert_array_equal(gp.inducing_points, Z)  # unchanged by the failed set
+
+
+def test_bad_settings_are_typed():
+    Z = np.array([[0.0, 0.0], [1.0, 1.0]])
+    with pytest.raises(uibo.InvalidInputError, match="exactly one"):
+        uibo.SparseGaussianProcess(Z, 0.3, grid_bounds=[(0, 1), (0, 1)])
+    with pytest.raises(uibo.InvalidInputError, match="exactly one"):
+        uibo.SparseGaussianProcess(lengthscale=0.3)
+    with pytest.raises(uibo.InvalidInputError, match="lengthscale"):
+        uibo.SparseGaussianProcess(Z)
+    with pytest.raises(uibo.InvalidInputError):
+        uibo.SparseGaussianProcess(Z, 0.3, truncation=1.5)
+    with pytest.raises(uibo.InvalidInputError):
+        uibo.SparseGaussianProcess(lengthscale=0.3, grid_bounds=[(0, 1), (1, 0)])
+    with pytest.raises(uibo.NotFittedError):
+        uibo.SparseGaussianProcess(Z, 0.3).optimize()
+    gp = uibo.SparseGaussianProcess(Z, 0.3).fit([[0.2, 0.2], [0.7, 0.6]], [1.0, 2.0])
+    with pytest.raises(uibo.InvalidInputError):
+        gp.optimize(method="newton")
+    with pytest.raises(uibo.InvalidInputError):
+        gp.optimize(fixed=["nope"])

@@ -816,14 +816,16 @@ class SparseGaussianProcess:
 
     Each training input is a distribution ``N(X[i], X_cov[i])``. The model summarises the data
     through sums over observations against ``M`` inducing points ``Z`` (the Ψ statistics of the
-    expected SE kernel, full input covariances allowed), so memory is O(M²) whatever the number
-    of observations, :meth:`add` costs O(M²) and predictions O(M²) per query. Predictions are of
-    the latent function. The numerical work runs in Rust with the GIL released.
+    expected SE kernel, full input covariances allowed), so :meth:`add` costs what the inducing
+    points near the input cost (on a regular grid, a block of a few hundred points whatever
+    ``M``), and the posterior is refreshed once, in O(M³), at the next prediction or bound.
+    Predictions are of the latent function. The numerical work runs in Rust with the GIL
+    released.
 
     Parameters
     ----------
-    inducing_points : array-like of shape (M, d)
-        The inducing points ``Z`` (distinct rows).
+    inducing_points : array-like of shape (M, d), optional
+        The inducing points ``Z`` (distinct rows). Give these or ``grid_bounds``.
     lengthscale : float or array-like of shape (d,)
         The SE lengthscale: one float (isotropic) or one per dimension.
     signal_std : float, default=1.0
@@ -834,13 +836,30 @@ class SparseGaussianProcess:
         The constant prior mean ``m0``.
     jitter : float, optional
         Added to the diagonal of ``K_mm`` (default ``1e-10 sf²``; GPy adds ``1e-8``).
+    grid_bounds : sequence of (float, float), optional
+        Instead of ``inducing_points``: a regular grid over these bounds, spaced at most
+        ``spacing`` lengthscales apart along each axis (the fast path).
+    spacing : float, default=0.7
+        The grid spacing in lengthscales (with ``grid_bounds``).
+    truncation : float, default=1e-8
+        Terms of an observation below ``truncation · sf⁴`` are dropped, so that an observation
+        touches only the inducing points within about ``√(2 ln(1/truncation))`` lengthscales;
+        ``0`` keeps every term.
 
     Attributes
     ----------
     inducing_points : ndarray of shape (M, d)
-        The inducing points.
+        The inducing points; setting them rebuilds the model on the same observations.
     n_samples : int
         Number of observations.
+    lengthscale : ndarray of shape (d,)
+        The lengthscales.
+    signal_std : float
+        The signal standard deviation.
+    noise_std : float
+        The noise standard deviation.
+    optimization_report : dict or None
+        What the last :meth:`optimize` achieved.
 
     See Also
     --------
@@ -853,7 +872,7 @@ class SparseGaussianProcess:
     tr(K_mm⁻¹ Ψ2) / (2 sn²)`` (Titsias 2009; Titsias and Lawrence 2010 for uncertain inputs), a
     lower bound on the log marginal likelihood; the posterior mean at a query ``q`` is
     ``m0 + k_qᵀ A⁻¹ c / sn²`` and its latent variance ``k(q, q) - k_qᵀ (K_mm⁻¹ - A⁻¹) k_q``, with
-    ``k_q`` the expected kernel between ``q`` and ``Z``. It equals GPy's
+    ``k_q`` the expected kernel between ``q`` and ``Z``. Without truncation it equals GPy's
     ``SparseGPRegression(X, Y, Z, X_variance=...)`` (diagonal input variances) to 1e-8.
 
     Examples
@@ -870,12 +889,15 @@ class SparseGaussianProcess:
 
     def __new__(
         cls,
-        inducing_points: ArrayLike,
-        lengthscale: float | ArrayLike,
+        inducing_points: ArrayLike | None = None,
+        lengthscale: float | ArrayLike | None = None,
         signal_std: float = 1.0,
         noise_std: float = 0.1,
         mean: float = 0.0,
         jitter: float | None = None,
+        grid_bounds: Sequence[tuple[float, float]] | None = None,
+        spacing: float = 0.7,
+        truncation: float = 1e-08,
     ) -> SparseGaussianProcess: ...
     def fit(
         self, X: ArrayLike, y: ArrayLike, X_cov: ArrayLike | None = None
@@ -897,7 +919,7 @@ class SparseGaussianProcess:
             This model.
         """
     def add(self, x: ArrayLike, y: float | ArrayLike, x_cov: ArrayLike | None = None) -> None:
-        """Adds one observation ``y`` at ``N(x, x_cov)`` in O(M²).
+        """Adds one observation ``y`` at ``N(x, x_cov)``.
 
         Parameters
         ----------
@@ -935,17 +957,104 @@ class SparseGaussianProcess:
         self, X: ArrayLike, X_cov: ArrayLike | None = None, *, return_std: Literal[True]
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Posterior mean and latent std."""
-    def log_marginal_likelihood(self) -> float:
+    @overload
+    def log_marginal_likelihood(self, eval_gradient: Literal[False] = False) -> float:
         """The collapsed variational bound, a lower bound on the log marginal likelihood.
+
+        Parameters
+        ----------
+        eval_gradient : bool, default=False
+            Also return the gradient with respect to the log-hyperparameters
+            ``(log lengthscale…, log signal_std, log noise_std)``.
 
         Returns
         -------
-        float
+        log_likelihood : float
             The bound ``F`` (see Notes of the class).
+        log_likelihood_gradient : ndarray of shape (d + 2,)
+            Its gradient with respect to ``log(lengthscale[0]), …, log(lengthscale[d-1]),
+            log(signal_std), log(noise_std)``; only with ``eval_gradient=True``.
+
+        Raises
+        ------
+        NotFittedError
+            The model has no data yet.
+        """
+    @overload
+    def log_marginal_likelihood(
+        self, eval_gradient: Literal[True]
+    ) -> tuple[float, NDArray[np.float64]]:
+        """``(value, gradient)``, the gradient with respect to ``log(lengthscale…),
+        log(signal_std), log(noise_std)``."""
+    @overload
+    def log_marginal_likelihood(
+        self, eval_gradient: bool
+    ) -> float | tuple[float, NDArray[np.float64]]: ...
+    def optimize(
+        self,
+        method: _Learner = "lbfgs",
+        restarts: int = 5,
+        seed: int = 0,
+        max_evaluations: int = 500,
+        bounds: dict[str, tuple[float, float]] | None = None,
+        fixed: Sequence[str] | None = None,
+    ) -> SparseGaussianProcess:
+        """Learns the hyperparameters by maximising the bound; returns self.
+
+        The inducing points, the mean, the jitter and the truncation are held; each evaluation
+        recomputes the sums from the observations.
+
+        Parameters
+        ----------
+        method : {"lbfgs", "cobyla"}, default="lbfgs"
+            L-BFGS on the analytic gradient, or derivative-free COBYLA.
+        restarts : int, default=5
+            Extra random starts (log-uniform within the bounds).
+        seed : int, default=0
+            Seed of the restarts.
+        max_evaluations : int, default=500
+            Most bound evaluations per start.
+        bounds : dict of str to (float, float), optional
+            ``(lower, upper)`` by hyperparameter name, as for :meth:`GaussianProcess.optimize`.
+        fixed : sequence of str, optional
+            Names of the hyperparameters held at their current value.
+
+        Returns
+        -------
+        self : SparseGaussianProcess
+            The refitted model (this object).
+
+        Raises
+        ------
+        NotFittedError
+            The model has no data yet.
+        InvalidInputError
+            An unknown ``method`` or hyperparameter name, or invalid bounds.
+        """
+    @property
+    def optimization_report(self) -> dict[str, Any] | None:
+        """What the last :meth:`optimize` achieved, or ``None``.
+
+        The dict of :attr:`GaussianProcess.optimization_report`; ``None`` before any
+        :meth:`optimize` or once the data changed.
         """
     @property
     def inducing_points(self) -> NDArray[np.float64]:
-        """The inducing points ``(M, d)``."""
+        """The inducing points ``(M, d)``; setting them rebuilds the model on the same observations."""
+    @inducing_points.setter
+    def inducing_points(self, value: ArrayLike) -> None: ...
+    @property
+    def lengthscale(self) -> NDArray[np.float64]:
+        """The lengthscales, one per input dimension."""
+    @property
+    def signal_std(self) -> float:
+        """The signal standard deviation ``sf``."""
+    @property
+    def noise_std(self) -> float:
+        """The observation-noise standard deviation ``sn``."""
+    @property
+    def truncation(self) -> float:
+        """The truncation tolerance of the local terms."""
     @property
     def n_samples(self) -> int:
         """Number of observations."""

@@ -502,22 +502,7 @@ impl GaussianProcess {
         let fitted = slf.fitted()?;
         let (inputs, targets) = (fitted.inputs().clone(), fitted.targets().to_vec());
         let gp = slf.prior(inputs.dim())?;
-        let mut options = LearnOptions::for_gp(&gp).with_learner(method.parse::<Learner>()?);
-        if let Some(r) = restarts {
-            options.restarts = extract_usize(r, "restarts")?;
-        }
-        if let Some(s) = seed {
-            options.seed = extract_count(s, "seed")?;
-        }
-        if let Some(m) = max_evaluations {
-            options.max_evaluations = extract_usize(m, "max_evaluations")?;
-        }
-        for (name, (lower, upper)) in bounds.unwrap_or_default() {
-            options = options.bound(&gp, &name, lower, upper)?;
-        }
-        for name in fixed.unwrap_or_default() {
-            options = options.fix(&gp, &name)?;
-        }
+        let options = learn_options(&gp, method, restarts, seed, max_evaluations, bounds, fixed)?;
         let (posterior, report) =
             crate::threads::run(py, || gp.learn(&inputs, &targets, &options))?;
         slf.adopt(posterior.gp());
@@ -619,17 +604,7 @@ impl GaussianProcess {
         let Some(r) = &self.report else {
             return Ok(None);
         };
-        let d = PyDict::new(py);
-        d.set_item("log_marginal_likelihood", r.log_marginal_likelihood)?;
-        let params = PyDict::new(py);
-        for (name, value) in r.names.iter().zip(&r.params) {
-            params.set_item(name, value)?;
-        }
-        d.set_item("params", params)?;
-        d.set_item("evaluations", r.evaluations)?;
-        d.set_item("converged", r.converged)?;
-        d.set_item("successful_starts", r.successful_starts)?;
-        Ok(Some(d))
+        report_dict(py, r).map(Some)
     }
 
     /// Returns the training data.
@@ -733,6 +708,53 @@ impl GaussianProcess {
 }
 
 /// Targets `y`: a 1-D array of length `n`.
+/// The options of ``optimize`` (defaults of [`LearnOptions::for_gp`]).
+pub(crate) fn learn_options(
+    gp: &impl uibo_core::learn::Hyperparameters,
+    method: &str,
+    restarts: Option<&Bound<'_, PyAny>>,
+    seed: Option<&Bound<'_, PyAny>>,
+    max_evaluations: Option<&Bound<'_, PyAny>>,
+    bounds: Option<std::collections::BTreeMap<String, (f64, f64)>>,
+    fixed: Option<Vec<String>>,
+) -> Result<LearnOptions> {
+    let mut options = LearnOptions::for_gp(gp).with_learner(method.parse::<Learner>()?);
+    if let Some(r) = restarts {
+        options.restarts = extract_usize(r, "restarts")?;
+    }
+    if let Some(s) = seed {
+        options.seed = extract_count(s, "seed")?;
+    }
+    if let Some(m) = max_evaluations {
+        options.max_evaluations = extract_usize(m, "max_evaluations")?;
+    }
+    for (name, (lower, upper)) in bounds.unwrap_or_default() {
+        options = options.bound(gp, &name, lower, upper)?;
+    }
+    for name in fixed.unwrap_or_default() {
+        options = options.fix(gp, &name)?;
+    }
+    Ok(options)
+}
+
+/// A learning report as the dict of ``optimization_report``.
+pub(crate) fn report_dict<'py>(
+    py: Python<'py>,
+    r: &uibo_core::learn::LearnReport,
+) -> Result<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("log_marginal_likelihood", r.log_marginal_likelihood)?;
+    let params = PyDict::new(py);
+    for (name, value) in r.names.iter().zip(&r.params) {
+        params.set_item(name, value)?;
+    }
+    d.set_item("params", params)?;
+    d.set_item("evaluations", r.evaluations)?;
+    d.set_item("converged", r.converged)?;
+    d.set_item("successful_starts", r.successful_starts)?;
+    Ok(d)
+}
+
 pub(crate) fn targets(y: &Bound<'_, PyAny>, n: usize) -> Result<Vec<f64>> {
     let a = convert::array(y, "y")?;
     if a.shape.len() != 1 {

@@ -1,8 +1,12 @@
 //! `uibo.SparseGaussianProcess`: [`uibo_core::sparse::SparseGp`] with the SE kernel.
 
 use pyo3::prelude::*;
-use pyo3::types::PyTuple;
-use uibo_core::sparse::SparseGp;
+use pyo3::types::PyFloat;
+use pyo3::types::{PyDict, PyTuple};
+use uibo_core::Inputs;
+use uibo_core::kernel::Kernel;
+use uibo_core::learn::LearnReport;
+use uibo_core::sparse::{InducingGrid, SparseGp};
 
 use crate::convert::{self, to_array1, to_array2};
 use crate::errors::{Error, Result};
@@ -11,14 +15,16 @@ use crate::errors::{Error, Result};
 ///
 /// Each training input is a distribution ``N(X[i], X_cov[i])``. The model summarises the data
 /// through sums over observations against ``M`` inducing points ``Z`` (the Ψ statistics of the
-/// expected SE kernel, full input covariances allowed), so memory is O(M²) whatever the number
-/// of observations, :meth:`add` costs O(M²) and predictions O(M²) per query. Predictions are of
-/// the latent function. The numerical work runs in Rust with the GIL released.
+/// expected SE kernel, full input covariances allowed), so :meth:`add` costs what the inducing
+/// points near the input cost (on a regular grid, a block of a few hundred points whatever
+/// ``M``), and the posterior is refreshed once, in O(M³), at the next prediction or bound.
+/// Predictions are of the latent function. The numerical work runs in Rust with the GIL
+/// released.
 ///
 /// Parameters
 /// ----------
-/// inducing_points : array-like of shape (M, d)
-///     The inducing points ``Z`` (distinct rows).
+/// inducing_points : array-like of shape (M, d), optional
+///     The inducing points ``Z`` (distinct rows). Give these or ``grid_bounds``.
 /// lengthscale : float or array-like of shape (d,)
 ///     The SE lengthscale: one float (isotropic) or one per dimension.
 /// signal_std : float, default=1.0
@@ -29,13 +35,30 @@ use crate::errors::{Error, Result};
 ///     The constant prior mean ``m0``.
 /// jitter : float, optional
 ///     Added to the diagonal of ``K_mm`` (default ``1e-10 sf²``; GPy adds ``1e-8``).
+/// grid_bounds : sequence of (float, float), optional
+///     Instead of ``inducing_points``: a regular grid over these bounds, spaced at most
+///     ``spacing`` lengthscales apart along each axis (the fast path).
+/// spacing : float, default=0.7
+///     The grid spacing in lengthscales (with ``grid_bounds``).
+/// truncation : float, default=1e-8
+///     Terms of an observation below ``truncation · sf⁴`` are dropped, so that an observation
+///     touches only the inducing points within about ``√(2 ln(1/truncation))`` lengthscales;
+///     ``0`` keeps every term.
 ///
 /// Attributes
 /// ----------
 /// inducing_points : ndarray of shape (M, d)
-///     The inducing points.
+///     The inducing points; setting them rebuilds the model on the same observations.
 /// n_samples : int
 ///     Number of observations.
+/// lengthscale : ndarray of shape (d,)
+///     The lengthscales.
+/// signal_std : float
+///     The signal standard deviation.
+/// noise_std : float
+///     The noise standard deviation.
+/// optimization_report : dict or None
+///     What the last :meth:`optimize` achieved.
 ///
 /// See Also
 /// --------
@@ -48,7 +71,7 @@ use crate::errors::{Error, Result};
 /// tr(K_mm⁻¹ Ψ2) / (2 sn²)`` (Titsias 2009; Titsias and Lawrence 2010 for uncertain inputs), a
 /// lower bound on the log marginal likelihood; the posterior mean at a query ``q`` is
 /// ``m0 + k_qᵀ A⁻¹ c / sn²`` and its latent variance ``k(q, q) - k_qᵀ (K_mm⁻¹ - A⁻¹) k_q``, with
-/// ``k_q`` the expected kernel between ``q`` and ``Z``. It equals GPy's
+/// ``k_q`` the expected kernel between ``q`` and ``Z``. Without truncation it equals GPy's
 /// ``SparseGPRegression(X, Y, Z, X_variance=...)`` (diagonal input variances) to 1e-8.
 ///
 /// Examples
@@ -65,37 +88,78 @@ use crate::errors::{Error, Result};
 pub struct SparseGaussianProcess {
     template: SparseGp,
     model: SparseGp,
+    report: Option<LearnReport>,
+}
+
+impl SparseGaussianProcess {
+    fn data(&self) -> Result<(Inputs, Vec<f64>)> {
+        match self.model.observations() {
+            Some((x, y)) => Ok((x.clone(), y.to_vec())),
+            None => Ok((Inputs::empty(self.model.kernel().dim())?, Vec::new())),
+        }
+    }
+
+    fn require_data(&self) -> Result<()> {
+        if self.model.is_empty() {
+            return Err(Error::NotFitted(
+                "this SparseGaussianProcess has no data yet: call fit first".into(),
+            ));
+        }
+        Ok(())
+    }
 }
 
 #[pymethods]
 impl SparseGaussianProcess {
+    // The literal defaults are uibo_core::sparse::{DEFAULT_SPACING, DEFAULT_TRUNCATION}
+    // (a text signature shows literals only): keep them equal.
     #[new]
     #[pyo3(signature = (
-        inducing_points, lengthscale, signal_std=1.0, noise_std=0.1, mean=0.0, jitter=None
+        inducing_points=None, lengthscale=None, signal_std=1.0, noise_std=0.1, mean=0.0,
+        jitter=None, grid_bounds=None, spacing=0.7, truncation=1e-8
     ))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
-        inducing_points: &Bound<'_, PyAny>,
-        lengthscale: &Bound<'_, PyAny>,
+        inducing_points: Option<&Bound<'_, PyAny>>,
+        lengthscale: Option<&Bound<'_, PyAny>>,
         signal_std: f64,
         noise_std: f64,
         mean: f64,
         jitter: Option<f64>,
+        grid_bounds: Option<Vec<(f64, f64)>>,
+        spacing: f64,
+        truncation: f64,
     ) -> Result<Self> {
-        let z = convert::matrix(inducing_points, "inducing_points")?;
-        let lengthscale = convert::vector(lengthscale, "lengthscale")?;
-        let kernel = convert::se_kernel(&lengthscale, signal_std, z.ncols())?;
-        let template = match jitter {
-            Some(j) if !(j.is_finite() && j >= 0.0) => {
-                return Err(Error::Value(format!(
-                    "jitter must be finite and ≥ 0, got {j}"
-                )));
-            }
-            Some(j) => SparseGp::new(kernel, noise_std, mean, z)?.with_jitter(j)?,
-            None => SparseGp::new(kernel, noise_std, mean, z)?,
+        let Some(lengthscale) = lengthscale else {
+            return Err(Error::Value("lengthscale is required".into()));
         };
+        let lengthscale = convert::vector(lengthscale, "lengthscale")?;
+        let model = match (inducing_points, grid_bounds) {
+            (Some(z), None) => {
+                let z = convert::matrix(z, "inducing_points")?;
+                let kernel = convert::se_kernel(&lengthscale, signal_std, z.ncols())?;
+                SparseGp::new(kernel, noise_std, mean, z)?
+            }
+            (None, Some(bounds)) => {
+                let kernel = convert::se_kernel(&lengthscale, signal_std, bounds.len())?;
+                let grid = InducingGrid::covering(&bounds, kernel.lengthscales(), spacing)?;
+                SparseGp::on_grid(kernel, noise_std, mean, grid)?
+            }
+            _ => {
+                return Err(Error::Value(
+                    "give exactly one of inducing_points and grid_bounds".into(),
+                ));
+            }
+        };
+        let model = match jitter {
+            Some(j) => model.with_jitter(j)?,
+            None => model,
+        };
+        let template = model.with_truncation(truncation)?;
         Ok(SparseGaussianProcess {
             model: template.clone(),
             template,
+            report: None,
         })
     }
 
@@ -128,10 +192,11 @@ impl SparseGaussianProcess {
         let mut model = slf.template.clone();
         crate::threads::run(py, || model.add_all(&inputs, &targets))?;
         slf.model = model;
+        slf.report = None;
         Ok(slf)
     }
 
-    /// Adds one observation ``y`` at ``N(x, x_cov)`` in O(M²).
+    /// Adds one observation ``y`` at ``N(x, x_cov)``.
     ///
     /// Parameters
     /// ----------
@@ -150,7 +215,9 @@ impl SparseGaussianProcess {
     ) -> Result<()> {
         let input = convert::gaussian(x, x_cov, "x")?;
         let target = convert::scalar(y, "y")?;
-        Ok(self.model.add(&input, target)?)
+        self.model.add(&input, target)?;
+        self.report = None;
+        Ok(())
     }
 
     /// Posterior mean at ``N(X[i], X_cov[i])``, with the latent std if asked.
@@ -173,17 +240,13 @@ impl SparseGaussianProcess {
     #[pyo3(signature = (X, X_cov=None, return_std=false))]
     #[allow(non_snake_case)]
     fn predict<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         X: &Bound<'py, PyAny>,
         X_cov: Option<&Bound<'py, PyAny>>,
         return_std: bool,
     ) -> Result<Bound<'py, PyAny>> {
-        if self.model.is_empty() {
-            return Err(Error::NotFitted(
-                "this SparseGaussianProcess has no data yet: call fit first".into(),
-            ));
-        }
+        self.require_data()?;
         let queries = convert::inputs(X, X_cov)?;
         let model = &self.model;
         let (mean, var) = crate::threads::run(py, || model.predict(&queries))?;
@@ -197,24 +260,160 @@ impl SparseGaussianProcess {
 
     /// The collapsed variational bound, a lower bound on the log marginal likelihood.
     ///
+    /// Parameters
+    /// ----------
+    /// eval_gradient : bool, default=False
+    ///     Also return the gradient with respect to the log-hyperparameters
+    ///     ``(log lengthscale…, log signal_std, log noise_std)``.
+    ///
     /// Returns
     /// -------
-    /// float
+    /// log_likelihood : float
     ///     The bound ``F`` (see Notes of the class).
-    fn log_marginal_likelihood(&mut self, py: Python<'_>) -> Result<f64> {
-        if self.model.is_empty() {
-            return Err(Error::NotFitted(
-                "this SparseGaussianProcess has no data yet: call fit first".into(),
-            ));
-        }
+    /// log_likelihood_gradient : ndarray of shape (d + 2,)
+    ///     Its gradient with respect to ``log(lengthscale[0]), …, log(lengthscale[d-1]),
+    ///     log(signal_std), log(noise_std)``; only with ``eval_gradient=True``.
+    ///
+    /// Raises
+    /// ------
+    /// NotFittedError
+    ///     The model has no data yet.
+    #[pyo3(signature = (eval_gradient=false))]
+    fn log_marginal_likelihood<'py>(
+        &self,
+        py: Python<'py>,
+        eval_gradient: bool,
+    ) -> Result<Bound<'py, PyAny>> {
+        self.require_data()?;
         let model = &self.model;
-        Ok(crate::threads::run(py, || model.bound())?)
+        if eval_gradient {
+            let (v, g) = crate::threads::run(py, || model.bound_with_gradient())?;
+            let v = PyFloat::new(py, v).into_any();
+            return Ok(PyTuple::new(py, [v, to_array1(py, &g).into_any()])?.into_any());
+        }
+        let v = crate::threads::run(py, || model.bound())?;
+        Ok(PyFloat::new(py, v).into_any())
     }
 
-    /// The inducing points ``(M, d)``.
+    /// Learns the hyperparameters by maximising the bound; returns self.
+    ///
+    /// The inducing points, the mean, the jitter and the truncation are held; each evaluation
+    /// recomputes the sums from the observations.
+    ///
+    /// Parameters
+    /// ----------
+    /// method : {"lbfgs", "cobyla"}, default="lbfgs"
+    ///     L-BFGS on the analytic gradient, or derivative-free COBYLA.
+    /// restarts : int, default=5
+    ///     Extra random starts (log-uniform within the bounds).
+    /// seed : int, default=0
+    ///     Seed of the restarts.
+    /// max_evaluations : int, default=500
+    ///     Most bound evaluations per start.
+    /// bounds : dict of str to (float, float), optional
+    ///     ``(lower, upper)`` by hyperparameter name, as for :meth:`GaussianProcess.optimize`.
+    /// fixed : sequence of str, optional
+    ///     Names of the hyperparameters held at their current value.
+    ///
+    /// Returns
+    /// -------
+    /// self : SparseGaussianProcess
+    ///     The refitted model (this object).
+    ///
+    /// Raises
+    /// ------
+    /// NotFittedError
+    ///     The model has no data yet.
+    /// InvalidInputError
+    ///     An unknown ``method`` or hyperparameter name, or invalid bounds.
+    #[pyo3(
+        signature = (method="lbfgs", restarts=None, seed=None, max_evaluations=None, bounds=None, fixed=None),
+        text_signature = "(self, method='lbfgs', restarts=5, seed=0, max_evaluations=500, bounds=None, fixed=None)"
+    )]
+    #[allow(clippy::too_many_arguments)]
+    fn optimize<'py>(
+        mut slf: PyRefMut<'py, Self>,
+        method: &str,
+        restarts: Option<&Bound<'py, PyAny>>,
+        seed: Option<&Bound<'py, PyAny>>,
+        max_evaluations: Option<&Bound<'py, PyAny>>,
+        bounds: Option<std::collections::BTreeMap<String, (f64, f64)>>,
+        fixed: Option<Vec<String>>,
+    ) -> Result<PyRefMut<'py, Self>> {
+        let py = slf.py();
+        slf.require_data()?;
+        let options = crate::gp::learn_options(
+            &slf.model,
+            method,
+            restarts,
+            seed,
+            max_evaluations,
+            bounds,
+            fixed,
+        )?;
+        let model = &slf.model;
+        let (learnt, report) = crate::threads::run(py, || model.learn(&options))?;
+        slf.template = slf.template.with_log_params(&learnt.log_params())?;
+        slf.model = learnt;
+        slf.report = Some(report);
+        Ok(slf)
+    }
+
+    /// What the last :meth:`optimize` achieved, or ``None``.
+    ///
+    /// The dict of :attr:`GaussianProcess.optimization_report`; ``None`` before any
+    /// :meth:`optimize` or once the data changed.
     #[getter]
-    fn inducing_points<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+    fn optimization_report<'py>(&self, py: Python<'py>) -> Result<Option<Bound<'py, PyDict>>> {
+        self.report
+            .as_ref()
+            .map(|r| crate::gp::report_dict(py, r))
+            .transpose()
+    }
+
+    /// The inducing points ``(M, d)``; setting them rebuilds the model on the same observations.
+    #[getter]
+    fn get_inducing_points<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
         to_array2(py, self.model.inducing_points())
+    }
+
+    #[setter]
+    fn set_inducing_points(&mut self, py: Python<'_>, value: &Bound<'_, PyAny>) -> Result<()> {
+        let z = convert::matrix(value, "inducing_points")?;
+        let t = &self.template;
+        let template = SparseGp::new(t.kernel().clone(), t.noise_std(), t.mean(), z)?
+            .with_truncation(t.truncation())?;
+        let (inputs, targets) = self.data()?;
+        let mut model = template.clone();
+        crate::threads::run(py, || model.add_all(&inputs, &targets))?;
+        self.template = template;
+        self.model = model;
+        self.report = None;
+        Ok(())
+    }
+
+    /// The lengthscales, one per input dimension.
+    #[getter]
+    fn lengthscale<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        to_array1(py, self.model.kernel().lengthscales()).into_any()
+    }
+
+    /// The signal standard deviation ``sf``.
+    #[getter]
+    fn signal_std(&self) -> f64 {
+        self.model.kernel().signal_std()
+    }
+
+    /// The observation-noise standard deviation ``sn``.
+    #[getter]
+    fn noise_std(&self) -> f64 {
+        self.model.noise_std()
+    }
+
+    /// The truncation tolerance of the local terms.
+    #[getter]
+    fn truncation(&self) -> f64 {
+        self.model.truncation()
     }
 
     /// Number of observations.
