@@ -41,15 +41,17 @@ def test_bound_and_predictions_equal_gpy(seed, n, m):
     ref_mean, ref_var = ref.predict_noiseless(Xq)
 
     gp = uibo.SparseGaussianProcess(Z, lengthscale, signal_std=signal_std, noise_std=noise_std,
-                                    jitter=1e-8, truncation=0.0)  # GPy's VarDTC const_jitter
+                                    jitter=1e-8, truncation=0.0,  # GPy's VarDTC const_jitter
+                                    input_model="psi-statistics")
     gp.fit(X, y, X_cov=S)
     assert gp.n_samples == n
     np.testing.assert_allclose(gp.log_marginal_likelihood(), float(np.squeeze(ref.log_likelihood())),
                                rtol=1e-8)
     mean, std = gp.predict(Xq, return_std=True)
-    # Predictions of a unit-scale function to 1e-8 absolute: with M = 30 the two factorisations
-    # (GPy's and ours) differ by up to 6e-9 (2e-8 relative at a mean of -0.24).
-    np.testing.assert_allclose(mean, ref_mean[:, 0], rtol=0, atol=1e-8)
+    # Predictions of a unit-scale function to 2e-8 absolute: with M = 30 random inducing points
+    # (K_mm's condition number 3e6) the two factorisations (GPy's and ours) differ by up to
+    # 1.3e-8 (5e-8 relative at a mean of -0.28); at M = 10 (condition number 3e3) by 4e-12.
+    np.testing.assert_allclose(mean, ref_mean[:, 0], rtol=0, atol=2e-8)
     np.testing.assert_allclose(std**2, ref_var[:, 0], rtol=1e-7, atol=1e-10)
 
 
@@ -83,7 +85,7 @@ def test_at_points_dense_inducing_points_give_the_exact_gp():
     assert gaps[1] < 1e-6 < gaps[0]
 
 
-def test_with_uncertain_inputs_the_sparse_model_is_not_the_expected_kernel_gp():
+def test_the_psi_statistics_model_is_not_the_expected_kernel_gp():
     """The Ψ-statistics bound approximates the GP whose observations are f at random
     locations; uibo's exact GP puts the expected kernel in the Gram matrix. The two differ by
     an amount that grows with the input variance and does not shrink with more inducing points
@@ -92,12 +94,34 @@ def test_with_uncertain_inputs_the_sparse_model_is_not_the_expected_kernel_gp():
     gap = {}
     for scale in (0.1, 1.0):
         for k in (12, 20):
-            sparse = uibo.SparseGaussianProcess(grid(k), 0.3, noise_std=0.1, mean=0.5)
+            sparse = uibo.SparseGaussianProcess(grid(k), 0.3, noise_std=0.1, mean=0.5,
+                                                input_model="psi-statistics")
             mean = sparse.fit(X, y, X_cov=scale * S).predict(Xq)
             exact = uibo.GaussianProcess(0.3, noise_std=0.1, mean=0.5).fit(X, y, X_cov=scale * S)
             gap[scale, k] = np.max(np.abs(mean - exact.predict(Xq)))
     assert gap[0.1, 20] < gap[1.0, 20]
     assert abs(gap[1.0, 12] - gap[1.0, 20]) < 0.1 * gap[1.0, 20]
+
+
+def test_the_expected_kernel_model_converges_to_the_exact_gp_with_uncertain_inputs():
+    """The default model: with the inducing points dense enough, its predictions and bound
+    converge to uibo's exact uncertain-input GP (measured on this data, at grid spacings of
+    1.33, 0.57 and 0.33 lengthscales: largest mean or std gap 0.22, 6.9e-5, 1.2e-7; LML - bound
+    22.7, 8.2e-4, 2.2e-6)."""
+    X, S, y, _, Xq = data(5, 80, 1)
+    exact = uibo.GaussianProcess(0.3, noise_std=0.1, mean=0.5).fit(X, y, X_cov=S)
+    e_mean, e_std = exact.predict(Xq, return_std=True)
+    lml = exact.log_marginal_likelihood()
+    gaps = []
+    for k in (4, 8, 13):
+        sparse = uibo.SparseGaussianProcess(grid(k), 0.3, noise_std=0.1, mean=0.5, jitter=1e-8)
+        assert sparse.input_model == "expected-kernel"
+        mean, std = sparse.fit(X, y, X_cov=S).predict(Xq, return_std=True)
+        bound = sparse.log_marginal_likelihood()
+        assert bound <= lml + 1e-6
+        gaps.append((max(np.max(np.abs(mean - e_mean)), np.max(np.abs(std - e_std))), lml - bound))
+    assert gaps[0][0] > 0.1 and gaps[1][0] < 1e-3 and gaps[2][0] < 1e-6
+    assert gaps[0][1] > 1.0 and gaps[1][1] < 1e-2 and gaps[2][1] < 1e-4
 
 
 def test_bad_input_is_typed():
@@ -136,7 +160,8 @@ def test_bound_gradient_equals_differences_of_gpys_bound():
     X, S, y, Z, _ = data(3, 60, 10)
     theta = np.log([0.25, 0.4, 1.1, 0.12])
     gp = uibo.SparseGaussianProcess(Z, np.exp(theta[:2]), signal_std=np.exp(theta[2]),
-                                    noise_std=np.exp(theta[3]), jitter=1e-8, truncation=0.0)
+                                    noise_std=np.exp(theta[3]), jitter=1e-8, truncation=0.0,
+                                    input_model="psi-statistics")
     value, gradient = gp.fit(X, y, X_cov=S).log_marginal_likelihood(eval_gradient=True)
     assert gradient.shape == (4,)
     h = 1e-5
@@ -155,7 +180,8 @@ def test_optimize_finds_the_maximum_of_gpys_bound():
     X, S, y, Z, _ = data(6, 80, 12)
     start = np.log([0.5, 0.5, 1.0, 0.3])
     gp = uibo.SparseGaussianProcess(Z, np.exp(start[:2]), signal_std=np.exp(start[2]),
-                                    noise_std=np.exp(start[3]), jitter=1e-8, truncation=0.0)
+                                    noise_std=np.exp(start[3]), jitter=1e-8, truncation=0.0,
+                                    input_model="psi-statistics")
     # Bounds where GPy's factorisations stay positive definite (it raises LinAlgError beyond).
     bounds = {"lengthscale": (0.05, 5.0), "signal_std": (0.1, 10.0), "noise_std": (0.01, 1.0)}
     gp.fit(X, y, X_cov=S).optimize(restarts=2, seed=1, bounds=bounds)
@@ -174,7 +200,8 @@ def test_optimize_finds_the_maximum_of_gpys_bound():
     # with a model rebuilt with jitter 1e-8.)
     assert report["log_marginal_likelihood"] >= -ref.fun - 1e-6
     rebuilt = uibo.SparseGaussianProcess(Z, ours[:2], signal_std=ours[2], noise_std=ours[3],
-                                         jitter=1e-8, truncation=0.0).fit(X, y, X_cov=S)
+                                         jitter=1e-8, truncation=0.0,
+                                         input_model="psi-statistics").fit(X, y, X_cov=S)
     np.testing.assert_allclose(gpy_bound(X, S, y, Z, np.log(ours)),
                                rebuilt.log_marginal_likelihood(), rtol=1e-8)
     np.testing.assert_allclose(rebuilt.log_marginal_likelihood(),
@@ -239,6 +266,8 @@ def test_bad_settings_are_typed():
     with pytest.raises(uibo.NotFittedError):
         uibo.SparseGaussianProcess(Z, 0.3).optimize()
     gp = uibo.SparseGaussianProcess(Z, 0.3).fit([[0.2, 0.2], [0.7, 0.6]], [1.0, 2.0])
+    with pytest.raises(uibo.InvalidInputError, match="psi-statistics"):
+        uibo.SparseGaussianProcess(Z, 0.3, input_model="psi")
     with pytest.raises(uibo.InvalidInputError):
         gp.optimize(method="newton")
     with pytest.raises(uibo.InvalidInputError):

@@ -815,8 +815,8 @@ class SparseGaussianProcess:
     """A sparse GP on Gaussian (uncertain) inputs: the collapsed variational bound with inducing points.
 
     Each training input is a distribution ``N(X[i], X_cov[i])``. The model summarises the data
-    through sums over observations against ``M`` inducing points ``Z`` (the Ψ statistics of the
-    expected SE kernel, full input covariances allowed), so :meth:`add` costs what the inducing
+    through sums over observations against ``M`` inducing points ``Z`` (expectations of the SE
+    kernel over the inputs, full input covariances allowed), so :meth:`add` costs what the inducing
     points near the input cost (on a regular grid, a block of a few hundred points whatever
     ``M``), and the posterior is refreshed once, in O(M³), at the next prediction or bound.
     Predictions are of the latent function. The numerical work runs in Rust with the GIL
@@ -845,6 +845,11 @@ class SparseGaussianProcess:
         Terms of an observation below ``truncation · sf⁴`` are dropped, so that an observation
         touches only the inducing points within about ``√(2 ln(1/truncation))`` lengthscales;
         ``0`` keeps every term.
+    input_model : {"expected-kernel", "psi-statistics"}, default="expected-kernel"
+        The model approximated: the expected-kernel GP of :class:`GaussianProcess` (its bound
+        and predictions converge to the exact ones as the inducing points get dense), or the
+        Ψ-statistics bound of Titsias and Lawrence (GPy's, for observations of ``f`` at random
+        locations).
 
     Attributes
     ----------
@@ -867,13 +872,16 @@ class SparseGaussianProcess:
 
     Notes
     -----
-    With ``A = K_mm + Ψ2 / sn²`` and ``c = Ψ1ᵀ (y - m0)``, the bound is ``F = -n/2 log(2π sn²)
-    - |y - m0|² / (2 sn²) + ½ log|K_mm| - ½ log|A| + cᵀ A⁻¹ c / (2 sn⁴) - n sf² / (2 sn²) +
-    tr(K_mm⁻¹ Ψ2) / (2 sn²)`` (Titsias 2009; Titsias and Lawrence 2010 for uncertain inputs), a
-    lower bound on the log marginal likelihood; the posterior mean at a query ``q`` is
-    ``m0 + k_qᵀ A⁻¹ c / sn²`` and its latent variance ``k(q, q) - k_qᵀ (K_mm⁻¹ - A⁻¹) k_q``, with
-    ``k_q`` the expected kernel between ``q`` and ``Z``. Without truncation it equals GPy's
-    ``SparseGPRegression(X, Y, Z, X_variance=...)`` (diagonal input variances) to 1e-8.
+    With per-observation variances ``λ_i``, ``r = y - m0``, ``Φ = Σ_i T_i / λ_i``,
+    ``c = Σ_i Ψ1_i r_i / λ_i`` and ``A = K_mm + Φ``, the bound is ``F = -n/2 log 2π
+    - ½ Σ log λ_i - ½ Σ r_i² / λ_i + ½ log|K_mm| - ½ log|A| + ½ cᵀ A⁻¹ c - ½ Σ e_i / λ_i
+    + ½ tr(K_mm⁻¹ Φ)`` (Titsias 2009), a lower bound on the log marginal likelihood; the
+    posterior mean at a query ``q`` is ``m0 + k_qᵀ A⁻¹ c`` and its latent variance
+    ``k(q, q) - k_qᵀ (K_mm⁻¹ - A⁻¹) k_q``, with ``k_q`` the expected kernel between ``q`` and
+    ``Z``. The expected-kernel model has ``T_i = Ψ1_iᵀ Ψ1_i``, ``e_i = E[k(x_i, x_i')]`` and
+    ``λ_i = sn² + sf² - e_i``; the Ψ-statistics model (Titsias and Lawrence 2010) has
+    ``T_i = E[k(Z, x_i) k(x_i, Z)]``, ``e_i = sf²`` and ``λ_i = sn²``, and without truncation
+    equals GPy's ``SparseGPRegression(X, Y, Z, X_variance=...)`` to 1e-8.
 
     Examples
     --------
@@ -898,6 +906,7 @@ class SparseGaussianProcess:
         grid_bounds: Sequence[tuple[float, float]] | None = None,
         spacing: float = 0.7,
         truncation: float = 1e-08,
+        input_model: Literal["expected-kernel", "psi-statistics"] = "expected-kernel",
     ) -> SparseGaussianProcess: ...
     def fit(
         self, X: ArrayLike, y: ArrayLike, X_cov: ArrayLike | None = None
@@ -1055,6 +1064,9 @@ class SparseGaussianProcess:
     @property
     def truncation(self) -> float:
         """The truncation tolerance of the local terms."""
+    @property
+    def input_model(self) -> str:
+        """The uncertain-input model approximated: ``"expected-kernel"`` or ``"psi-statistics"``."""
     @property
     def n_samples(self) -> int:
         """Number of observations."""

@@ -4,7 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use nalgebra::DMatrix;
-use uibo_core::sparse::SparseGp;
+use uibo_core::sparse::{InputModel, SparseGp};
 use uibo_core::{Inputs, SquaredExponential};
 
 fn matrix(v: &serde_json::Value) -> DMatrix<f64> {
@@ -51,6 +51,7 @@ fn the_bound_and_predictions_equal_gpy() {
         )
         .and_then(|m| m.with_jitter(case["jitter"].as_f64().unwrap()))
         .and_then(|m| m.with_truncation(0.0))
+        .and_then(|m| m.with_input_model(InputModel::PsiStatistics))
         .unwrap();
         sparse.add_all(&inputs, &y).unwrap();
         close(
@@ -89,7 +90,7 @@ fn streaming_in_any_order_gives_the_same_model() {
     let y = floats(&case["y"]);
     let z = matrix(&case["Z"]);
     let mut forward = SparseGp::new(kernel.clone(), 0.1, 0.3, z.clone()).unwrap();
-    let mut backward = SparseGp::new(kernel, 0.1, 0.3, z).unwrap();
+    let mut backward = forward.clone();
     let input = |i: usize| {
         let cov = DMatrix::from_diagonal(&s.row(i).transpose());
         uibo_core::GaussianInput::new(&x.row(i).transpose(), &cov).unwrap()

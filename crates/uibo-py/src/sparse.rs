@@ -6,7 +6,7 @@ use pyo3::types::{PyDict, PyTuple};
 use uibo_core::Inputs;
 use uibo_core::kernel::Kernel;
 use uibo_core::learn::LearnReport;
-use uibo_core::sparse::{InducingGrid, SparseGp};
+use uibo_core::sparse::{InducingGrid, InputModel, SparseGp};
 
 use crate::convert::{self, to_array1, to_array2};
 use crate::errors::{Error, Result};
@@ -14,8 +14,8 @@ use crate::errors::{Error, Result};
 /// A sparse GP on Gaussian (uncertain) inputs: the collapsed variational bound with inducing points.
 ///
 /// Each training input is a distribution ``N(X[i], X_cov[i])``. The model summarises the data
-/// through sums over observations against ``M`` inducing points ``Z`` (the Ψ statistics of the
-/// expected SE kernel, full input covariances allowed), so :meth:`add` costs what the inducing
+/// through sums over observations against ``M`` inducing points ``Z`` (expectations of the SE
+/// kernel over the inputs, full input covariances allowed), so :meth:`add` costs what the inducing
 /// points near the input cost (on a regular grid, a block of a few hundred points whatever
 /// ``M``), and the posterior is refreshed once, in O(M³), at the next prediction or bound.
 /// Predictions are of the latent function. The numerical work runs in Rust with the GIL
@@ -44,6 +44,11 @@ use crate::errors::{Error, Result};
 ///     Terms of an observation below ``truncation · sf⁴`` are dropped, so that an observation
 ///     touches only the inducing points within about ``√(2 ln(1/truncation))`` lengthscales;
 ///     ``0`` keeps every term.
+/// input_model : {"expected-kernel", "psi-statistics"}, default="expected-kernel"
+///     The model approximated: the expected-kernel GP of :class:`GaussianProcess` (its bound
+///     and predictions converge to the exact ones as the inducing points get dense), or the
+///     Ψ-statistics bound of Titsias and Lawrence (GPy's, for observations of ``f`` at random
+///     locations).
 ///
 /// Attributes
 /// ----------
@@ -66,13 +71,16 @@ use crate::errors::{Error, Result};
 ///
 /// Notes
 /// -----
-/// With ``A = K_mm + Ψ2 / sn²`` and ``c = Ψ1ᵀ (y - m0)``, the bound is ``F = -n/2 log(2π sn²)
-/// - |y - m0|² / (2 sn²) + ½ log|K_mm| - ½ log|A| + cᵀ A⁻¹ c / (2 sn⁴) - n sf² / (2 sn²) +
-/// tr(K_mm⁻¹ Ψ2) / (2 sn²)`` (Titsias 2009; Titsias and Lawrence 2010 for uncertain inputs), a
-/// lower bound on the log marginal likelihood; the posterior mean at a query ``q`` is
-/// ``m0 + k_qᵀ A⁻¹ c / sn²`` and its latent variance ``k(q, q) - k_qᵀ (K_mm⁻¹ - A⁻¹) k_q``, with
-/// ``k_q`` the expected kernel between ``q`` and ``Z``. Without truncation it equals GPy's
-/// ``SparseGPRegression(X, Y, Z, X_variance=...)`` (diagonal input variances) to 1e-8.
+/// With per-observation variances ``λ_i``, ``r = y - m0``, ``Φ = Σ_i T_i / λ_i``,
+/// ``c = Σ_i Ψ1_i r_i / λ_i`` and ``A = K_mm + Φ``, the bound is ``F = -n/2 log 2π
+/// - ½ Σ log λ_i - ½ Σ r_i² / λ_i + ½ log|K_mm| - ½ log|A| + ½ cᵀ A⁻¹ c - ½ Σ e_i / λ_i
+/// + ½ tr(K_mm⁻¹ Φ)`` (Titsias 2009), a lower bound on the log marginal likelihood; the
+/// posterior mean at a query ``q`` is ``m0 + k_qᵀ A⁻¹ c`` and its latent variance
+/// ``k(q, q) - k_qᵀ (K_mm⁻¹ - A⁻¹) k_q``, with ``k_q`` the expected kernel between ``q`` and
+/// ``Z``. The expected-kernel model has ``T_i = Ψ1_iᵀ Ψ1_i``, ``e_i = E[k(x_i, x_i')]`` and
+/// ``λ_i = sn² + sf² - e_i``; the Ψ-statistics model (Titsias and Lawrence 2010) has
+/// ``T_i = E[k(Z, x_i) k(x_i, Z)]``, ``e_i = sf²`` and ``λ_i = sn²``, and without truncation
+/// equals GPy's ``SparseGPRegression(X, Y, Z, X_variance=...)`` to 1e-8.
 ///
 /// Examples
 /// --------
@@ -116,7 +124,8 @@ impl SparseGaussianProcess {
     #[new]
     #[pyo3(signature = (
         inducing_points=None, lengthscale=None, signal_std=1.0, noise_std=0.1, mean=0.0,
-        jitter=None, grid_bounds=None, spacing=0.7, truncation=1e-8
+        jitter=None, grid_bounds=None, spacing=0.7, truncation=1e-8,
+        input_model="expected-kernel"
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -129,7 +138,9 @@ impl SparseGaussianProcess {
         grid_bounds: Option<Vec<(f64, f64)>>,
         spacing: f64,
         truncation: f64,
+        input_model: &str,
     ) -> Result<Self> {
+        let input_model: InputModel = input_model.parse()?;
         let Some(lengthscale) = lengthscale else {
             return Err(Error::Value("lengthscale is required".into()));
         };
@@ -155,7 +166,9 @@ impl SparseGaussianProcess {
             Some(j) => model.with_jitter(j)?,
             None => model,
         };
-        let template = model.with_truncation(truncation)?;
+        let template = model
+            .with_truncation(truncation)?
+            .with_input_model(input_model)?;
         Ok(SparseGaussianProcess {
             model: template.clone(),
             template,
@@ -382,7 +395,8 @@ impl SparseGaussianProcess {
         let z = convert::matrix(value, "inducing_points")?;
         let t = &self.template;
         let template = SparseGp::new(t.kernel().clone(), t.noise_std(), t.mean(), z)?
-            .with_truncation(t.truncation())?;
+            .with_truncation(t.truncation())?
+            .with_input_model(t.input_model())?;
         let (inputs, targets) = self.data()?;
         let mut model = template.clone();
         crate::threads::run(py, || model.add_all(&inputs, &targets))?;
@@ -414,6 +428,12 @@ impl SparseGaussianProcess {
     #[getter]
     fn truncation(&self) -> f64 {
         self.model.truncation()
+    }
+
+    /// The uncertain-input model approximated: ``"expected-kernel"`` or ``"psi-statistics"``.
+    #[getter]
+    fn input_model(&self) -> String {
+        self.model.input_model().to_string()
     }
 
     /// Number of observations.

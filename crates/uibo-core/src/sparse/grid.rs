@@ -209,6 +209,11 @@ impl GridTerm {
         }
     }
 
+    /// The flat index of the block's first point (terms are batched in this order).
+    pub(super) fn first(&self) -> usize {
+        self.span.0
+    }
+
     /// Adds the term to the upper triangle of the columns `cols` of the column-major `Ψ2`
     /// (`block` holds exactly those columns, `m` rows each).
     pub(super) fn accumulate(

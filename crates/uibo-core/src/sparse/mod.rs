@@ -58,6 +58,51 @@ pub const DEFAULT_TRUNCATION: f64 = 1e-8;
 /// Default spacing of [`InducingGrid::covering`], in lengthscales.
 pub const DEFAULT_SPACING: f64 = 0.7;
 
+/// Which uncertain-input model the sparse GP approximates (docs/method.md §10).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum InputModel {
+    /// The expected-kernel GP of the paper, the model of [`crate::Gp`] (same-input diagonal):
+    /// `Φ = Σ_i Ψ1_iᵀ Ψ1_i / λ_i` with `λ_i = σ² + sf² - E[k(x_i, x_i')]`; as the inducing
+    /// points get dense its bound and predictions converge to the exact GP's.
+    #[default]
+    ExpectedKernel,
+    /// The Ψ-statistics bound of Titsias and Lawrence (2010), GPy's `SparseGPRegression` with
+    /// `X_variance`: `Φ = Σ_i E[k(Z, x_i) k(x_i, Z)] / σ²`, a bound on the likelihood of
+    /// observations of `f` at random locations.
+    PsiStatistics,
+}
+
+/// Parses `"expected-kernel"` or `"psi-statistics"`; anything else is
+/// [`Error::UnknownName`] listing them.
+impl std::str::FromStr for InputModel {
+    type Err = Error;
+
+    fn from_str(name: &str) -> Result<Self> {
+        match name {
+            "expected-kernel" => Ok(InputModel::ExpectedKernel),
+            "psi-statistics" => Ok(InputModel::PsiStatistics),
+            other => Err(Error::UnknownName {
+                what: "sparse input model".into(),
+                got: other.into(),
+                expected: "expected-kernel, psi-statistics".into(),
+            }),
+        }
+    }
+}
+
+/// Writes the name [`std::str::FromStr`] accepts.
+impl std::fmt::Display for InputModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            InputModel::ExpectedKernel => "expected-kernel",
+            InputModel::PsiStatistics => "psi-statistics",
+        })
+    }
+}
+
+/// Queries per block of a prediction.
+const QUERY_BLOCK: usize = 256;
+
 /// Observations per block of the hyperparameter-gradient pass (fixed, so the sum's order does
 /// not depend on the number of threads).
 const GRADIENT_BLOCK: usize = 256;
@@ -214,16 +259,20 @@ fn check_bounds(q: usize, lo: f64, hi: f64) -> Result<()> {
     Ok(())
 }
 
-/// The sums over observations.
+/// The weighted sums over observations (weights `w_i = 1/λ_i`, module docs).
 #[derive(Debug, Clone)]
 struct Stats {
     n: usize,
-    /// `c = Ψ1ᵀ r`.
+    /// `c = Σ_i w_i r_i Ψ1_i`.
     c: DVector<f64>,
-    /// `Ψ2` and the terms not yet added to it.
+    /// `Φ = Σ_i w_i T_i` and the terms not yet added to it.
     psi2: Psi2Sum,
-    /// `rᵀ r`.
+    /// `Σ_i w_i r_i²`.
     rr: f64,
+    /// `Σ_i log λ_i`.
+    log_lambda: f64,
+    /// `Σ_i w_i e_i`.
+    trace: f64,
 }
 
 impl Stats {
@@ -236,6 +285,63 @@ impl Stats {
                 pending: Vec::new(),
             })),
             rr: 0.0,
+            log_lambda: 0.0,
+            trace: 0.0,
+        }
+    }
+}
+
+/// A term of `Φ` waiting to be added: a grid block's `Ψ2` term, or the rank-one
+/// `w ψ ψᵀ` of the expected-kernel model over the points `idx` (ascending).
+#[derive(Debug, Clone)]
+enum Term {
+    Grid(GridTerm),
+    RankOne {
+        idx: Vec<usize>,
+        v: Vec<f64>,
+        w: f64,
+    },
+}
+
+impl Term {
+    fn key(&self) -> usize {
+        match self {
+            Term::Grid(t) => t.first(),
+            Term::RankOne { idx, .. } => idx.first().copied().unwrap_or(0),
+        }
+    }
+
+    fn accumulate(
+        &self,
+        tables: Option<&GridTables>,
+        block: &mut [f64],
+        m: usize,
+        cols: std::ops::Range<usize>,
+    ) {
+        match self {
+            Term::Grid(t) => {
+                if let Some(tables) = tables {
+                    t.accumulate(tables, block, m, cols);
+                }
+            }
+            Term::RankOne { idx, v, w } => {
+                let (Some(&first), Some(&last)) = (idx.first(), idx.last()) else {
+                    return;
+                };
+                if last < cols.start || first >= cols.end {
+                    return;
+                }
+                for (kb, &b) in idx.iter().enumerate() {
+                    if !cols.contains(&b) {
+                        continue;
+                    }
+                    let col = &mut block[(b - cols.start) * m..(b - cols.start + 1) * m];
+                    let wb = w * v[kb];
+                    for (&a, &va) in idx[..=kb].iter().zip(&v[..=kb]) {
+                        col[a] += wb * va;
+                    }
+                }
+            }
         }
     }
 }
@@ -250,7 +356,7 @@ struct Psi2Sum(Mutex<Psi2State>);
 #[derive(Debug, Clone)]
 struct Psi2State {
     upper: DMatrix<f64>,
-    pending: Vec<GridTerm>,
+    pending: Vec<Term>,
 }
 
 impl Clone for Psi2Sum {
@@ -280,17 +386,8 @@ impl Psi2State {
         if self.pending.is_empty() {
             return;
         }
-        let Some(tables) = tables else {
-            return;
-        };
         let mut order: Vec<usize> = (0..self.pending.len()).collect();
-        order.sort_by_key(|&k| {
-            self.pending[k]
-                .ranges
-                .iter()
-                .map(|&(lo, _)| lo)
-                .collect::<Vec<_>>()
-        });
+        order.sort_by_key(|&k| self.pending[k].key());
         let m = self.upper.nrows();
         let pending = &self.pending;
         self.upper
@@ -311,15 +408,12 @@ impl Psi2State {
 /// The refreshed posterior and the pieces of the bound.
 #[derive(Debug, Clone)]
 struct Posterior {
-    /// `w = β A⁻¹ c`.
+    /// `a = A⁻¹ c` (the weights of the posterior mean).
     w: DVector<f64>,
     /// `P = K⁻¹ - A⁻¹`, full symmetric.
     p: DMatrix<f64>,
     /// The bound `F`.
     bound: f64,
-    /// `tr(B⁻¹)` and `tr(B)` of `B = I + β L⁻¹ Ψ2 L⁻ᵀ`.
-    trace_binv: f64,
-    trace_b: f64,
 }
 
 /// A sparse GP over Gaussian inputs with the SE kernel: the sums of its observations and its
@@ -338,6 +432,7 @@ pub struct SparseGp {
     /// The shared tables of a regular grid.
     tables: Option<GridTables>,
     truncation: f64,
+    input_model: InputModel,
     kmm: Factor,
     stats: Stats,
     data: Option<(Inputs, Vec<f64>)>,
@@ -423,7 +518,8 @@ impl SparseGp {
         check_nonnegative("jitter", jitter)?;
         self.check_empty("set the jitter")?;
         let rel = jitter / self.kernel.variance();
-        SparseGp::build(
+        let input_model = self.input_model;
+        let mut out = SparseGp::build(
             self.kernel,
             self.noise_std,
             self.mean,
@@ -431,7 +527,9 @@ impl SparseGp {
             self.grid,
             rel,
             self.truncation,
-        )
+        )?;
+        out.input_model = input_model;
+        Ok(out)
     }
 
     /// The same empty model with the truncation tolerance `τ ∈ [0, 1)` of the local terms
@@ -447,6 +545,19 @@ impl SparseGp {
         self.check_empty("set the truncation")?;
         self.truncation = truncation;
         Ok(self)
+    }
+
+    /// The same empty model approximating `model` (default [`InputModel::ExpectedKernel`]).
+    /// Errors if the model has observations.
+    pub fn with_input_model(mut self, model: InputModel) -> Result<Self> {
+        self.check_empty("set the input model")?;
+        self.input_model = model;
+        Ok(self)
+    }
+
+    /// The uncertain-input model this sparse GP approximates.
+    pub fn input_model(&self) -> InputModel {
+        self.input_model
     }
 
     fn check_empty(&self, what: &str) -> Result<()> {
@@ -505,6 +616,7 @@ impl SparseGp {
             z,
             grid,
             truncation,
+            input_model: InputModel::default(),
             kmm,
         })
     }
@@ -604,10 +716,17 @@ impl SparseGp {
     }
 
     fn add_unchecked(&mut self, x: InputRef<'_>, y: f64, local: &mut Local) -> Result<()> {
-        // The one fallible step first, so that an error leaves the sums untouched.
-        let pre = Psi2Input::new(&self.kernel, x)?;
+        // The fallible steps first, so that an error leaves the sums untouched.
+        let pre = match self.input_model {
+            InputModel::PsiStatistics => Some(Psi2Input::new(&self.kernel, x)?),
+            InputModel::ExpectedKernel => None,
+        };
+        let (lambda, e) = self.observation_variances(x)?;
+        let w = 1.0 / lambda;
         let r = y - self.mean;
-        self.stats.rr += r * r;
+        self.stats.rr += w * r * r;
+        self.stats.log_lambda += lambda.ln();
+        self.stats.trace += w * e;
         self.stats.n += 1;
         self.posterior = OnceLock::new();
         let m = self.inducing.nrows();
@@ -615,31 +734,63 @@ impl SparseGp {
             return Ok(());
         }
         for (&a, &v) in local.idx.iter().zip(&local.psi1) {
-            self.stats.c[a] += r * v;
+            self.stats.c[a] += w * r * v;
         }
         let mut state = self.stats.psi2.lock();
-        match &self.tables {
-            Some(tables) => {
-                let term = GridTerm::new(
-                    tables,
-                    &self.kernel,
-                    x,
-                    local.ranges.clone(),
-                    &pre.inv,
-                    pre.scale,
-                    false,
-                );
-                state.pending.push(term);
-                if state.pending.len() >= PENDING {
-                    state.flush(Some(tables));
-                }
-            }
-            None => {
+        match (&pre, &self.tables) {
+            (None, _) => state.pending.push(Term::RankOne {
+                idx: local.idx.clone(),
+                v: local.psi1.clone(),
+                w,
+            }),
+            (Some(pre), Some(tables)) => state.pending.push(Term::Grid(GridTerm::new(
+                tables,
+                &self.kernel,
+                x,
+                local.ranges.clone(),
+                &pre.inv,
+                w * pre.scale,
+                false,
+            ))),
+            (Some(pre), None) => {
                 let slice = state.upper.as_mut_slice();
-                self.psi2_pairs(&pre, x, &local.idx, |a, b, t| slice[b * m + a] += t);
+                self.psi2_pairs(pre, x, &local.idx, |a, b, t| slice[b * m + a] += w * t);
             }
         }
+        if state.pending.len() >= PENDING {
+            state.flush(self.tables.as_ref());
+        }
         Ok(())
+    }
+
+    /// `(λ_i, e_i)` of an input: `λ = σ²`, `e = sf²` for the Ψ-statistics model;
+    /// `e = E[k(x, x')] = sf² |Λ|^½ |Λ + 2S|^-½` (`x, x'` independent draws of the input) and
+    /// `λ = σ² + sf² - e` for the expected-kernel model (module docs).
+    fn observation_variances(&self, x: InputRef<'_>) -> Result<(f64, f64)> {
+        let sf2 = self.kernel.variance();
+        let s2 = self.noise_var();
+        match self.input_model {
+            InputModel::PsiStatistics => Ok((s2, sf2)),
+            InputModel::ExpectedKernel => {
+                let e = self.self_expectation(x)?;
+                Ok((s2 + (sf2 - e).max(0.0), e))
+            }
+        }
+    }
+
+    /// `E[k(x, x')] = sf² |Λ|^½ |Λ + 2S|^-½` for independent draws of one input.
+    fn self_expectation(&self, x: InputRef<'_>) -> Result<f64> {
+        let d = self.kernel.dim();
+        let lam = ls_squared(&self.kernel);
+        let c = DMatrix::from_fn(d, d, |r, k| {
+            2.0 * x.cov.entry(r, k, d) + if r == k { lam[r] } else { 0.0 }
+        });
+        let chol = c.cholesky().ok_or_else(|| Error::Numerical {
+            what: "Λ + 2S of an input".into(),
+        })?;
+        let log_det = 2.0 * chol.l().diagonal().iter().map(|v| v.ln()).sum::<f64>();
+        let log_lam: f64 = lam.iter().map(|v| v.ln()).sum();
+        Ok(self.kernel.variance() * (0.5 * (log_lam - log_det)).exp())
     }
 
     /// Runs `f` on `Ψ2`'s upper triangle with every pending term added.
@@ -802,27 +953,25 @@ impl SparseGp {
     /// ill-conditioned (inducing points closer than a lengthscale).
     fn refresh(&self) -> Result<Posterior> {
         let m = self.inducing.nrows();
-        let beta = 1.0 / self.noise_var();
         let mut w = self.with_psi2(symmetric);
         self.kmm.solve_lower_in_place(&mut w);
         w.transpose_mut();
         self.kmm.solve_lower_in_place(&mut w);
         let b = Factor::new(m, 1.0, |j, col| {
             for r in j..m {
-                col[r] = 0.5 * beta * (w[(r, j)] + w[(j, r)]) + if r == j { 1.0 } else { 0.0 };
+                col[r] = 0.5 * (w[(r, j)] + w[(j, r)]) + if r == j { 1.0 } else { 0.0 };
             }
         })
         .map_err(|_| Error::Numerical {
-            what: "I + L⁻¹ Ψ2 L⁻ᵀ / σ² of the sparse GP (K_mm is too ill-conditioned for this \
-                   noise: inducing points much closer than a lengthscale; space them wider or \
-                   raise the jitter)"
+            what: "I + L⁻¹ Φ L⁻ᵀ of the sparse GP (K_mm is too ill-conditioned for this noise: \
+                   inducing points much closer than a lengthscale; space them wider or raise \
+                   the jitter)"
                 .into(),
         })?;
-        let trace_b = m as f64 + beta * (0..m).map(|i| w[(i, i)]).sum::<f64>();
+        let trace_b = m as f64 + (0..m).map(|i| w[(i, i)]).sum::<f64>();
         drop(w);
         // P = L⁻ᵀ (I - B⁻¹) L⁻¹.
         let mut p = b.inverse();
-        let trace_binv = (0..m).map(|i| p[(i, i)]).sum::<f64>();
         p.neg_mut();
         for i in 0..m {
             p[(i, i)] += 1.0;
@@ -831,21 +980,21 @@ impl SparseGp {
         p.transpose_mut();
         self.kmm.solve_lower_transpose_in_place(&mut p);
         let p = symmetric_average(p);
-        // w = β L⁻ᵀ B⁻¹ L⁻¹ c; the bound's quadratic term |L_B⁻¹ L⁻¹ c|².
+        // a = A⁻¹ c = L⁻ᵀ B⁻¹ L⁻¹ c; the bound's quadratic term cᵀ A⁻¹ c = |L_B⁻¹ L⁻¹ c|².
         let mut v = DMatrix::from_column_slice(m, 1, self.stats.c.as_slice());
         self.kmm.solve_lower_in_place(&mut v);
         b.solve_lower_in_place(&mut v);
         let quad = v.norm_squared();
         b.solve_lower_transpose_in_place(&mut v);
         self.kmm.solve_lower_transpose_in_place(&mut v);
-        let weights = DVector::from_column_slice(v.as_slice()) * beta;
+        let weights = DVector::from_column_slice(v.as_slice());
         let n = self.stats.n as f64;
-        let psi0 = n * self.kernel.variance();
-        let bound = -0.5 * n * (2.0 * std::f64::consts::PI / beta).ln()
-            - 0.5 * beta * self.stats.rr
+        let bound = -0.5 * n * (2.0 * std::f64::consts::PI).ln()
+            - 0.5 * self.stats.log_lambda
+            - 0.5 * self.stats.rr
             - b.half_log_det()
-            + 0.5 * beta * beta * quad
-            - 0.5 * beta * psi0
+            + 0.5 * quad
+            - 0.5 * self.stats.trace
             + 0.5 * (trace_b - m as f64);
         if !bound.is_finite() || weights.iter().any(|v| !v.is_finite()) {
             return Err(Error::Numerical {
@@ -856,8 +1005,6 @@ impl SparseGp {
             w: weights,
             p,
             bound,
-            trace_binv,
-            trace_b,
         })
     }
 
@@ -873,28 +1020,94 @@ impl SparseGp {
     pub fn predict(&self, queries: &Inputs) -> Result<(Vec<f64>, Vec<f64>)> {
         check_dim("query dimension", self.kernel.dim(), queries.dim())?;
         let post = self.posterior()?;
-        let m = self.inducing.nrows();
-        let out: Vec<(f64, f64)> = (0..queries.len())
+        let blocks: Vec<(Vec<f64>, Vec<f64>)> = (0..queries.len().div_ceil(QUERY_BLOCK))
             .into_par_iter()
-            .map_init(Local::default, |local, j| {
-                let q = queries.get(j);
-                let prior = self.kernel.expected_diag(q, Diagonal::SameInput);
-                if !self.local_psi1(q, local) {
-                    return (self.mean, prior);
-                }
-                let (idx, k) = (&local.idx, &local.psi1);
-                let mean = self.mean + idx.iter().zip(k).map(|(&a, v)| post.w[a] * v).sum::<f64>();
-                let p = post.p.as_slice();
-                let mut quad = 0.0;
-                for (&b, &kb) in idx.iter().zip(k) {
-                    let col = &p[b * m..(b + 1) * m];
-                    let s: f64 = idx.iter().zip(k).map(|(&a, &ka)| col[a] * ka).sum();
-                    quad += kb * s;
-                }
-                (mean, prior - quad)
+            .map(|blk| {
+                let start = blk * QUERY_BLOCK;
+                let end = (start + QUERY_BLOCK).min(queries.len());
+                self.predict_block(post, queries, start..end)
             })
             .collect();
-        Ok(out.into_iter().unzip())
+        let mut means = Vec::with_capacity(queries.len());
+        let mut vars = Vec::with_capacity(queries.len());
+        for (m, v) in blocks {
+            means.extend(m);
+            vars.extend(v);
+        }
+        Ok((means, vars))
+    }
+
+    /// Mean and variance of a block of queries: the quadratic form `k_qᵀ P k_q` over each
+    /// query's own inducing points, or, when those cover much of the `M` points, as the row
+    /// sums of `(K_qm P) ∘ K_qm` with one matrix product (each block's arithmetic is fixed, so
+    /// results do not depend on the number of threads).
+    fn predict_block(
+        &self,
+        post: &Posterior,
+        queries: &Inputs,
+        range: std::ops::Range<usize>,
+    ) -> (Vec<f64>, Vec<f64>) {
+        let m = self.inducing.nrows();
+        let b = range.len();
+        let mut local = Local::default();
+        let mut windows: Vec<(Vec<usize>, Vec<f64>)> = Vec::with_capacity(b);
+        let mut means = Vec::with_capacity(b);
+        let mut priors = Vec::with_capacity(b);
+        let mut pairs = 0usize;
+        for j in range {
+            let q = queries.get(j);
+            priors.push(self.kernel.expected_diag(q, Diagonal::SameInput));
+            if self.local_psi1(q, &mut local) {
+                let mean: f64 = local
+                    .idx
+                    .iter()
+                    .zip(&local.psi1)
+                    .map(|(&a, v)| post.w[a] * v)
+                    .sum();
+                means.push(self.mean + mean);
+                pairs += local.idx.len() * local.idx.len();
+                windows.push((local.idx.clone(), local.psi1.clone()));
+            } else {
+                means.push(self.mean);
+                windows.push((Vec::new(), Vec::new()));
+            }
+        }
+        let p = post.p.as_slice();
+        let vars = if 4 * pairs > b * m * m / 2 {
+            let mut kq = DMatrix::zeros(b, m);
+            for (j, (idx, k)) in windows.iter().enumerate() {
+                for (&a, &v) in idx.iter().zip(k) {
+                    kq[(j, a)] = v;
+                }
+            }
+            let mut t = DMatrix::zeros(b, m);
+            faer::linalg::matmul::matmul(
+                view_mut(&mut t),
+                Accum::Replace,
+                view(&kq),
+                view(&post.p),
+                1.0,
+                faer::Par::Seq,
+            );
+            (0..b)
+                .map(|j| priors[j] - t.row(j).dot(&kq.row(j)))
+                .collect()
+        } else {
+            windows
+                .iter()
+                .zip(&priors)
+                .map(|((idx, k), prior)| {
+                    let mut quad = 0.0;
+                    for (&bi, &kb) in idx.iter().zip(k) {
+                        let col = &p[bi * m..(bi + 1) * m];
+                        let s: f64 = idx.iter().zip(k).map(|(&a, &ka)| col[a] * ka).sum();
+                        quad += kb * s;
+                    }
+                    prior - quad
+                })
+                .collect()
+        };
+        (means, vars)
     }
 
     /// All log-hyperparameters `θ = (log l_1 … log l_D, log sf, log σ)`.
@@ -931,6 +1144,7 @@ impl SparseGp {
             self.jitter,
             self.truncation,
         )?;
+        out.input_model = self.input_model;
         self.refill(&mut out)?;
         Ok(out)
     }
@@ -948,6 +1162,7 @@ impl SparseGp {
             self.jitter,
             self.truncation,
         )?;
+        out.input_model = self.input_model;
         self.refill(&mut out)?;
         Ok(out)
     }
@@ -981,13 +1196,12 @@ impl SparseGp {
         let post = self.posterior()?;
         let m = self.inducing.nrows();
         let d = self.kernel.dim();
-        let beta = 1.0 / self.noise_var();
         let sf2 = self.kernel.variance();
+        let s2 = self.noise_var();
         let kinv = self.kmm.inverse();
-        // a = A⁻¹ c = w / β.
-        let a = &post.w / beta;
-        let psi2 = self.with_psi2(symmetric);
-        // K⁻¹ Ψ2 K⁻¹.
+        let a = &post.w;
+        let phi = self.with_psi2(symmetric);
+        // K⁻¹ Φ K⁻¹.
         let mut t = DMatrix::zeros(m, m);
         let mut kpk = DMatrix::zeros(m, m);
         let par = par_for(m);
@@ -995,7 +1209,7 @@ impl SparseGp {
             view_mut(&mut t),
             Accum::Replace,
             view(&kinv),
-            view(&psi2),
+            view(&phi),
             1.0,
             par,
         );
@@ -1008,12 +1222,9 @@ impl SparseGp {
             par,
         );
         drop(t);
-        let b2 = beta * beta;
-        let g2 = DMatrix::from_fn(m, m, |r, c| {
-            0.5 * beta * (post.p[(r, c)] - b2 * a[r] * a[c])
-        });
+        let g2 = DMatrix::from_fn(m, m, |r, c| 0.5 * (post.p[(r, c)] - a[r] * a[c]));
         let gk = DMatrix::from_fn(m, m, |r, c| {
-            0.5 * post.p[(r, c)] - 0.5 * b2 * a[r] * a[c] - 0.5 * beta * kpk[(r, c)]
+            0.5 * post.p[(r, c)] - 0.5 * a[r] * a[c] - 0.5 * kpk[(r, c)]
         });
         drop(kpk);
         let np = d + 2;
@@ -1033,23 +1244,31 @@ impl SparseGp {
                 grad[d] += g * 2.0 * (k + if r == c { jitter } else { 0.0 });
             }
         }
-        // Ψ terms of log sf: Ψ1 ∝ sf², Ψ2 ∝ sf⁴, ψ0 ∝ sf².
         let n = self.stats.n as f64;
-        grad[d] += b2 * a.dot(&self.stats.c) * 2.0;
-        grad[d] += 4.0 * g2.component_mul(&psi2).sum();
-        grad[d] -= beta * n * sf2;
-        // Ψ terms of the lengthscales: one pass over the observations, in fixed blocks.
+        let g2_phi = g2.component_mul(&phi).sum();
+        let a_c = a.dot(&self.stats.c);
+        if self.input_model == InputModel::PsiStatistics {
+            // λ = σ² and e = sf² for every observation: the sf and noise terms in closed form
+            // (Ψ1 ∝ sf², Ψ2 ∝ sf⁴, e ∝ sf²; ∂F/∂λ summed over i with w = 1/σ²).
+            grad[d] += 2.0 * a_c + 4.0 * g2_phi - self.stats.trace;
+            let w = 1.0 / s2;
+            let dlambda = -0.5 * n * w + 0.5 * w * self.stats.rr + 0.5 * w * self.stats.trace
+                - w * g2_phi
+                - w * a_c;
+            grad[d + 1] = 2.0 * s2 * dlambda;
+        }
+        // The per-observation terms, in fixed blocks.
         let blocks: Vec<Result<Vec<f64>>> = (0..inputs.len().div_ceil(GRADIENT_BLOCK))
             .into_par_iter()
             .map(|blk| {
-                let mut acc = vec![0.0; d];
+                let mut acc = vec![0.0; np];
                 let mut local = Local::default();
                 let start = blk * GRADIENT_BLOCK;
                 let end = (start + GRADIENT_BLOCK).min(inputs.len());
                 for i in start..end {
                     let x = inputs.get(i);
                     let r = targets[i] - self.mean;
-                    self.lengthscale_terms(x, r, &a, b2, &g2, &mut local, &mut acc)?;
+                    self.observation_terms(x, r, a, &g2, &mut local, &mut acc)?;
                 }
                 Ok(acc)
             })
@@ -1059,16 +1278,6 @@ impl SparseGp {
                 *g += v;
             }
         }
-        // Noise: ∂F/∂β = n/(2β) - rᵀr/2 - ½ tr(A⁻¹Ψ2) + β cᵀa - β²/2 aᵀΨ2a - ψ0/2 + ½ tr(K⁻¹Ψ2),
-        // tr(A⁻¹Ψ2) = (M - tr B⁻¹)/β, tr(K⁻¹Ψ2) = (tr B - M)/β; ∂/∂log σ = -2β ∂/∂β.
-        let mf = m as f64;
-        let psi2a = &psi2 * &a;
-        let dbeta = n / (2.0 * beta) - 0.5 * self.stats.rr - 0.5 * (mf - post.trace_binv) / beta
-            + beta * self.stats.c.dot(&a)
-            - 0.5 * b2 * a.dot(&psi2a)
-            - 0.5 * n * sf2
-            + 0.5 * (post.trace_b - mf) / beta;
-        grad[d + 1] = -2.0 * beta * dbeta;
         if grad.iter().any(|g| !g.is_finite()) {
             return Err(Error::Numerical {
                 what: "the sparse GP's bound gradient".into(),
@@ -1077,67 +1286,123 @@ impl SparseGp {
         Ok((post.bound, grad))
     }
 
-    /// Adds one observation's lengthscale terms `r β² aᵀ ∂Ψ1/∂log l_q + G2 : ∂Ψ2/∂log l_q`
-    /// to `acc`: `∂ log Ψ1_a/∂log l_q = 1 - Λ_qq (C⁻¹)_qq + Λ_qq ((C⁻¹ d_a)_q)²` with
-    /// `C = Λ + S`, `d_a = u - z_a`, and `∂ log T_ab/∂log l_q = ½ δ_q²/Λ_qq + 1 -
+    /// Adds one observation's terms of the gradient to `acc` (docs/method.md §10): with
+    /// `w = 1/λ`, `r = y - m0`, `T` its term of `Φ/w`,
+    /// `∂F/∂θ ∋ w r aᵀ ∂Ψ1/∂θ + w G2 : ∂T/∂θ - ½ w ∂e/∂θ + ∂F/∂λ ∂λ/∂θ`,
+    /// `∂F/∂λ = -½ w + ½ w² (r² + e) - w² G2 : T - w² r aᵀ Ψ1`. Lengthscale factors:
+    /// `∂ log Ψ1_a/∂log l_q = 1 - Λ_qq (C⁻¹)_qq + Λ_qq ((C⁻¹ d_a)_q)²` with `C = Λ + S`,
+    /// `d_a = u - z_a`; Ψ-statistics `∂ log T_ab/∂log l_q = ½ δ_q²/Λ_qq + 1 -
     /// ½ Λ_qq (C₂⁻¹)_qq + ½ Λ_qq ((C₂⁻¹ e)_q)²` with `C₂ = Λ/2 + S`, `δ = z_a - z_b`,
-    /// `e = u - (z_a + z_b)/2`.
-    #[allow(clippy::too_many_arguments)]
-    fn lengthscale_terms(
+    /// `e = u - (z_a + z_b)/2`; expected kernel `T = Ψ1 Ψ1ᵀ`, `G2 : ∂T = 2 (G2 Ψ1)ᵀ ∂Ψ1`, and
+    /// `∂ log e/∂log l_q = 1 - Λ_qq ((Λ + 2S)⁻¹)_qq`. (The Ψ-statistics model's sf and noise
+    /// terms are summed in closed form by the caller.)
+    fn observation_terms(
         &self,
         x: InputRef<'_>,
         r: f64,
         a: &DVector<f64>,
-        b2: f64,
         g2: &DMatrix<f64>,
         local: &mut Local,
         acc: &mut [f64],
     ) -> Result<()> {
         let d = self.kernel.dim();
-        if !self.local_psi1(x, local) {
-            return Ok(());
-        }
-        let ls = self.kernel.lengthscales();
-        let lam: Vec<f64> = ls.iter().map(|l| l * l).collect();
-        let c1 = Psi2Input::inverse_of(&lam, 1.0, x, d)?;
-        let mut cd = vec![0.0; d];
-        for (&ia, &v) in local.idx.iter().zip(&local.psi1) {
-            let za = &self.z[ia * d..(ia + 1) * d];
-            mat_vec(&c1, d, |q| x.mean[q] - za[q], &mut cd);
-            let coef = r * b2 * a[ia] * v;
-            for q in 0..d {
-                acc[q] += coef * (1.0 - lam[q] * c1[q * d + q] + lam[q] * cd[q] * cd[q]);
+        let (lambda, e) = self.observation_variances(x)?;
+        let w = 1.0 / lambda;
+        let lam = ls_squared(&self.kernel);
+        let near = self.local_psi1(x, local);
+        // ∂ log Ψ1_a/∂log l_q per point and q, and aᵀΨ1.
+        let mut dpsi = vec![0.0; local.idx.len() * d];
+        let mut a_psi = 0.0;
+        if near {
+            let c1 = Psi2Input::inverse_of(&lam, 1.0, x, d)?;
+            let mut cd = vec![0.0; d];
+            for (k, (&ia, &v)) in local.idx.iter().zip(&local.psi1).enumerate() {
+                let za = &self.z[ia * d..(ia + 1) * d];
+                mat_vec(&c1, d, |q| x.mean[q] - za[q], &mut cd);
+                a_psi += a[ia] * v;
+                for q in 0..d {
+                    let f = 1.0 - lam[q] * c1[q * d + q] + lam[q] * cd[q] * cd[q];
+                    dpsi[k * d + q] = v * f;
+                    acc[q] += w * r * a[ia] * v * f;
+                }
             }
         }
-        let pre = Psi2Input::new(&self.kernel, x)?;
-        if let Some(tables) = &self.tables {
-            let term = GridTerm::new(
-                tables,
-                &self.kernel,
-                x,
-                local.ranges.clone(),
-                &pre.inv,
-                pre.scale,
-                true,
-            );
-            term.gradient(tables, g2, acc);
-            return Ok(());
-        }
-        let mut e = vec![0.0; d];
-        let mut ce = vec![0.0; d];
-        for (kb, &ib) in local.idx.iter().enumerate() {
-            let zb = &self.z[ib * d..(ib + 1) * d];
-            for &ia in &local.idx[..=kb] {
-                let za = &self.z[ia * d..(ia + 1) * d];
-                let t = pre.term(x.mean, za, zb, &mut e);
-                let weight = if ia == ib { 1.0 } else { 2.0 } * g2[(ia, ib)] * t;
-                mat_vec(&pre.inv, d, |q| e[q], &mut ce);
-                for q in 0..d {
-                    let delta = za[q] - zb[q];
-                    acc[q] += weight
-                        * (0.5 * delta * delta / lam[q] + 1.0 - 0.5 * lam[q] * pre.inv[q * d + q]
-                            + 0.5 * lam[q] * ce[q] * ce[q]);
+        match self.input_model {
+            InputModel::PsiStatistics => {
+                if !near {
+                    return Ok(());
                 }
+                let pre = Psi2Input::new(&self.kernel, x)?;
+                let mut dl = vec![0.0; d];
+                if let Some(tables) = &self.tables {
+                    let term = GridTerm::new(
+                        tables,
+                        &self.kernel,
+                        x,
+                        local.ranges.clone(),
+                        &pre.inv,
+                        pre.scale,
+                        true,
+                    );
+                    term.gradient(tables, g2, &mut dl);
+                } else {
+                    let mut ev = vec![0.0; d];
+                    let mut ce = vec![0.0; d];
+                    for (kb, &ib) in local.idx.iter().enumerate() {
+                        let zb = &self.z[ib * d..(ib + 1) * d];
+                        for &ia in &local.idx[..=kb] {
+                            let za = &self.z[ia * d..(ia + 1) * d];
+                            let t = pre.term(x.mean, za, zb, &mut ev);
+                            let weight = if ia == ib { 1.0 } else { 2.0 } * g2[(ia, ib)] * t;
+                            mat_vec(&pre.inv, d, |q| ev[q], &mut ce);
+                            for q in 0..d {
+                                let delta = za[q] - zb[q];
+                                dl[q] += weight
+                                    * (0.5 * delta * delta / lam[q] + 1.0
+                                        - 0.5 * lam[q] * pre.inv[q * d + q]
+                                        + 0.5 * lam[q] * ce[q] * ce[q]);
+                            }
+                        }
+                    }
+                }
+                for q in 0..d {
+                    acc[q] += w * dl[q];
+                }
+            }
+            InputModel::ExpectedKernel => {
+                // g = G2 Ψ1 over the near points, G2 : T = Ψ1ᵀ g.
+                let mut g = vec![0.0; local.idx.len()];
+                let p = g2.as_slice();
+                let m = g2.nrows();
+                for (kb, &ib) in local.idx.iter().enumerate() {
+                    let col = &p[ib * m..(ib + 1) * m];
+                    g[kb] = local
+                        .idx
+                        .iter()
+                        .zip(&local.psi1)
+                        .map(|(&ia, v)| col[ia] * v)
+                        .sum();
+                }
+                let g2_t: f64 = g.iter().zip(&local.psi1).map(|(a, b)| a * b).sum();
+                let dlambda =
+                    -0.5 * w + 0.5 * w * w * (r * r + e) - w * w * g2_t - w * w * r * a_psi;
+                // ∂e/∂log l_q = e (1 - Λ_qq ((Λ + 2S)⁻¹)_qq); ∂λ/∂log l_q = -∂e/∂log l_q.
+                let c2 = Psi2Input::inverse_of(&lam, 0.5, x, d)?; // (Λ/2 + S)⁻¹ = 2 (Λ + 2S)⁻¹
+                let sf2 = self.kernel.variance();
+                let shrink = e < sf2; // λ = σ² + sf² - e (clamped at e ≤ sf²)
+                for q in 0..d {
+                    let de = e * (1.0 - 0.5 * lam[q] * c2[q * d + q]);
+                    let dt: f64 = (0..local.idx.len()).map(|k| g[k] * dpsi[k * d + q]).sum();
+                    acc[q] += w * 2.0 * dt - 0.5 * w * de - if shrink { dlambda * de } else { 0.0 };
+                }
+                // log sf: Ψ1 ∝ sf², T ∝ sf⁴, e ∝ sf², λ - σ² = sf² - e ∝ sf².
+                acc[d] += 2.0 * w * r * a_psi + 4.0 * w * g2_t - w * e
+                    + if shrink {
+                        dlambda * 2.0 * (sf2 - e)
+                    } else {
+                        0.0
+                    };
+                acc[d + 1] += dlambda * 2.0 * self.noise_var();
             }
         }
         Ok(())

@@ -145,6 +145,7 @@ fn streaming_equals_the_batch_formulas() {
             SparseGp::new(kernel(), 0.15, 3.0, z.clone()).unwrap()
         }
         .with_truncation(0.0)
+        .and_then(|m| m.with_input_model(InputModel::PsiStatistics))
         .unwrap();
         for i in 0..inputs.len() {
             model.add(&inputs.gaussian(i).unwrap(), y[i]).unwrap();
@@ -179,24 +180,37 @@ fn truncated_sums_are_within_the_stated_tolerance() {
     let grid = InducingGrid::regular(&[(-0.2, 1.2), (-0.2, 1.2)], &[15, 12]).unwrap();
     let kernel = || SquaredExponential::new(&[0.08, 0.1], 1.1).unwrap();
     let sf4 = kernel().variance().powi(2);
-    for tau in [1e-3, 1e-6] {
-        for on_grid in [true, false] {
+    for (tau, on_grid, model) in [1e-3, 1e-6]
+        .into_iter()
+        .flat_map(|t| [(t, true), (t, false)])
+        .flat_map(|(t, g)| {
+            [
+                (t, g, InputModel::PsiStatistics),
+                (t, g, InputModel::ExpectedKernel),
+            ]
+        })
+    {
+        {
             let make = |t: f64| {
                 let m = if on_grid {
                     SparseGp::on_grid(kernel(), 0.1, 3.0, grid.clone()).unwrap()
                 } else {
                     SparseGp::new(kernel(), 0.1, 3.0, grid.points()).unwrap()
                 };
-                let mut m = m.with_truncation(t).unwrap();
+                let mut m = m
+                    .with_truncation(t)
+                    .and_then(|m| m.with_input_model(model))
+                    .unwrap();
                 m.add_all(&inputs, &y).unwrap();
                 m
             };
             let (exact, cut) = (make(0.0), make(tau));
             let n = inputs.len() as f64;
             let err = (exact.psi2() - cut.psi2()).abs().max();
+            // Φ weights each term by 1/λ ≤ 1/σ² = 100.
             assert!(
-                err <= n * tau * sf4,
-                "τ {tau} grid {on_grid}: Ψ2 off by {err}"
+                err <= 100.0 * n * tau * sf4,
+                "τ {tau} grid {on_grid} {model}: Φ off by {err}"
             );
             assert!(
                 err > 0.0,
@@ -204,7 +218,7 @@ fn truncated_sums_are_within_the_stated_tolerance() {
             );
             let abs_r: f64 = y.iter().map(|v| (v - 3.0).abs()).sum();
             let err_c = (exact.psi1_residuals() - cut.psi1_residuals()).abs().max();
-            assert!(err_c <= abs_r * tau * kernel().variance());
+            assert!(err_c <= 100.0 * abs_r * tau * kernel().variance());
         }
     }
 }
@@ -218,13 +232,15 @@ fn grid_kronecker_path_equals_the_psi_statistics() {
     let mut model = SparseGp::on_grid(kernel(), 0.1, 0.0, grid.clone())
         .unwrap()
         .with_truncation(0.0)
+        .and_then(|m| m.with_input_model(InputModel::PsiStatistics))
         .unwrap();
     model.add_all(&inputs, &y).unwrap();
     let stats = psi_statistics(&kernel(), &inputs, &grid.points()).unwrap();
-    let err = (model.psi2() - &stats.psi2).abs().max();
+    // Φ = Ψ2 / σ², c = Ψ1ᵀ r / σ².
+    let err = (model.psi2() * 0.01 - &stats.psi2).abs().max();
     assert!(err < 1e-13, "{err}");
     let c = stats.psi1.transpose() * DVector::from_column_slice(&y);
-    assert!((model.psi1_residuals() - c).abs().max() < 1e-12);
+    assert!((model.psi1_residuals() * 0.01 - c).abs().max() < 1e-12);
 }
 
 #[test]
@@ -308,8 +324,8 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(12))]
 
     /// The bound's gradient with respect to every log-hyperparameter against central finite
-    /// differences: full, diagonal and zero input covariances, on a grid and off it,
-    /// untruncated and truncated.
+    /// differences: both input models, full, diagonal and zero input covariances, on a grid
+    /// and off it, untruncated and truncated.
     #[test]
     fn bound_gradient_matches_finite_differences(
         seed in 0u64..1000,
@@ -319,6 +335,7 @@ proptest! {
         noise in 0.08f64..0.5,
         on_grid in any::<bool>(),
         truncated in any::<bool>(),
+        psi in any::<bool>(),
     ) {
         let (inputs, y) = data(40, seed);
         let kernel = SquaredExponential::new(&[l0, l1], sf).unwrap();
@@ -328,7 +345,11 @@ proptest! {
         } else {
             SparseGp::new(kernel, noise, 3.0, grid.points()).unwrap()
         };
-        let mut model = model.with_truncation(if truncated { 1e-6 } else { 0.0 }).unwrap();
+        let input_model = if psi { InputModel::PsiStatistics } else { InputModel::ExpectedKernel };
+        let mut model = model
+            .with_truncation(if truncated { 1e-6 } else { 0.0 })
+            .and_then(|m| m.with_input_model(input_model))
+            .unwrap();
         model.add_all(&inputs, &y).unwrap();
         finite_difference_check(&model, 1e-5);
     }
@@ -390,6 +411,7 @@ fn batched_grid_terms_equal_the_batch_statistics_on_any_number_of_threads() {
         let mut m = SparseGp::on_grid(kernel(), 0.1, 3.0, grid.clone())
             .unwrap()
             .with_truncation(0.0)
+            .and_then(|m| m.with_input_model(InputModel::PsiStatistics))
             .unwrap();
         for i in 0..inputs.len() {
             m.add(&inputs.gaussian(i).unwrap(), y[i]).unwrap();
@@ -412,6 +434,144 @@ fn batched_grid_terms_equal_the_batch_statistics_on_any_number_of_threads() {
         one.bound().unwrap().to_bits()
     );
     let stats = psi_statistics(&kernel(), &inputs, &grid.points()).unwrap();
-    let err = (all.psi2() - &stats.psi2).abs().max() / stats.psi2.abs().max();
+    let err = (all.psi2() * 0.01 - &stats.psi2).abs().max() / stats.psi2.abs().max();
     assert!(err < 1e-12, "{err}");
+}
+
+/// The expected-kernel model written directly in the observations' space with dense matrices:
+/// `F = log N(y | m0, Q + Λ) - ½ Σ_i (e_i - Q_ii) / λ_i`, `Q = Ψ1 K⁻¹ Ψ1ᵀ`,
+/// `e_i = E[k(x_i, x_i')]`, `λ_i = σ² + sf² - e_i`; predictions
+/// `m0 + Q_q (Q + Λ)⁻¹ r` and `k(q, q) - Q_q (Q + Λ)⁻¹ Q_qᵀ`, `Q_q = k_qᵀ K⁻¹ Ψ1ᵀ`.
+#[allow(clippy::too_many_arguments)]
+fn expected_kernel_reference(
+    kernel: &SquaredExponential,
+    noise: f64,
+    m0: f64,
+    z: &DMatrix<f64>,
+    jitter: f64,
+    inputs: &Inputs,
+    y: &[f64],
+    queries: &Inputs,
+) -> (f64, Vec<f64>, Vec<f64>) {
+    let (m, n) = (z.nrows(), y.len());
+    let row = |a: usize| -> Vec<f64> { z.row(a).iter().copied().collect() };
+    let k = DMatrix::from_fn(m, m, |a, b| {
+        kernel.eval(&row(a), &row(b)) + if a == b { jitter } else { 0.0 }
+    });
+    let kinv = k.clone().cholesky().unwrap().inverse();
+    let psi1 = DMatrix::from_fn(n, m, |i, a| {
+        kernel.expected(inputs.get(i), InputRef::point(&row(a)))
+    });
+    let q = &psi1 * &kinv * psi1.transpose();
+    let sf2 = kernel.variance();
+    let e: Vec<f64> = (0..n)
+        .map(|i| kernel.expected(inputs.get(i), inputs.get(i)))
+        .collect();
+    let lambda: Vec<f64> = e.iter().map(|e| noise * noise + sf2 - e).collect();
+    let cov = &q + DMatrix::from_diagonal(&DVector::from_column_slice(&lambda));
+    let chol = cov.clone().cholesky().unwrap();
+    let r = DVector::from_iterator(n, y.iter().map(|v| v - m0));
+    let alpha = chol.solve(&r);
+    let log_n = -0.5 * r.dot(&alpha)
+        - 0.5 * chol.determinant().ln()
+        - 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln();
+    let trace: f64 = (0..n).map(|i| (e[i] - q[(i, i)]) / lambda[i]).sum();
+    let (mut means, mut vars) = (Vec::new(), Vec::new());
+    for j in 0..queries.len() {
+        let qj = queries.get(j);
+        let kq = DVector::from_fn(m, |a, _| kernel.expected(qj, InputRef::point(&row(a))));
+        let qq = &psi1 * (&kinv * &kq);
+        means.push(m0 + qq.dot(&alpha));
+        vars.push(kernel.expected_diag(qj, Diagonal::SameInput) - qq.dot(&chol.solve(&qq)));
+    }
+    (log_n - 0.5 * trace, means, vars)
+}
+
+/// The expected-kernel model streamed (grid and general paths) equals its dense form in the
+/// observations' space to 1e-10.
+#[test]
+fn expected_kernel_model_equals_its_dense_form() {
+    let (inputs, y) = data(70, 13);
+    let grid = InducingGrid::regular(&[(0.0, 1.0), (0.0, 1.0)], &[4, 3]).unwrap();
+    let z = grid.points();
+    let jitter = DEFAULT_JITTER * kernel().variance();
+    let (bound, means, vars) =
+        expected_kernel_reference(&kernel(), 0.15, 3.0, &z, jitter, &inputs, &y, &queries());
+    for on_grid in [true, false] {
+        let mut model = if on_grid {
+            SparseGp::on_grid(kernel(), 0.15, 3.0, grid.clone()).unwrap()
+        } else {
+            SparseGp::new(kernel(), 0.15, 3.0, z.clone()).unwrap()
+        }
+        .with_truncation(0.0)
+        .unwrap();
+        assert_eq!(model.input_model(), InputModel::ExpectedKernel);
+        for i in 0..inputs.len() {
+            model.add(&inputs.gaussian(i).unwrap(), y[i]).unwrap();
+        }
+        let got = model.bound().unwrap();
+        assert!(
+            (got - bound).abs() <= 1e-10 * bound.abs(),
+            "grid {on_grid}: {got} vs {bound}"
+        );
+        let (m, v) = model.predict(&queries()).unwrap();
+        for j in 0..means.len() {
+            assert!(
+                (m[j] - means[j]).abs() <= 1e-10 * means[j].abs(),
+                "mean {j}"
+            );
+            assert!(
+                (v[j] - vars[j]).abs() <= 1e-10 * kernel().variance(),
+                "var {j}"
+            );
+        }
+    }
+}
+
+/// With inducing points dense enough, the expected-kernel model's predictions and bound
+/// converge to the exact uncertain-input GP's (uncertain inputs, full covariances included):
+/// the gaps shrink with the grid's density (measured with spacing 1.8, 0.9 and 0.5
+/// lengthscales: prediction gaps 0.47, 4.5e-3, 3.5e-5; LML - bound 247, 2.0, 4.3e-5).
+#[test]
+fn expected_kernel_model_converges_to_the_exact_gp() {
+    let (inputs, y) = data(80, 17);
+    let kernel = SquaredExponential::new(&[0.3, 0.35], 1.0).unwrap();
+    let exact = GpParams::new(kernel.clone(), 0.1)
+        .with_mean(3.0)
+        .check()
+        .unwrap()
+        .fit(&inputs, &y)
+        .unwrap();
+    let q = queries();
+    let p = exact.predict(&q).unwrap();
+    let lml = exact.log_marginal_likelihood();
+    let mut gaps = Vec::new();
+    for k in [4, 7, 12] {
+        let grid = InducingGrid::regular(&[(-0.3, 1.3), (-0.3, 1.3)], &[k, k]).unwrap();
+        let mut model = SparseGp::on_grid(kernel.clone(), 0.1, 3.0, grid)
+            .unwrap()
+            .with_jitter(1e-8)
+            .unwrap();
+        model.add_all(&inputs, &y).unwrap();
+        let (m, v) = model.predict(&q).unwrap();
+        let gap = (0..q.len())
+            .map(|j| {
+                (m[j] - p.mean[j])
+                    .abs()
+                    .max((v[j] - p.latent_variance[j]).abs())
+            })
+            .fold(0.0, f64::max);
+        let bound = model.bound().unwrap();
+        assert!(bound <= lml + 1e-6, "a lower bound: {bound} vs {lml}");
+        eprintln!(
+            "k {k}: prediction gap {gap:.2e}, LML - bound {:.2e}",
+            lml - bound
+        );
+        gaps.push((gap, lml - bound));
+    }
+    assert!(
+        gaps[0].0 > 0.1 && gaps[1].0 < 1e-2 && gaps[2].0 < 1e-4,
+        "{gaps:?}"
+    );
+    assert!(gaps[2].1 < 1e-4 && gaps[0].1 > 10.0 * gaps[1].1, "{gaps:?}");
 }
