@@ -143,6 +143,9 @@ def test_bad_input_is_typed():
         gp.add([0.1, 0.2], 1.0, x_cov=[[1.0, 2.0], [2.0, 1.0]])
     assert gp.n_samples == 0
     assert gp.inducing_points.shape == (2, 2) and "n_samples=0" in repr(gp)
+    # The default spacing, 0.6 lengthscales: ⌈10 / 0.6⌉ + 1 = 18 points per axis.
+    assert uibo.SparseGaussianProcess(lengthscale=1.0, grid_bounds=[(0, 10), (0, 10)]
+                                      ).inducing_points.shape == (18 * 18, 2)
 
 
 def gpy_bound(X, S, y, Z, log_params):
@@ -218,7 +221,8 @@ def test_optimize_finds_the_maximum_of_gpys_bound():
 
 def test_grid_bounds_place_a_regular_grid_that_tracks_the_lengthscale():
     X, S, y, _, Xq = data(5, 200, 1)
-    gp = uibo.SparseGaussianProcess(lengthscale=[0.2, 0.1], grid_bounds=[(0, 1), (0, 1)])
+    gp = uibo.SparseGaussianProcess(lengthscale=[0.2, 0.1], grid_bounds=[(0, 1), (0, 1)],
+                                    spacing=0.7)
     Z = gp.inducing_points  # spacing ≤ 0.7 lengthscales: ⌈1 / 0.14⌉ + 1 and ⌈1 / 0.07⌉ + 1
     assert Z.shape == (9 * 16, 2)
     assert np.allclose(np.unique(Z[:, 0]), np.linspace(0, 1, 9))
@@ -228,7 +232,7 @@ def test_grid_bounds_place_a_regular_grid_that_tracks_the_lengthscale():
     # paths' rounding to 4e-8), and within the truncation's effect truncated.
     general = uibo.SparseGaussianProcess(Z, [0.2, 0.1], truncation=0.0).fit(X, y, X_cov=S)
     exact = uibo.SparseGaussianProcess(lengthscale=[0.2, 0.1], grid_bounds=[(0, 1), (0, 1)],
-                                       truncation=0.0).fit(X, y, X_cov=S)
+                                       spacing=0.7, truncation=0.0).fit(X, y, X_cov=S)
     np.testing.assert_allclose(exact.log_marginal_likelihood(), general.log_marginal_likelihood(),
                                rtol=1e-10)
     np.testing.assert_allclose(exact.predict(Xq), general.predict(Xq), rtol=0, atol=1e-9)

@@ -839,7 +839,7 @@ class SparseGaussianProcess:
     grid_bounds : sequence of (float, float), optional
         Instead of ``inducing_points``: a regular grid over these bounds, spaced at most
         ``spacing`` lengthscales apart along each axis (the fast path).
-    spacing : float, default=0.7
+    spacing : float, default=0.6
         The grid spacing in lengthscales (with ``grid_bounds``).
     truncation : float, default=1e-8
         Terms of an observation below ``truncation · sf⁴`` are dropped, so that an observation
@@ -904,7 +904,7 @@ class SparseGaussianProcess:
         mean: float = 0.0,
         jitter: float | None = None,
         grid_bounds: Sequence[tuple[float, float]] | None = None,
-        spacing: float = 0.7,
+        spacing: float = 0.6,
         truncation: float = 1e-08,
         input_model: Literal["expected-kernel", "psi-statistics"] = "expected-kernel",
     ) -> SparseGaussianProcess: ...

@@ -1,6 +1,6 @@
 //! The sparse GP at the scale of a long mission: streams `n` observations (default 10⁶) over a
 //! 100 m × 100 m field (l = 3 m, diagonal input covariances of 0.5 m std, noise 0.1) into a
-//! model with inducing points on a grid every 0.7 lengthscales (49 × 49 = 2,401), then
+//! model with inducing points on the default grid (every 0.6 lengthscales, 57 × 57 = 3,249), then
 //! refreshes the posterior and predicts a 100 × 100 map (mean and std). Prints wall times, the
 //! amortised add, the map's RMSE against the true field and the peak resident memory.
 //!

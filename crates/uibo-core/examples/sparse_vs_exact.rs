@@ -1,7 +1,7 @@
 //! The sparse GP next to the exact uncertain-input GP where the exact one still runs: `n`
 //! observations (default 10,000) over a 30 m × 30 m field (l = 3 m, sf = 1, noise 0.1, input
 //! std 0.3–1 m per axis, heteroscedastic and diagonal), both models with the true
-//! hyperparameters, the sparse one on its default grid (every 0.7 lengthscales, 16 × 16) and
+//! hyperparameters, the sparse one on its default grid (every 0.6 lengthscales, 18 × 18) and
 //! truncation. Prints fit + predict wall time of each on a 100 × 100 map (mean and std), the
 //! map RMSE of each against the true field, and the ratios.
 //!

@@ -38,7 +38,7 @@ use crate::errors::{Error, Result};
 /// grid_bounds : sequence of (float, float), optional
 ///     Instead of ``inducing_points``: a regular grid over these bounds, spaced at most
 ///     ``spacing`` lengthscales apart along each axis (the fast path).
-/// spacing : float, default=0.7
+/// spacing : float, default=0.6
 ///     The grid spacing in lengthscales (with ``grid_bounds``).
 /// truncation : float, default=1e-8
 ///     Terms of an observation below ``truncation · sf⁴`` are dropped, so that an observation
@@ -124,7 +124,7 @@ impl SparseGaussianProcess {
     #[new]
     #[pyo3(signature = (
         inducing_points=None, lengthscale=None, signal_std=1.0, noise_std=0.1, mean=0.0,
-        jitter=None, grid_bounds=None, spacing=0.7, truncation=1e-8,
+        jitter=None, grid_bounds=None, spacing=0.6, truncation=1e-8,
         input_model="expected-kernel"
     ))]
     #[allow(clippy::too_many_arguments)]

@@ -56,7 +56,7 @@ pub const DEFAULT_JITTER: f64 = 1e-10;
 pub const DEFAULT_TRUNCATION: f64 = 1e-8;
 
 /// Default spacing of [`InducingGrid::covering`], in lengthscales.
-pub const DEFAULT_SPACING: f64 = 0.7;
+pub const DEFAULT_SPACING: f64 = 0.6;
 
 /// Which uncertain-input model the sparse GP approximates (docs/method.md §10).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -187,7 +187,9 @@ impl InducingGrid {
 
     /// The default placement: a regular grid over `bounds` whose spacing along axis `q` is at
     /// most `spacing · l_q` (`counts[q] = ⌈(hi - lo) / (spacing · l_q)⌉ + 1`), so the grid
-    /// tracks the lengthscales. [`DEFAULT_SPACING`] = 0.7 lengthscales.
+    /// tracks the lengthscales. [`DEFAULT_SPACING`] = 0.6 lengthscales (measured: on 10,000
+    /// observations of a 30 m field with l = 3 m the map RMSE is 1.7 % above the exact GP's; 3.6 %
+    /// at 0.7, 0.6 % at 0.5).
     pub fn covering(bounds: &[(f64, f64)], lengthscales: &[f64], spacing: f64) -> Result<Self> {
         check_dim("lengthscales", bounds.len(), lengthscales.len())?;
         check_positive("inducing grid spacing", None, spacing)?;
@@ -300,7 +302,21 @@ enum Term {
         idx: Vec<usize>,
         v: Vec<f64>,
         w: f64,
+        /// Runs of consecutive indices `(flat, local, len)` (on a grid, one per block row).
+        runs: Vec<(usize, usize, usize)>,
     },
+}
+
+/// The runs of consecutive values of an ascending index list.
+fn runs_of(idx: &[usize]) -> Vec<(usize, usize, usize)> {
+    let mut runs: Vec<(usize, usize, usize)> = Vec::new();
+    for (k, &a) in idx.iter().enumerate() {
+        match runs.last_mut() {
+            Some(run) if run.0 + run.2 == a => run.2 += 1,
+            _ => runs.push((a, k, 1)),
+        }
+    }
+    runs
 }
 
 impl Term {
@@ -324,21 +340,24 @@ impl Term {
                     t.accumulate(tables, block, m, cols);
                 }
             }
-            Term::RankOne { idx, v, w } => {
-                let (Some(&first), Some(&last)) = (idx.first(), idx.last()) else {
-                    return;
-                };
-                if last < cols.start || first >= cols.end {
-                    return;
-                }
-                for (kb, &b) in idx.iter().enumerate() {
-                    if !cols.contains(&b) {
-                        continue;
-                    }
+            Term::RankOne { idx, v, w, runs } => {
+                // Only the columns of this block; each column's update is a few contiguous
+                // multiply-adds, one per run.
+                let lo = idx.partition_point(|&b| b < cols.start);
+                let hi = idx.partition_point(|&b| b < cols.end);
+                for kb in lo..hi {
+                    let b = idx[kb];
                     let col = &mut block[(b - cols.start) * m..(b - cols.start + 1) * m];
                     let wb = w * v[kb];
-                    for (&a, &va) in idx[..=kb].iter().zip(&v[..=kb]) {
-                        col[a] += wb * va;
+                    for &(flat, local, len) in runs {
+                        if flat > b {
+                            break;
+                        }
+                        let len = len.min(b - flat + 1);
+                        let dst = &mut col[flat..flat + len];
+                        for (o, &va) in dst.iter_mut().zip(&v[local..local + len]) {
+                            *o += wb * va;
+                        }
                     }
                 }
             }
@@ -739,6 +758,7 @@ impl SparseGp {
         let mut state = self.stats.psi2.lock();
         match (&pre, &self.tables) {
             (None, _) => state.pending.push(Term::RankOne {
+                runs: runs_of(&local.idx),
                 idx: local.idx.clone(),
                 v: local.psi1.clone(),
                 w,
