@@ -4,7 +4,9 @@
 //! refreshes the posterior and predicts a 100 × 100 map (mean and std). Prints wall times, the
 //! amortised add, the map's RMSE against the true field and the peak resident memory.
 //!
-//! Run: `cargo run --release -p uibo-core --example sparse_scale [-- N [SPACING]]`.
+//! Run: `cargo run --release -p uibo-core --example sparse_scale [-- N [SPACING]]`
+//! (environment: `FULL=1` for full input covariances, `MODEL=psi-statistics` for the
+//! Ψ-statistics model).
 //! (A measurement tool; the benchmark targets are in docs and README, and the criterion
 //! benchmarks in `benches/sparse.rs`.)
 
@@ -16,7 +18,7 @@ use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
-use uibo_core::sparse::{DEFAULT_SPACING, InducingGrid, SparseGp};
+use uibo_core::sparse::{DEFAULT_SPACING, InducingGrid, InputModel, SparseGp};
 use uibo_core::{GaussianInput, Inputs, SquaredExponential};
 
 fn truth(x: f64, y: f64) -> f64 {
@@ -41,7 +43,14 @@ fn main() {
     let bounds = [(0.0, 100.0), (0.0, 100.0)];
     let grid = InducingGrid::covering(&bounds, &[3.0, 3.0], spacing).unwrap();
     let m = grid.len();
-    let mut model = SparseGp::on_grid(kernel, 0.1, 0.0, grid).unwrap();
+    let input_model = match std::env::var("MODEL").as_deref() {
+        Ok("psi-statistics") => InputModel::PsiStatistics,
+        _ => InputModel::ExpectedKernel,
+    };
+    let mut model = SparseGp::on_grid(kernel, 0.1, 0.0, grid)
+        .unwrap()
+        .with_input_model(input_model)
+        .unwrap();
     model.discard_observations();
     let full = std::env::var("FULL").is_ok();
     let mut rng = ChaCha8Rng::seed_from_u64(1);

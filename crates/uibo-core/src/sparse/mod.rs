@@ -1285,10 +1285,33 @@ impl SparseGp {
                 let mut local = Local::default();
                 let start = blk * GRADIENT_BLOCK;
                 let end = (start + GRADIENT_BLOCK).min(inputs.len());
+                // Expected kernel: G2 Ψ1_i for the whole block as one product (Ψ1 of the block
+                // dense, b × M), instead of a gather over each observation's near points.
+                let g_block = (self.input_model == InputModel::ExpectedKernel).then(|| {
+                    let mut psi = DMatrix::zeros(end - start, m);
+                    for i in start..end {
+                        if self.local_psi1(inputs.get(i), &mut local) {
+                            for (&ia, &v) in local.idx.iter().zip(&local.psi1) {
+                                psi[(i - start, ia)] = v;
+                            }
+                        }
+                    }
+                    let mut out = DMatrix::zeros(end - start, m);
+                    faer::linalg::matmul::matmul(
+                        view_mut(&mut out),
+                        Accum::Replace,
+                        view(&psi),
+                        view(&g2),
+                        1.0,
+                        faer::Par::Seq,
+                    );
+                    out
+                });
                 for i in start..end {
                     let x = inputs.get(i);
                     let r = targets[i] - self.mean;
-                    self.observation_terms(x, r, a, &g2, &mut local, &mut acc)?;
+                    let g_row = g_block.as_ref().map(|g| (g, i - start));
+                    self.observation_terms(x, r, a, &g2, g_row, &mut local, &mut acc)?;
                 }
                 Ok(acc)
             })
@@ -1316,12 +1339,14 @@ impl SparseGp {
     /// `e = u - (z_a + z_b)/2`; expected kernel `T = Ψ1 Ψ1ᵀ`, `G2 : ∂T = 2 (G2 Ψ1)ᵀ ∂Ψ1`, and
     /// `∂ log e/∂log l_q = 1 - Λ_qq ((Λ + 2S)⁻¹)_qq`. (The Ψ-statistics model's sf and noise
     /// terms are summed in closed form by the caller.)
+    #[allow(clippy::too_many_arguments)]
     fn observation_terms(
         &self,
         x: InputRef<'_>,
         r: f64,
         a: &DVector<f64>,
         g2: &DMatrix<f64>,
+        g_row: Option<(&DMatrix<f64>, usize)>,
         local: &mut Local,
         acc: &mut [f64],
     ) -> Result<()> {
@@ -1391,18 +1416,10 @@ impl SparseGp {
             }
             InputModel::ExpectedKernel => {
                 // g = G2 Ψ1 over the near points, G2 : T = Ψ1ᵀ g.
-                let mut g = vec![0.0; local.idx.len()];
-                let p = g2.as_slice();
-                let m = g2.nrows();
-                for (kb, &ib) in local.idx.iter().enumerate() {
-                    let col = &p[ib * m..(ib + 1) * m];
-                    g[kb] = local
-                        .idx
-                        .iter()
-                        .zip(&local.psi1)
-                        .map(|(&ia, v)| col[ia] * v)
-                        .sum();
-                }
+                let (block, row) = g_row.ok_or_else(|| Error::Numerical {
+                    what: "internal: the expected-kernel gradient needs the block's G2 Ψ1".into(),
+                })?;
+                let g: Vec<f64> = local.idx.iter().map(|&ib| block[(row, ib)]).collect();
                 let g2_t: f64 = g.iter().zip(&local.psi1).map(|(a, b)| a * b).sum();
                 let dlambda =
                     -0.5 * w + 0.5 * w * w * (r * r + e) - w * w * g2_t - w * w * r * a_psi;
