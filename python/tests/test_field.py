@@ -89,6 +89,48 @@ def test_replay_equals_the_cli_csvs_bit_for_bit_and_writes_the_same_files(field_
     np.testing.assert_allclose(std, r.map["uncertain_std"], rtol=1e-12, atol=1e-12)
 
 
+def test_replay_above_sparse_above_learns_sparse_gps_on_every_observation(field_bag, tmp_path):
+    """Above ``sparse_above`` both maps are sparse GPs learnt on all the observations (not a
+    subsample), on a grid that tracks the learnt lengthscale, and the CLI writes the same
+    files; the maps are as good as the exact GPs' on the validation set."""
+    bag, validation = field_bag
+    common = dict(validation=validation, grid=20, learn_max=50, restarts=0)
+    exact = uibo.field.replay(bag, "/imu/data", "/odometry/filtered", **common)
+    lines: list[str] = []
+    sparse = uibo.field.replay(bag, "/imu/data", "/odometry/filtered", sparse_above=0,
+                               out=tmp_path / "py", progress=lines.append, **common)
+    n = len(sparse.observations)
+    assert n == len(exact.observations) > 50  # the exact GPs learn on 50 of them
+    for name in ("uncertain", "standard"):
+        model = sparse.models[name]
+        assert isinstance(model, uibo.SparseGaussianProcess)
+        assert isinstance(exact.models[name], uibo.GaussianProcess)
+        assert model.n_samples == n and model.input_model == "expected-kernel"
+        report = model.optimization_report
+        assert report is not None and report["evaluations"] > 1
+        # The grid tracks the learnt lengthscale: spacing ≤ 0.6 × the grid's lengthscale, and
+        # the learnt one is at least 0.8 of that (or the grid is rebuilt).
+        Z = model.inducing_points
+        for q in range(2):
+            axis = np.unique(Z[:, q])
+            assert np.max(np.diff(axis)) <= 0.6 / 0.8 * model.lengthscale[q] + 1e-9
+        cells = sparse.map[["x", "y"]].to_numpy()
+        mean, std = model.predict(cells, return_std=True)
+        np.testing.assert_allclose(mean, sparse.map[f"{name}_mean"], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(std, sparse.map[f"{name}_std"], rtol=1e-12, atol=1e-12)
+    assert any("sparse GP on all" in line for line in lines)
+    rmse = dict(zip(exact.validation["model"], exact.validation["rmse"]))
+    for model, value in zip(sparse.validation["model"], sparse.validation["rmse"]):
+        assert value < 1.25 * rmse[model], (model, value, rmse[model])
+    cli_out = tmp_path / "cli"
+    uibo_cli("replay", str(bag), "--imu-topic", "/imu/data", "--pose-topic",
+             "/odometry/filtered", "--validation", str(validation), "--grid", "20",
+             "--learn-max", "150", "--restarts", "0", "--sparse-above", "0", "--out",
+             str(cli_out), "--quiet")
+    for name in ["observations.csv", "map.csv", "validation.csv"]:
+        assert (tmp_path / "py" / name).read_bytes() == (cli_out / name).read_bytes(), name
+
+
 def test_replay_of_a_rosbags_bag_equals_the_cli_csvs_bit_for_bit(tmp_path):
     write_bag(tmp_path / "bag")  # written by the third-party rosbags package
     (mcap_file,) = sorted((tmp_path / "bag").glob("*.mcap"))

@@ -1483,6 +1483,7 @@ def _replay(
     gravity: float = 9.80665,
     grid: int | None = None,
     learn_max: int | None = None,
+    sparse_above: int | None = None,
     restarts: int | None = None,
     progress: Callable[[str], object] | None = None,
 ) -> dict[str, Any]: ...

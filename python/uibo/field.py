@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from . import _uibo
-from ._uibo import GaussianProcess, VibrationEstimator
+from ._uibo import GaussianProcess, SparseGaussianProcess, VibrationEstimator
 
 __all__ = ["Replay", "VibrationEstimator", "replay", "simulate_bag"]
 
@@ -46,10 +46,11 @@ class Replay:
     validation : pandas.DataFrame or dict of numpy.ndarray or None
         With ``validation=``: ``model``, ``rmse``, ``wrmse`` of each posterior mean at the
         validation points (``validation.csv``).
-    models : dict of str to GaussianProcess
+    models : dict of str to GaussianProcess or SparseGaussianProcess
         ``"uncertain"`` (expected SE kernel on the Gaussian inputs) and ``"standard"`` (SE
-        kernel on the means), fitted on every observation with the learnt hyperparameters;
-        ``optimization_report`` tells what learning achieved.
+        kernel on the means), fitted on every observation with the learnt hyperparameters
+        (sparse GPs above ``sparse_above`` observations); ``optimization_report`` tells what
+        learning achieved.
     stats : dict
         ``imu_messages``, ``poses``, ``skipped`` (undecodable messages, with
         ``skip_bad=True``), ``unpaired`` (estimates outside the pose time range),
@@ -68,7 +69,7 @@ class Replay:
     observations: Any
     map: Any
     validation: Any
-    models: dict[str, GaussianProcess]
+    models: dict[str, GaussianProcess | SparseGaussianProcess]
     stats: dict[str, Any]
 
 
@@ -101,6 +102,7 @@ def replay(
     gravity: float = 9.80665,
     grid: int = 50,
     learn_max: int = 500,
+    sparse_above: int = 10000,
     restarts: int = 2,
     as_frame: bool = True,
     progress: Callable[[str], object] | None = None,
@@ -142,6 +144,9 @@ def replay(
     learn_max : int, default=500
         Hyperparameters are learnt (COBYLA, as in the paper) on at most this many
         observations taken at an even stride.
+    sparse_above : int, default=10000
+        Above this many observations both models are :class:`uibo.SparseGaussianProcess`
+        learnt (L-BFGS) on every observation, on a grid that tracks the lengthscale.
     restarts : int, default=2
         Extra random starts of the hyperparameter search.
     as_frame : bool, default=True
@@ -191,6 +196,7 @@ def replay(
         gravity=gravity,
         grid=grid,
         learn_max=learn_max,
+        sparse_above=sparse_above,
         restarts=restarts,
         progress=progress,
     )

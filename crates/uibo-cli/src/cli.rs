@@ -159,6 +159,10 @@ pub struct ReplayArgs {
     /// Hyperparameters are learnt on at most this many observations (even stride).
     #[arg(long, default_value_t = 500)]
     pub learn_max: usize,
+    /// Above this many observations both maps are sparse GPs learnt on every observation
+    /// (inducing points on a grid that tracks the lengthscale; 0: always).
+    #[arg(long, default_value_t = uibo_io::replay::DEFAULT_SPARSE_ABOVE)]
+    pub sparse_above: usize,
     /// Extra random starts of the hyperparameter search.
     #[arg(long, default_value_t = 2)]
     pub restarts: usize,
@@ -196,6 +200,7 @@ impl ReplayArgs {
             gravity: self.gravity,
             grid: self.grid,
             learn_max: self.learn_max,
+            sparse_above: self.sparse_above,
             restarts: self.restarts,
         }
     }

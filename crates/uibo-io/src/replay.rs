@@ -16,6 +16,8 @@
 //!    the means alone. Their hyperparameters `(l_x, l_y, sf, sn)` are learnt by maximising the log
 //!    marginal likelihood with COBYLA (the paper's choice), on at most `--learn-max`
 //!    observations taken at an even stride; the learnt GP is then fitted on all observations.
+//!    Above `--sparse-above` observations both are instead sparse GPs learnt on every
+//!    observation ([`fit_sparse`], docs/method.md §10).
 //! 4. Outputs (each written atomically): `observations.csv`, `map.csv` (posterior latent mean
 //!    and std of both models at the centres of a `grid × grid` lattice over the bounding box of
 //!    the observations, padded by 5 %), `map.mcap` (Foxglove: `/map` grid with the four map
@@ -35,6 +37,7 @@ use nalgebra::DMatrix;
 use serde_json::json;
 use uibo_core::gp::MeanPolicy;
 use uibo_core::learn::LearnReport;
+use uibo_core::sparse::{DEFAULT_SPACING, InducingGrid, SparseGp};
 use uibo_core::{FittedGp, GpParams, Inputs, LearnOptions, Learner, SquaredExponential};
 use uibo_sim::Domain;
 use uibo_sim::metrics::{rmse, wrmse};
@@ -221,6 +224,9 @@ pub struct ReplayOptions {
     pub grid: usize,
     /// Hyperparameters are learnt on at most this many observations (even stride).
     pub learn_max: usize,
+    /// Above this many observations both models are sparse GPs learnt on every observation
+    /// ([`fit_sparse`]); at or below it, exact GPs learnt on `learn_max` of them.
+    pub sparse_above: usize,
     /// Extra random starts of the hyperparameter search.
     pub restarts: usize,
 }
@@ -242,6 +248,7 @@ impl Default for ReplayOptions {
             gravity: 9.80665,
             grid: 50,
             learn_max: 500,
+            sparse_above: DEFAULT_SPARSE_ABOVE,
             restarts: 2,
         }
     }
@@ -348,14 +355,57 @@ fn pose_speed(previous: Option<&PoseSample>, current: &PoseSample) -> Option<f64
     (dt > 0.0).then(|| (current.x - p.x).hypot(current.y - p.y) / dt)
 }
 
+/// The default of [`ReplayOptions::sparse_above`]: above 10,000 observations the exact GP's
+/// fit (cubic) and map (quadratic) become minutes and gigabytes.
+pub const DEFAULT_SPARSE_ABOVE: usize = 10_000;
+
+/// A fitted field model: the exact GP, or the sparse one above
+/// [`ReplayOptions::sparse_above`] observations.
+#[derive(Debug, Clone)]
+pub enum FieldGp {
+    /// The exact GP, fitted on every observation.
+    Exact(Box<FittedGp<SquaredExponential>>),
+    /// The sparse GP (expected-kernel model) on every observation.
+    Sparse(Box<SparseGp>),
+}
+
+impl FieldGp {
+    /// Posterior mean and latent std at the queries.
+    pub fn predict(&self, queries: &Inputs) -> uibo_core::Result<(Vec<f64>, Vec<f64>)> {
+        match self {
+            FieldGp::Exact(f) => {
+                let p = f.predict(queries)?;
+                Ok((
+                    p.mean.as_slice().to_vec(),
+                    p.latent_std().as_slice().to_vec(),
+                ))
+            }
+            FieldGp::Sparse(s) => {
+                let (mean, var) = s.predict(queries)?;
+                Ok((mean, var.iter().map(|v| v.max(0.0).sqrt()).collect()))
+            }
+        }
+    }
+
+    /// The constant prior mean `m0` (GLS-optimal for the exact GP, the observations' mean for
+    /// the sparse one).
+    pub fn mean(&self) -> f64 {
+        match self {
+            FieldGp::Exact(f) => f.mean(),
+            FieldGp::Sparse(s) => s.mean(),
+        }
+    }
+}
+
 /// A fitted model with its learning report.
 #[derive(Debug, Clone)]
 pub struct FittedModel {
     /// `uncertain` or `standard`.
     pub name: &'static str,
-    /// The GP fitted on every observation with the learnt hyperparameters.
-    pub fitted: FittedGp<SquaredExponential>,
-    /// What learning achieved (on the subsample).
+    /// The GP with the learnt hyperparameters, on every observation.
+    pub fitted: FieldGp,
+    /// What learning achieved (on the subsample for the exact GP, on every observation for the
+    /// sparse one).
     pub report: LearnReport,
 }
 
@@ -372,10 +422,13 @@ fn covariance_matrix(cov: [f64; 3]) -> DMatrix<f64> {
     DMatrix::from_row_slice(2, 2, &[xx, xy, xy, yy])
 }
 
-/// Learns and fits the uncertain-input and standard GPs (step 3 of the [module docs](self)).
+/// Learns and fits the uncertain-input and standard GPs (step 3 of the [module docs](self)):
+/// exact GPs learnt on at most `learn_max` observations, or, above `sparse_above`
+/// observations, sparse GPs learnt on all of them ([`fit_sparse`]).
 pub fn fit_models(
     observations: &[FieldObservation],
     learn_max: usize,
+    sparse_above: usize,
     restarts: usize,
 ) -> Result<[FittedModel; 2]> {
     if observations.len() < 2 {
@@ -403,6 +456,11 @@ pub fn fit_models(
     let targets: Vec<f64> = observations.iter().map(|o| o.vibration).collect();
     let uncertain = Inputs::from_covariances(&means, &covs).context("observation covariances")?;
     let standard = Inputs::from_points(&means).context("observation means")?;
+    if n > sparse_above {
+        let u = fit_sparse("uncertain", &uncertain, &targets, restarts)?;
+        let s = fit_sparse("standard", &standard, &targets, restarts)?;
+        return Ok([u, s]);
+    }
 
     let stride = n.div_ceil(learn_max);
     let subset: Vec<usize> = (0..n).step_by(stride).collect();
@@ -451,7 +509,7 @@ pub fn fit_models(
             .with_context(|| format!("fitting the {name} GP"))?;
         out.push(FittedModel {
             name,
-            fitted,
+            fitted: FieldGp::Exact(Box::new(fitted)),
             report,
         });
     }
@@ -461,6 +519,98 @@ pub fn fit_models(
         (Some(u), Some(s)) => Ok([u, s]),
         _ => Err(Error::invalid("internal: models missing")),
     }
+}
+
+/// Rounds of [`fit_sparse`] at most (each may refine the grid).
+const SPARSE_ROUNDS: usize = 4;
+
+/// Most inducing points [`fit_sparse`] places (each evaluation of the bound refreshes an
+/// `M × M` posterior in `O(M³)`).
+pub const MAX_INDUCING: usize = 2048;
+
+/// The sparse GP of one model learnt on every observation: the expected-kernel model
+/// (`uibo_core::sparse`, docs/method.md §10) on a grid over the observations' bounding box
+/// (padded by 5 %) every 0.6 lengthscales, the observations' mean as `m0`, the
+/// hyperparameters learnt by L-BFGS on the bound's gradient from the exact GP's starting point
+/// (isotropic, a fifth of the extent) with `restarts` extra starts. The grid tracks the
+/// lengthscale: when the learnt one is below 0.8 of the grid's, the grid is rebuilt for it and
+/// learning continues from there (at most four rounds and [`MAX_INDUCING`] points; each
+/// round's lower bound on the lengthscales is half the grid's).
+pub fn fit_sparse(
+    name: &'static str,
+    inputs: &Inputs,
+    targets: &[f64],
+    restarts: usize,
+) -> Result<FittedModel> {
+    let n = inputs.len();
+    let means = inputs.means();
+    let mut bounds = Vec::with_capacity(2);
+    let mut extent = 1e-3f64;
+    for q in 0..2 {
+        let col = means.column(q);
+        extent = extent.max(col.max() - col.min());
+        bounds.push((col.min(), col.max()));
+    }
+    let pad = 0.05 * extent;
+    let bounds: Vec<(f64, f64)> = bounds
+        .iter()
+        .map(|&(lo, hi)| (lo - pad, hi + pad))
+        .collect();
+    let (mean, std) = uibo_sim::metrics::mean_std(targets);
+    let signal = std.max(1e-3);
+    let mut theta = vec![
+        (0.2 * extent).ln(),
+        (0.2 * extent).ln(),
+        signal.ln(),
+        (0.5 * signal).ln(),
+    ];
+    let mut last = None;
+    for _ in 0..SPARSE_ROUNDS {
+        let ls = [theta[0].exp(), theta[1].exp()];
+        let grid = InducingGrid::covering(&bounds, &ls, DEFAULT_SPACING)
+            .with_context(|| format!("the {name} sparse GP's inducing grid"))?;
+        if grid.len() > MAX_INDUCING {
+            break;
+        }
+        let built = (|| -> uibo_core::Result<_> {
+            let kernel = SquaredExponential::new(&ls, theta[2].exp())?;
+            let mut model = SparseGp::on_grid(kernel, theta[3].exp(), mean, grid)?;
+            model.add_all(inputs, targets)?;
+            let options = LearnOptions::for_gp(&model)
+                .with_restarts(restarts, 0)
+                .bound(
+                    &model,
+                    "lengthscale",
+                    (0.5 * ls[0].min(ls[1])).max(1e-3 * extent),
+                    10.0 * extent,
+                )?
+                .bound(&model, "signal_std", 1e-3 * signal, 1e2 * signal)?
+                .bound(&model, "noise_std", 1e-4 * signal, 1e2 * signal)?;
+            model.learn(&options)
+        })()
+        .with_context(|| {
+            format!("learning the {name} sparse GP's hyperparameters ({n} observations)")
+        })?;
+        let (model, report) = built;
+        let learnt = model.log_params();
+        let refine = learnt[0].exp().min(learnt[1].exp()) < 0.8 * ls[0].min(ls[1]);
+        theta = learnt;
+        last = Some((model, report));
+        if !refine {
+            break;
+        }
+    }
+    let Some((model, report)) = last else {
+        return Err(Error::invalid(format!(
+            "the {name} sparse GP: a grid every {DEFAULT_SPACING} lengthscales over the \
+             observations would have more than {MAX_INDUCING} inducing points"
+        )));
+    };
+    Ok(FittedModel {
+        name,
+        fitted: FieldGp::Sparse(Box::new(model)),
+        report,
+    })
 }
 
 /// Error metrics of one model on the validation set.
@@ -545,10 +695,10 @@ pub fn validate(
     models
         .iter()
         .map(|m| {
-            let prediction = m.fitted.predict(&queries).with_context(|| {
+            let (predicted, _) = m.fitted.predict(&queries).with_context(|| {
                 format!("predicting the validation points with the {} GP", m.name)
             })?;
-            let predicted = prediction.mean.as_slice();
+            let predicted = predicted.as_slice();
             Ok(ValidationRow {
                 model: m.name.to_string(),
                 rmse: rmse(predicted, truth),
@@ -645,7 +795,12 @@ pub fn analyse(args: &ReplayOptions, log: &mut dyn FnMut(&str)) -> Result<Replay
         data.unpaired
     ));
     let fit_start = Instant::now();
-    let models = fit_models(&data.observations, args.learn_max, args.restarts)?;
+    let models = fit_models(
+        &data.observations,
+        args.learn_max,
+        args.sparse_above,
+        args.restarts,
+    )?;
     let fit_seconds = fit_start.elapsed().as_secs_f64();
     for m in &models {
         let params: Vec<String> = m
@@ -655,12 +810,20 @@ pub fn analyse(args: &ReplayOptions, log: &mut dyn FnMut(&str)) -> Result<Replay
             .zip(&m.report.params)
             .map(|(n, v)| format!("{n} = {v:.4}"))
             .collect();
+        let value = m.report.log_marginal_likelihood;
+        let what = match &m.fitted {
+            FieldGp::Exact(_) => format!("LML = {value:.2} (subsample)"),
+            FieldGp::Sparse(s) => format!(
+                "bound = {value:.2} (sparse GP on all {} observations, {} inducing points)",
+                s.len(),
+                s.inducing_points().nrows()
+            ),
+        };
         log(&format!(
-            "{} GP: {}, mean = {:.4}, LML = {:.2} (subsample)",
+            "{} GP: {}, mean = {:.4}, {what}",
             m.name,
             params.join(", "),
             m.fitted.mean(),
-            m.report.log_marginal_likelihood
         ));
     }
     log(&format!("learning and fitting: {fit_seconds:.1} s"));
@@ -750,18 +913,12 @@ fn predict_map(models: &[FittedModel], grid: MapGrid) -> Result<FieldMap> {
     let queries = Inputs::from_points(&grid.points).context("the map grid")?;
     let mut columns = Vec::new();
     for m in models {
-        let prediction = m
+        let (mean, std) = m
             .fitted
             .predict(&queries)
             .with_context(|| format!("predicting the map with the {} GP", m.name))?;
-        columns.push((
-            format!("{}_mean", m.name),
-            prediction.mean.as_slice().to_vec(),
-        ));
-        columns.push((
-            format!("{}_std", m.name),
-            prediction.latent_std().as_slice().to_vec(),
-        ));
+        columns.push((format!("{}_mean", m.name), mean));
+        columns.push((format!("{}_std", m.name), std));
     }
     Ok(FieldMap { grid, columns })
 }

@@ -9,7 +9,9 @@ use std::sync::Mutex;
 use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use uibo_io::replay::{FieldObservation, PoseType, ReplayOptions};
+use uibo_io::replay::{FieldGp, FieldObservation, PoseType, ReplayOptions};
+
+use crate::sparse::SparseGaussianProcess;
 use uibo_io::simulate_bag::SimulateBagOptions;
 use uibo_sim::vibration::{VibrationEstimator as Estimator, VibrationSettings};
 
@@ -41,7 +43,7 @@ fn column<'py>(
 #[pyo3(signature = (
     bag, imu_topic, pose_topic, *, pose_type="odometry", validation=None, out=None,
     skip_bad=false, window=None, rate_hz=2.0, min_speed=0.4, max_speed=0.7, gravity=9.80665,
-    grid=None, learn_max=None, restarts=None, progress=None
+    grid=None, learn_max=None, sparse_above=None, restarts=None, progress=None
 ))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn _replay<'py>(
@@ -60,6 +62,7 @@ pub(crate) fn _replay<'py>(
     gravity: f64,
     grid: Option<&Bound<'py, PyAny>>,
     learn_max: Option<&Bound<'py, PyAny>>,
+    sparse_above: Option<&Bound<'py, PyAny>>,
     restarts: Option<&Bound<'py, PyAny>>,
     progress: Option<Py<PyAny>>,
 ) -> Result<Bound<'py, PyDict>> {
@@ -79,6 +82,7 @@ pub(crate) fn _replay<'py>(
         gravity,
         grid: count(grid, "grid", defaults.grid)?,
         learn_max: count(learn_max, "learn_max", defaults.learn_max)?,
+        sparse_above: count(sparse_above, "sparse_above", defaults.sparse_above)?,
         restarts: count(restarts, "restarts", defaults.restarts)?,
     };
     // Progress lines go to the callback with the GIL taken back for each; the first exception
@@ -147,8 +151,16 @@ pub(crate) fn _replay<'py>(
 
     let models = PyDict::new(py);
     for m in &report.models {
-        let gp = GaussianProcess::from_fitted(m.fitted.clone(), Some(m.report.clone()));
-        models.set_item(m.name, Bound::new(py, gp)?)?;
+        match &m.fitted {
+            FieldGp::Exact(f) => {
+                let gp = GaussianProcess::from_fitted((**f).clone(), Some(m.report.clone()));
+                models.set_item(m.name, Bound::new(py, gp)?)?;
+            }
+            FieldGp::Sparse(s) => {
+                let gp = SparseGaussianProcess::from_model((**s).clone(), Some(m.report.clone()))?;
+                models.set_item(m.name, Bound::new(py, gp)?)?;
+            }
+        }
     }
     result.set_item("models", models)?;
 

@@ -107,6 +107,28 @@ impl SparseGaussianProcess {
         }
     }
 
+    /// A fitted model (with its observations) and its learning report, as `uibo replay`
+    /// returns them.
+    pub(crate) fn from_model(model: SparseGp, report: Option<LearnReport>) -> Result<Self> {
+        let t = &model;
+        let template = match t.grid() {
+            Some(g) => SparseGp::on_grid(t.kernel().clone(), t.noise_std(), t.mean(), g.clone())?,
+            None => SparseGp::new(
+                t.kernel().clone(),
+                t.noise_std(),
+                t.mean(),
+                t.inducing_points().clone(),
+            )?,
+        }
+        .with_truncation(t.truncation())?
+        .with_input_model(t.input_model())?;
+        Ok(SparseGaussianProcess {
+            template,
+            model,
+            report,
+        })
+    }
+
     fn require_data(&self) -> Result<()> {
         if self.model.is_empty() {
             return Err(Error::NotFitted(
