@@ -1154,28 +1154,22 @@ impl SparseGp {
             check_finite("log hyperparameter", Some(i), v)?;
         }
         let kernel = self.kernel.with_log_params(&log_params[..nk])?;
-        let noise_std = log_params[nk].exp();
-        let mut out = SparseGp::build(
-            kernel,
-            noise_std,
-            self.mean,
-            self.inducing.clone(),
-            self.grid.clone(),
-            self.jitter,
-            self.truncation,
-        )?;
-        out.input_model = self.input_model;
-        self.refill(&mut out)?;
-        Ok(out)
+        self.rebuilt(kernel, log_params[nk].exp(), self.mean)
     }
 
     /// The same model with another prior mean, its sums recomputed from the stored
     /// observations.
     pub fn with_mean(&self, mean: f64) -> Result<SparseGp> {
         check_finite("prior mean", None, mean)?;
+        self.rebuilt(self.kernel.clone(), self.noise_std, mean)
+    }
+
+    /// This model's inducing points, jitter, truncation and input model with another kernel,
+    /// noise and mean, its sums recomputed from the stored observations.
+    fn rebuilt(&self, kernel: SquaredExponential, noise_std: f64, mean: f64) -> Result<SparseGp> {
         let mut out = SparseGp::build(
-            self.kernel.clone(),
-            self.noise_std,
+            kernel,
+            noise_std,
             mean,
             self.inducing.clone(),
             self.grid.clone(),
