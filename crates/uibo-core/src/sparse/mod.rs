@@ -1117,11 +1117,17 @@ impl SparseGp {
                 .iter()
                 .zip(&priors)
                 .map(|((idx, k), prior)| {
+                    // k_qᵀ P k_q over the near points, by symmetry from the upper triangle:
+                    // Σ_b k_b (P_bb k_b + 2 Σ_{a<b} P_ab k_a).
                     let mut quad = 0.0;
-                    for (&bi, &kb) in idx.iter().zip(k) {
+                    for (j, (&bi, &kb)) in idx.iter().zip(k).enumerate() {
                         let col = &p[bi * m..(bi + 1) * m];
-                        let s: f64 = idx.iter().zip(k).map(|(&a, &ka)| col[a] * ka).sum();
-                        quad += kb * s;
+                        let below: f64 = idx[..j]
+                            .iter()
+                            .zip(&k[..j])
+                            .map(|(&a, &ka)| col[a] * ka)
+                            .sum();
+                        quad += kb * (col[bi] * kb + 2.0 * below);
                     }
                     prior - quad
                 })

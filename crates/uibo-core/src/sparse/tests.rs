@@ -575,3 +575,43 @@ fn expected_kernel_model_converges_to_the_exact_gp() {
     );
     assert!(gaps[2].1 < 1e-4 && gaps[0].1 > 10.0 * gaps[1].1, "{gaps:?}");
 }
+
+/// Queries whose near inducing points are a small part of `M` take the gather path (not the
+/// block product); it equals the dense form to the truncation's order.
+#[test]
+fn predictions_over_a_few_near_points_equal_the_dense_form() {
+    let (inputs, y) = data(150, 23);
+    let kernel = SquaredExponential::new(&[0.04, 0.04], 1.0).unwrap();
+    let grid = InducingGrid::regular(&[(0.0, 1.0), (0.0, 1.0)], &[30, 30]).unwrap();
+    let mut model = SparseGp::on_grid(kernel.clone(), 0.1, 3.0, grid.clone()).unwrap();
+    model.add_all(&inputs, &y).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut q = Inputs::empty(2).unwrap();
+    for _ in 0..300 {
+        let u = [rng.random::<f64>(), rng.random::<f64>()];
+        q.push(&GaussianInput::diagonal(&u, &[1e-4, 2e-4]).unwrap())
+            .unwrap();
+    }
+    // The near points of each query: about 14 × 14 of the 900, far below the product's cut.
+    let mut local = Local::default();
+    assert!(model.local_psi1(q.get(0), &mut local));
+    assert!(local.idx.len() < 300, "{}", local.idx.len());
+    let jitter = DEFAULT_JITTER * kernel.variance();
+    let (_, means, vars) =
+        expected_kernel_reference(&kernel, 0.1, 3.0, &grid.points(), jitter, &inputs, &y, &q);
+    let (m, v) = model.predict(&q).unwrap();
+    for j in 0..q.len() {
+        assert!(
+            (m[j] - means[j]).abs() < 1e-6,
+            "mean {j}: {} vs {}",
+            m[j],
+            means[j]
+        );
+        assert!(
+            (v[j] - vars[j]).abs() < 1e-6,
+            "var {j}: {} vs {}",
+            v[j],
+            vars[j]
+        );
+    }
+}
