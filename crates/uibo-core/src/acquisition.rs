@@ -30,18 +30,19 @@
 //! * [`Acquisition::with_information`]: the variance the point acquisition reads is
 //!   `σf² ρ(x)`, the relative variance reduction over a reference set that an observation at
 //!   `x` (with the input covariance `Σ_e(x)` the GP would store it with) would bring
-//!   ([`VarianceReduction`]), instead of the variance at the target.
+//!   ([`VarianceReduction`](crate::information::VarianceReduction) for the exact GP,
+//!   [`crate::sparse::SparseReduction`] for the sparse one), instead of the variance at the
+//!   target.
 
 use std::borrow::Cow;
+use std::sync::Arc;
 
 use nalgebra::DMatrix;
 
 use crate::arrival::{ArrivalQuery, TargetCovariances, covariance_gradient};
 use crate::error::{Error, Result, check_dim, check_finite, check_nonnegative};
-use crate::gp::FittedGp;
-use crate::information::VarianceReduction;
 use crate::input::{CovRef, Covariance, GaussianInput, InputRef, Inputs};
-use crate::kernel::ExpectedKernelGradient;
+use crate::surrogate::{ReductionTerm, Surrogate};
 use crate::unscented::SigmaOffsets;
 
 /// The value of a point acquisition and its partial derivatives with respect to the posterior
@@ -267,21 +268,21 @@ pub trait Objective: Send + Sync {
 
 /// An acquisition `h(x)` on a fitted GP (see the [module docs](self)), to be maximised.
 #[derive(Debug, Clone)]
-pub struct Acquisition<'a, K, A> {
-    posterior: &'a FittedGp<K>,
+pub struct Acquisition<'a, P: ?Sized, A> {
+    posterior: &'a P,
     point: A,
     query: QueryModel,
     distance: Option<Distance>,
     arrival: Option<ArrivalQuery<'a>>,
-    information: Option<VarianceReduction<'a, K>>,
+    information: Option<Arc<dyn ReductionTerm + 'a>>,
 }
 
-impl<'a, K: ExpectedKernelGradient, A: PointAcquisition> Acquisition<'a, K, A> {
+impl<'a, P: Surrogate + ?Sized, A: PointAcquisition> Acquisition<'a, P, A> {
     /// `h(x) = Σ_i w^i a(Q_i(x))` on `posterior` under `query`, without a distance term.
     ///
     /// Errors if the query model's dimension does not match the GP's.
-    pub fn new(posterior: &'a FittedGp<K>, point: A, query: QueryModel) -> Result<Self> {
-        let dim = posterior.gp().dim();
+    pub fn new(posterior: &'a P, point: A, query: QueryModel) -> Result<Self> {
+        let dim = posterior.dim();
         match &query {
             QueryModel::Point => {}
             QueryModel::Distribution(c) => match c {
@@ -309,7 +310,7 @@ impl<'a, K: ExpectedKernelGradient, A: PointAcquisition> Acquisition<'a, K, A> {
     pub fn with_arrival(mut self, arrival: ArrivalQuery<'a>) -> Result<Self> {
         check_dim(
             "arrival model dimension",
-            self.posterior.gp().dim(),
+            self.posterior.dim(),
             arrival.dim(),
         )?;
         self.arrival = Some(arrival);
@@ -317,11 +318,12 @@ impl<'a, K: ExpectedKernelGradient, A: PointAcquisition> Acquisition<'a, K, A> {
     }
 
     /// Reads the relative variance reduction `σf² ρ(x)` over the rows of `reference`
-    /// (`G × D`) as the variance (see [`VarianceReduction`]).
+    /// (`G × D`) as the variance (see [`crate::information`]; the posterior builds the term,
+    /// [`Surrogate::variance_reduction`]).
     ///
     /// Errors if `reference` is empty, of the wrong dimension or not finite.
     pub fn with_information(mut self, reference: &DMatrix<f64>) -> Result<Self> {
-        self.information = Some(VarianceReduction::new(self.posterior, reference)?);
+        self.information = Some(self.posterior.variance_reduction(reference)?);
         Ok(self)
     }
 
@@ -334,7 +336,7 @@ impl<'a, K: ExpectedKernelGradient, A: PointAcquisition> Acquisition<'a, K, A> {
 
     /// Adds the distance penalty `-γ ‖x - from‖` (`γ ≥ 0`).
     pub fn with_distance(mut self, from: &[f64], weight: f64) -> Result<Self> {
-        check_dim("distance origin", self.posterior.gp().dim(), from.len())?;
+        check_dim("distance origin", self.posterior.dim(), from.len())?;
         for (q, &v) in from.iter().enumerate() {
             check_finite("distance origin", Some(q), v)?;
         }
@@ -347,7 +349,7 @@ impl<'a, K: ExpectedKernelGradient, A: PointAcquisition> Acquisition<'a, K, A> {
     }
 
     /// The posterior this acquisition reads.
-    pub fn posterior(&self) -> &'a FittedGp<K> {
+    pub fn posterior(&self) -> &'a P {
         self.posterior
     }
 
@@ -388,7 +390,7 @@ impl<'a, K: ExpectedKernelGradient, A: PointAcquisition> Acquisition<'a, K, A> {
 
     /// `σf²`, the prior variance at a point: the scale of the information term.
     fn signal_variance(&self, x: &[f64]) -> f64 {
-        self.posterior.gp().prior_variance(InputRef::point(x))
+        self.posterior.prior_variance(InputRef::point(x))
     }
 
     /// `h(x)` with the arrival covariances held at `covs`, and its gradient with respect to
@@ -505,13 +507,13 @@ impl<'a, K: ExpectedKernelGradient, A: PointAcquisition> Acquisition<'a, K, A> {
     }
 }
 
-impl<K: ExpectedKernelGradient, A: PointAcquisition> Objective for Acquisition<'_, K, A> {
+impl<P: Surrogate + ?Sized, A: PointAcquisition> Objective for Acquisition<'_, P, A> {
     fn dim(&self) -> usize {
-        self.posterior.gp().dim()
+        self.posterior.dim()
     }
 
     /// All `m × (queries per target)` GP queries go through one batched
-    /// [`FittedGp::predict`].
+    /// [`Surrogate::predict`].
     fn values(&self, points: &DMatrix<f64>) -> Result<Vec<f64>> {
         check_dim("target dimension", self.dim(), points.ncols())?;
         if self.is_target_dependent() {
@@ -548,7 +550,7 @@ impl<K: ExpectedKernelGradient, A: PointAcquisition> Objective for Acquisition<'
     }
 }
 
-impl<K: ExpectedKernelGradient, A: PointAcquisition> Acquisition<'_, K, A> {
+impl<P: Surrogate + ?Sized, A: PointAcquisition> Acquisition<'_, P, A> {
     /// `h` at the rows of `points` from the posterior moments of their GP queries (as laid out
     /// by [`Acquisition::query_inputs`]: `queries per target` consecutive entries per row), e.g.
     /// from a [`crate::gp::QueryCache`].
@@ -622,7 +624,8 @@ pub(crate) mod tests {
     use super::*;
     use crate::arrival::ArrivalCovariance;
     use crate::arrival::test_models::Growing;
-    use crate::gp::GpParams;
+    use crate::gp::{FittedGp, GpParams};
+    use crate::information::VarianceReduction;
     use crate::kernel::{Kernel, SquaredExponential};
     use crate::unscented::sigma_points;
     use proptest::prelude::*;
@@ -683,7 +686,7 @@ pub(crate) mod tests {
     }
 
     /// Central finite differences of `obj.values` at `x`, step `h`.
-    fn finite_difference(obj: &dyn Objective, x: &[f64], h: f64) -> Vec<f64> {
+    pub(crate) fn finite_difference(obj: &dyn Objective, x: &[f64], h: f64) -> Vec<f64> {
         (0..x.len())
             .map(|q| {
                 let mut a = x.to_vec();

@@ -37,9 +37,10 @@ use crate::gp::FittedGp;
 use crate::input::{InputRef, Inputs};
 use crate::kernel::ExpectedKernelGradient;
 use crate::linalg;
+use crate::surrogate::ReductionTerm;
 
 /// `I_0` below this is treated as "no reference point within reach": `ρ = 0`.
-const TINY: f64 = 1e-300;
+pub(crate) const TINY: f64 = 1e-300;
 
 /// The variance reduction over a fixed reference set on one posterior (see the
 /// [module docs](self)). Building it costs one `O(n² G)` solve; each target then costs
@@ -207,8 +208,49 @@ impl<'a, K: ExpectedKernelGradient> VarianceReduction<'a, K> {
     }
 }
 
+impl<K: ExpectedKernelGradient> ReductionTerm for VarianceReduction<'_, K> {
+    fn reductions(&self, hypothetical: &Inputs) -> Result<Vec<Reduction>> {
+        VarianceReduction::reductions(self, hypothetical)
+    }
+
+    fn ratio_and_gradient(&self, u: InputRef<'_>, grad: &mut [f64]) -> Result<Reduction> {
+        VarianceReduction::ratio_and_gradient(self, u, grad)
+    }
+}
+
+/// `I_0(x) = Σ_j k(z_j, x)² / (k(x, x) + σn²)` over the reference points `z_j` (`sf2 =
+/// k(x, x)`), with its gradient `Σ_j 2 k(z_j, x) ∂k(z_j, x)/∂x / (k(x, x) + σn²)` written into
+/// `grad` if given.
+pub(crate) fn prior_total<K: ExpectedKernelGradient>(
+    kernel: &K,
+    reference: &Inputs,
+    x: &[f64],
+    sf2: f64,
+    noise_var: f64,
+    mut grad: Option<&mut [f64]>,
+) -> f64 {
+    let dim = x.len();
+    let point = InputRef::point(x);
+    let d0 = sf2 + noise_var;
+    let mut kg = vec![0.0; dim];
+    if let Some(g) = grad.as_deref_mut() {
+        g.iter_mut().for_each(|v| *v = 0.0);
+    }
+    let mut total = 0.0;
+    for j in 0..reference.len() {
+        let k = kernel.expected_mean_grad(point, reference.get(j), &mut kg);
+        total += k * k;
+        if let Some(g) = grad.as_deref_mut() {
+            for q in 0..dim {
+                g[q] += 2.0 * k * kg[q] / d0;
+            }
+        }
+    }
+    total / d0
+}
+
 /// The checked [`Reduction`] from its parts (`s²` is the new observation's variance).
-fn finish(total: f64, prior_total: f64, s2: f64) -> Result<Reduction> {
+pub(crate) fn finish(total: f64, prior_total: f64, s2: f64) -> Result<Reduction> {
     if s2.is_nan() || s2 <= 0.0 || !total.is_finite() || !prior_total.is_finite() {
         return Err(Error::Numerical {
             what: "variance reduction".into(),

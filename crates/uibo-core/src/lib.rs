@@ -48,6 +48,8 @@
 //! | [`unscented`] | sigma points |
 //! | [`arrival`] | arrival models ([`arrival::ArrivalCovariance`], [`arrival::ConstantArrival`]) |
 //! | [`information`] | the variance-reduction information term ([`information::VarianceReduction`]) |
+//! | [`sparse`] | the sparse GP over Gaussian inputs ([`sparse::SparseGp`]), its inducing grids |
+//! | [`surrogate`] | the posterior interface of the acquisitions ([`surrogate::Surrogate`]), the planner's [`surrogate::Model`] |
 //!
 //! The rule: every item has exactly one public path, its module's, except the root set above,
 //! which is also reachable at the root (and only there for [`Error`] and [`Result`]). Nothing
@@ -70,6 +72,7 @@ pub mod planner;
 pub mod psi;
 pub mod safety;
 pub mod sparse;
+pub mod surrogate;
 pub mod unscented;
 
 pub use error::{Error, Result};

@@ -59,11 +59,13 @@ use crate::acquisition::{
 };
 use crate::arrival::{ArrivalModel, ArrivalQuery};
 use crate::error::{Error, Result, check_dim, check_finite, check_nonnegative};
-use crate::gp::{FittedGp, Gp, QueryCache};
+use crate::gp::{Gp, QueryCache};
 use crate::input::{Covariance, GaussianInput, Inputs};
 use crate::kernel::ExpectedKernelGradient;
 use crate::learn::{LearnOptions, LearnReport};
 use crate::safety::{PathCovariances, SafetyOptions};
+use crate::sparse::{DEFAULT_SPACING, DEFAULT_TRUNCATION, InducingGrid, InputModel, SparseGp};
+use crate::surrogate::{Model, Surrogate};
 use crate::unscented::{DEFAULT_UNSCENTED_K, SigmaOffsets};
 
 /// Which model and query the planner uses (the paper's BO, UBO and UIBO).
@@ -254,6 +256,72 @@ pub struct PlannerConfig<K> {
     pub seed: u64,
     /// A cheaper refinement budget for large posteriors.
     pub large_posterior: LargePosterior,
+    /// When to move from the exact GP to the sparse GP (`None`: never). On by default, above
+    /// 10,000 observations.
+    pub sparse: Option<SparseSwitch>,
+}
+
+/// When and how the planner replaces its exact GP by the sparse GP over Gaussian inputs
+/// ([`SparseGp`], docs/method.md §10): once it holds more than `above` observations, the
+/// planner builds a sparse GP with the current hyperparameters and effective prior mean on a
+/// regular grid over the planner's box ([`InducingGrid::covering_at_most`]), adds every
+/// observation to it, and from then on adds each new one in `O(W²)`. A relearn on the sparse GP
+/// maximises its bound and then rebuilds the grid for the learnt lengthscales.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SparseSwitch {
+    /// The planner is sparse with more than this many observations (`≥ 1`).
+    pub above: usize,
+    /// Grid spacing in lengthscales ([`InducingGrid::covering`]), `> 0`.
+    pub spacing: f64,
+    /// The most inducing points `M` (`≥ 1`): a finer covering grid is coarsened to fit. Each
+    /// posterior refresh (once per observation, at the next suggest) costs `O(M³)`.
+    pub max_inducing: usize,
+    /// The truncation tolerance `τ ∈ [0, 1)` of the local terms.
+    pub truncation: f64,
+    /// Which uncertain-input model the sparse GP approximates.
+    pub input_model: InputModel,
+}
+
+impl Default for SparseSwitch {
+    /// Above 10,000 observations; every 0.6 lengthscales, at most 2,048 inducing points;
+    /// `τ = 1e-8`; the expected-kernel model (the exact GP's).
+    fn default() -> Self {
+        SparseSwitch {
+            above: 10_000,
+            spacing: DEFAULT_SPACING,
+            max_inducing: 2048,
+            truncation: DEFAULT_TRUNCATION,
+            input_model: InputModel::ExpectedKernel,
+        }
+    }
+}
+
+impl SparseSwitch {
+    /// Errors naming the field: `above ≥ 1`, `spacing > 0` and finite, `max_inducing ≥ 1`,
+    /// `truncation ∈ [0, 1)`.
+    pub fn check(&self) -> Result<()> {
+        if self.above == 0 {
+            return Err(Error::Invalid {
+                what: "sparse above".into(),
+                reason: "must be ≥ 1".into(),
+            });
+        }
+        crate::error::check_positive("sparse spacing", None, self.spacing)?;
+        if self.max_inducing == 0 {
+            return Err(Error::Invalid {
+                what: "sparse max_inducing".into(),
+                reason: "must be ≥ 1".into(),
+            });
+        }
+        check_nonnegative("sparse truncation", self.truncation)?;
+        if self.truncation >= 1.0 {
+            return Err(Error::Invalid {
+                what: "sparse truncation".into(),
+                reason: format!("must be < 1, got {}", self.truncation),
+            });
+        }
+        Ok(())
+    }
 }
 
 /// With more than `above` observations each refinement evaluation reads an `n × n` Cholesky
@@ -324,7 +392,14 @@ impl<K: ExpectedKernelGradient> PlannerConfig<K> {
             large_posterior: LargePosterior::default(),
             safety: None,
             seed: 0,
+            sparse: Some(SparseSwitch::default()),
         }
+    }
+
+    /// Sets when the planner moves to the sparse GP (`None`: never).
+    pub fn with_sparse(mut self, sparse: Option<SparseSwitch>) -> Self {
+        self.sparse = sparse;
+        self
     }
 
     /// Sets the method.
@@ -419,7 +494,9 @@ impl<K: ExpectedKernelGradient> PlannerConfig<K> {
     ///   evaluation (what [`Gp::learn`] would refuse at the first relearn);
     /// * `relearn`: not `Every(0)`;
     /// * `optimiser`: at least one candidate, finite non-negative tolerances;
-    /// * `safety`: see [`SafetyOptions::check`].
+    /// * `safety`: see [`SafetyOptions::check`];
+    /// * `sparse`: see [`SparseSwitch::check`], and the kernel must be the SE kernel
+    ///   ([`Kernel::squared_exponential`](crate::kernel::Kernel::squared_exponential)).
     ///
     /// The method, acquisition, seed and `large_posterior` take any value.
     pub fn check(mut self) -> Result<CheckedPlannerConfig<K>> {
@@ -463,6 +540,17 @@ impl<K: ExpectedKernelGradient> PlannerConfig<K> {
         }
         if let Some(s) = &self.safety {
             s.check()?;
+        }
+        if let Some(s) = &self.sparse {
+            s.check()?;
+            if self.gp.kernel().squared_exponential().is_none() {
+                return Err(Error::Invalid {
+                    what: "sparse".into(),
+                    reason: "the sparse GP needs the squared-exponential kernel (set sparse to \
+                             None for this kernel)"
+                        .into(),
+                });
+            }
         }
         let cov = check_query_covariance(&self.query_covariance, dim)?;
         check_finite("unscented_k", None, self.unscented_k)?;
@@ -565,7 +653,7 @@ pub struct Planner<K> {
     query: QueryModel,
     inputs: Inputs,
     targets: Vec<f64>,
-    posterior: Option<FittedGp<K>>,
+    posterior: Option<Model<K>>,
     since_learn: usize,
     relearns: u64,
     scan: ScanCache,
@@ -607,9 +695,10 @@ impl<K: ExpectedKernelGradient> Planner<K> {
         &self.gp
     }
 
-    /// The posterior the acquisition reads (on the input means for BO and UBO), `None` before
-    /// the first observation.
-    pub fn posterior(&self) -> Option<&FittedGp<K>> {
+    /// The posterior the acquisition reads (on the input means for BO and UBO): the exact GP,
+    /// or the sparse GP above [`PlannerConfig::sparse`]'s threshold; `None` before the first
+    /// observation.
+    pub fn posterior(&self) -> Option<&Model<K>> {
         self.posterior.as_ref()
     }
 
@@ -660,18 +749,31 @@ impl<K: ExpectedKernelGradient> Planner<K> {
         self.add(input, value)
     }
 
-    /// Updates the posterior in O(n²) (a full fit for the first observation), then relearns if
-    /// the policy says so. Nothing is stored if the observation is invalid.
+    /// Updates the posterior in O(n²) (a full fit for the first observation; `O(W²)` once
+    /// sparse), moves to the sparse GP when the count passes [`SparseSwitch::above`], then
+    /// relearns if the policy says so. Nothing is stored if the observation is invalid.
     fn add(&mut self, input: GaussianInput, value: f64) -> Result<()> {
         check_dim("observation dimension", self.gp.dim(), input.dim())?;
         check_finite("observation", Some(self.len()), value)?;
         let model_input = self.model_input(&input)?;
-        match &mut self.posterior {
-            Some(post) => post.add(&model_input, value)?,
-            None => {
+        let switch = match (&self.posterior, &self.config.sparse) {
+            (Some(Model::Exact(post)), Some(s)) if self.len() >= s.above => Some((*s, post.mean())),
+            _ => None,
+        };
+        match (&mut self.posterior, switch) {
+            (Some(_), Some((s, mean))) => {
+                let mut inputs = self.model_inputs();
+                inputs.push(&model_input)?;
+                let mut targets = self.targets.clone();
+                targets.push(value);
+                let model = self.sparse_model(&s, &self.gp, mean, &inputs, &targets)?;
+                self.posterior = Some(Model::Sparse(Box::new(model)));
+            }
+            (Some(post), None) => post.add(&model_input, value)?,
+            (None, _) => {
                 let mut first = Inputs::empty(self.gp.dim())?;
                 first.push(&model_input)?;
-                self.posterior = Some(self.gp.fit(&first, &[value])?);
+                self.posterior = Some(Model::Exact(Box::new(self.gp.fit(&first, &[value])?)));
             }
         }
         self.inputs.push(&input)?;
@@ -696,10 +798,33 @@ impl<K: ExpectedKernelGradient> Planner<K> {
         }
         let mut options = options.clone();
         options.seed = self.config.seed.wrapping_add(1).wrapping_add(self.relearns);
-        let (posterior, report) = self
-            .gp
-            .learn(&self.model_inputs(), &self.targets, &options)?;
-        self.gp = posterior.gp().clone();
+        let (posterior, report) = match (&self.posterior, &self.config.sparse) {
+            (Some(Model::Sparse(sparse)), Some(switch)) => {
+                let (learnt, report) = sparse.learn(&options)?;
+                let gp = self.gp.with_log_params(&learnt.log_params())?;
+                let rebuilt = self.sparse_model(
+                    switch,
+                    &gp,
+                    learnt.mean(),
+                    &self.model_inputs(),
+                    &self.targets,
+                )?;
+                let model = if rebuilt.grid() == learnt.grid() {
+                    learnt
+                } else {
+                    rebuilt
+                };
+                self.gp = gp;
+                (Model::Sparse(Box::new(model)), report)
+            }
+            _ => {
+                let (posterior, report) =
+                    self.gp
+                        .learn(&self.model_inputs(), &self.targets, &options)?;
+                self.gp = posterior.gp().clone();
+                (Model::Exact(Box::new(posterior)), report)
+            }
+        };
         self.posterior = Some(posterior);
         self.since_learn = 0;
         self.relearns += 1;
@@ -806,9 +931,39 @@ impl<K: ExpectedKernelGradient> Planner<K> {
         )
     }
 
+    /// The sparse GP of `switch` with `gp`'s hyperparameters and the prior mean `mean` on a grid
+    /// over the box, holding `inputs` and `targets` (the method's model inputs).
+    fn sparse_model(
+        &self,
+        switch: &SparseSwitch,
+        gp: &Gp<K>,
+        mean: f64,
+        inputs: &Inputs,
+        targets: &[f64],
+    ) -> Result<SparseGp> {
+        let kernel = gp
+            .kernel()
+            .squared_exponential()
+            .ok_or_else(|| Error::Invalid {
+                what: "sparse".into(),
+                reason: "the sparse GP needs the squared-exponential kernel".into(),
+            })?;
+        let grid = InducingGrid::covering_at_most(
+            &self.config.bounds,
+            kernel.lengthscales(),
+            switch.spacing,
+            switch.max_inducing,
+        )?;
+        let mut model = SparseGp::on_grid(kernel, gp.noise_std(), mean, grid)?
+            .with_truncation(switch.truncation)?
+            .with_input_model(switch.input_model)?;
+        model.add_all(inputs, targets)?;
+        Ok(model)
+    }
+
     /// EI's incumbent: the lowest posterior mean, under the method's query model, at the means
     /// of the observations.
-    fn incumbent(&self, post: &FittedGp<K>) -> Result<f64> {
+    fn incumbent(&self, post: &Model<K>) -> Result<f64> {
         let mean = Acquisition::new(post, PosteriorMean, self.query.clone())?;
         let values = mean.values(&self.inputs.means())?;
         values
@@ -837,10 +992,10 @@ impl<K: ExpectedKernelGradient> Planner<K> {
     /// with the target-dependent arrival covariances of `arrival` if any.
     fn acquisition<'a>(
         &self,
-        post: &'a FittedGp<K>,
+        post: &'a Model<K>,
         here: &[f64],
         arrival: Option<ArrivalQuery<'a>>,
-    ) -> Result<Acquisition<'a, K, Chosen>> {
+    ) -> Result<Acquisition<'a, Model<K>, Chosen>> {
         let point = match self.config.acquisition {
             AcquisitionKind::Ducb | AcquisitionKind::Ucb => Chosen::Lcb(Lcb {
                 kappa: self.config.kappa,
@@ -865,12 +1020,13 @@ impl<K: ExpectedKernelGradient> Planner<K> {
     }
 
     /// [`crate::acq_optim::maximize`] with the candidate scan's posterior moments taken from
-    /// the incremental [`QueryCache`] (same candidates, same values up to rounding, O(n q) per
-    /// new observation instead of O(n² q)); the current estimate is scanned directly.
+    /// the incremental [`QueryCache`] for the exact GP (same candidates, same values up to
+    /// rounding, O(n q) per new observation instead of O(n² q)) or predicted directly by the
+    /// sparse GP; the current estimate is scanned directly.
     fn maximize_cached(
         &self,
-        acq: &Acquisition<'_, K, Chosen>,
-        post: &FittedGp<K>,
+        acq: &Acquisition<'_, Model<K>, Chosen>,
+        post: &Model<K>,
         here: &[f64],
         options: &AcqOptimOptions,
     ) -> Result<AcqOptimum> {
@@ -905,7 +1061,16 @@ impl<K: ExpectedKernelGradient> Planner<K> {
                 what: "scan cache".into(),
             });
         };
-        let (mean, var) = cache.moments(post)?;
+        let (mean, var) = match post {
+            Model::Exact(exact) => cache.moments(exact)?,
+            Model::Sparse(sparse) => {
+                let p = Surrogate::predict(sparse.as_ref(), cache.queries())?;
+                (
+                    p.mean.as_slice().to_vec(),
+                    p.latent_variance.as_slice().to_vec(),
+                )
+            }
+        };
         let mut values = acq.values_from_moments(cand, &mean, &var)?;
         let scan = scan_points(bounds, &[here.to_vec()], options)?;
         let last = scan.nrows() - 1;

@@ -30,10 +30,9 @@ use crate::acq_optim::{AcqOptimOptions, refine_from_scan, scan_points};
 use crate::acquisition::Objective;
 use crate::arrival::{ArrivalQuery, covariance_gradient};
 use crate::error::{Error, Result, check_dim, check_finite, check_positive};
-use crate::gp::FittedGp;
 use crate::input::{CovRef, Covariance, InputRef, Inputs};
-use crate::kernel::ExpectedKernelGradient;
 use crate::planner::Suggestion;
+use crate::surrogate::Surrogate;
 
 /// Large enough that any violation dominates `h` during a forbidding refinement.
 const FORBID_WEIGHT: f64 = 1e4;
@@ -113,10 +112,10 @@ impl SafetyOptions {
     /// penalised or constrained by the risk of the straight path from `here` on `posterior`
     /// (see the [module docs](self)). `path_covariances` says how path samples are spread
     /// ([`PathCovariances`]).
-    pub(crate) fn suggest<K: ExpectedKernelGradient>(
+    pub(crate) fn suggest<P: Surrogate + ?Sized>(
         &self,
         acquisition: &dyn Objective,
-        posterior: &FittedGp<K>,
+        posterior: &P,
         here: &[f64],
         path_covariances: PathCovariances<'_>,
         bounds: &[(f64, f64)],
@@ -210,24 +209,24 @@ enum Spread<'a> {
 
 /// The straight path from a start to targets, scored by the upper bound of the cost.
 #[derive(Debug, Clone)]
-pub struct PathRisk<'a, K> {
-    posterior: &'a FittedGp<K>,
+pub struct PathRisk<'a, P: ?Sized> {
+    posterior: &'a P,
     start: Vec<f64>,
     spread: Spread<'a>,
     fractions: Vec<f64>,
     beta: f64,
 }
 
-impl<'a, K: ExpectedKernelGradient> PathRisk<'a, K> {
+impl<'a, P: Surrogate + ?Sized> PathRisk<'a, P> {
     /// Path samples from `start` with `samples` points, spread as `covariances` says.
     pub fn new(
-        posterior: &'a FittedGp<K>,
+        posterior: &'a P,
         start: &[f64],
         samples: usize,
         beta: f64,
         covariances: PathCovariances<'a>,
     ) -> Result<Self> {
-        let dim = posterior.gp().dim();
+        let dim = posterior.dim();
         check_dim("path start", dim, start.len())?;
         for (q, &v) in start.iter().enumerate() {
             check_finite("path start", Some(q), v)?;
@@ -401,18 +400,18 @@ fn blend(
 
 /// `h(x) - (w / S) Σ_t max(0, u_t(x) - τ)²`: an objective penalised by the excess of the cost's
 /// upper bound over the threshold along the path to `x`.
-pub struct SafeObjective<'a, 'b, K> {
+pub struct SafeObjective<'a, 'b, P: ?Sized> {
     inner: &'b dyn Objective,
-    path: &'b PathRisk<'a, K>,
+    path: &'b PathRisk<'a, P>,
     threshold: f64,
     weight: f64,
 }
 
-impl<'a, 'b, K: ExpectedKernelGradient> SafeObjective<'a, 'b, K> {
+impl<'a, 'b, P: Surrogate + ?Sized> SafeObjective<'a, 'b, P> {
     /// Penalises `inner` with weight `weight > 0` above `threshold`.
     pub fn new(
         inner: &'b dyn Objective,
-        path: &'b PathRisk<'a, K>,
+        path: &'b PathRisk<'a, P>,
         threshold: f64,
         weight: f64,
     ) -> Result<Self> {
@@ -428,7 +427,7 @@ impl<'a, 'b, K: ExpectedKernelGradient> SafeObjective<'a, 'b, K> {
     }
 }
 
-impl<K: ExpectedKernelGradient> Objective for SafeObjective<'_, '_, K> {
+impl<P: Surrogate + ?Sized> Objective for SafeObjective<'_, '_, P> {
     fn dim(&self) -> usize {
         self.inner.dim()
     }
@@ -462,7 +461,7 @@ impl<K: ExpectedKernelGradient> Objective for SafeObjective<'_, '_, K> {
 mod tests {
     use super::*;
     use crate::acquisition::{Acquisition, Lcb, QueryModel};
-    use crate::gp::GpParams;
+    use crate::gp::{FittedGp, GpParams};
     use crate::input::GaussianInput;
     use crate::kernel::SquaredExponential;
     use proptest::prelude::*;

@@ -5,8 +5,10 @@
 use nalgebra::DMatrix;
 use uibo_core::acq_optim::{AcqOptimOptions, maximize};
 use uibo_core::acquisition::{Acquisition, Lcb, QueryModel};
-use uibo_core::planner::{AcquisitionKind, Method, RelearnPolicy};
+use uibo_core::planner::{AcquisitionKind, Method, RelearnPolicy, SparseSwitch};
 use uibo_core::safety::SafetyMode;
+use uibo_core::sparse::{DEFAULT_SPACING, InducingGrid, SparseGp};
+use uibo_core::surrogate::Surrogate;
 use uibo_core::{
     Error, Gp, GpParams, Inputs, LearnOptions, Planner, PlannerConfig, SafetyOptions,
     SquaredExponential,
@@ -176,7 +178,7 @@ fn relearning_every_n_observations_changes_the_hyperparameters_and_fixed_ones_st
     drive(&mut planner, 1);
     assert_ne!(planner.gp().log_params(), gp().log_params());
     assert_eq!(
-        planner.posterior().unwrap().gp().log_params(),
+        planner.posterior().unwrap().log_params(),
         planner.gp().log_params()
     );
 
@@ -473,4 +475,142 @@ fn when_no_path_is_safe_the_least_risky_target_is_returned_and_flagged() {
     assert!(risk > 0.0);
     // the least risky path stays out of the wall: its risk is well below the wall's 7
     assert!(risk < 5.0 && s.target[0] < 0.45, "{s:?}");
+}
+
+fn sparse_above(above: usize) -> Option<SparseSwitch> {
+    Some(SparseSwitch {
+        above,
+        ..SparseSwitch::default()
+    })
+}
+
+/// Independent reference: the sparse GP built by hand from the planner's observations on the
+/// grid the switch documents; the suggestion is the optimum of the same acquisition on it.
+#[test]
+fn above_the_sparse_threshold_the_planner_reads_a_sparse_gp_of_every_observation() {
+    let config = PlannerConfig::new(gp(), unit())
+        .with_method(Method::Bo)
+        .with_sparse(sparse_above(20));
+    let mut planner = Planner::new(config).unwrap();
+    drive(&mut planner, 20);
+    assert!(planner.posterior().unwrap().exact().is_some());
+    drive(&mut planner, 15);
+    let sparse = planner
+        .posterior()
+        .unwrap()
+        .sparse()
+        .expect("sparse above 20 observations");
+    assert_eq!(sparse.len(), 35);
+    let (inputs, z) = planner.observations();
+    let grid = InducingGrid::covering(&unit(), &[0.1, 0.1], DEFAULT_SPACING).unwrap();
+    let kernel = SquaredExponential::isotropic(2, 0.1, 1.0).unwrap();
+    let mut by_hand = SparseGp::on_grid(kernel, 0.1, 3.0, grid).unwrap();
+    by_hand.add_all(&inputs.to_points(), z).unwrap();
+    let q = Inputs::from_points(&DMatrix::from_row_slice(
+        3,
+        2,
+        &[0.1, 0.2, 0.5, 0.5, 0.9, 0.7],
+    ))
+    .unwrap();
+    let a = Surrogate::predict(sparse, &q).unwrap();
+    let b = Surrogate::predict(&by_hand, &q).unwrap();
+    assert!((&a.mean - &b.mean).abs().max() < 1e-12);
+    assert!((&a.latent_variance - &b.latent_variance).abs().max() < 1e-12);
+
+    let estimate = [0.3, 0.7];
+    let s = planner.suggest(&estimate).unwrap();
+    let acq = Acquisition::new(&by_hand, Lcb { kappa: 10.0 }, QueryModel::Point)
+        .unwrap()
+        .with_distance(&estimate, 1.0)
+        .unwrap();
+    let direct = maximize(
+        &acq,
+        &unit(),
+        &[estimate.to_vec()],
+        &AcqOptimOptions::default(),
+    )
+    .unwrap();
+    assert!(
+        s.target
+            .iter()
+            .zip(&direct.x)
+            .all(|(a, b)| (a - b).abs() < 1e-9),
+        "{:?} vs {:?}",
+        s.target,
+        direct.x
+    );
+    assert!((acq.value(&s.target).unwrap() - s.value).abs() < 1e-9);
+}
+
+#[test]
+fn relearning_the_sparse_gp_raises_its_bound_and_the_grid_follows_the_lengthscale() {
+    let options = LearnOptions::for_gp(&gp()).with_restarts(1, 0);
+    let config = PlannerConfig::new(gp(), unit())
+        .with_sparse(sparse_above(20))
+        .with_learning(options, RelearnPolicy::Never);
+    let mut planner = Planner::new(config).unwrap();
+    drive(&mut planner, 40);
+    let before = planner
+        .posterior()
+        .unwrap()
+        .sparse()
+        .unwrap()
+        .bound()
+        .unwrap();
+    let report = planner.relearn().unwrap().expect("learning is on");
+    assert!(
+        report.log_marginal_likelihood > before,
+        "{} vs {before}",
+        report.log_marginal_likelihood
+    );
+    let after = planner.posterior().unwrap().sparse().expect("still sparse");
+    assert_eq!(after.len(), 40);
+    assert_eq!(after.log_params(), planner.gp().log_params());
+    assert_ne!(planner.gp().log_params(), gp().log_params());
+    let ls = planner.gp().kernel().lengthscales().to_vec();
+    let expected = InducingGrid::covering_at_most(&unit(), &ls, DEFAULT_SPACING, 2048).unwrap();
+    assert_eq!(after.grid(), Some(&expected));
+    // And planning goes on from the relearnt sparse GP.
+    drive(&mut planner, 2);
+    assert_eq!(planner.posterior().unwrap().len(), 42);
+}
+
+#[test]
+fn a_bad_sparse_switch_is_refused_by_name() {
+    for (switch, name) in [
+        (
+            SparseSwitch {
+                above: 0,
+                ..SparseSwitch::default()
+            },
+            "sparse above",
+        ),
+        (
+            SparseSwitch {
+                spacing: -1.0,
+                ..SparseSwitch::default()
+            },
+            "sparse spacing",
+        ),
+        (
+            SparseSwitch {
+                max_inducing: 0,
+                ..SparseSwitch::default()
+            },
+            "sparse max_inducing",
+        ),
+        (
+            SparseSwitch {
+                truncation: 1.0,
+                ..SparseSwitch::default()
+            },
+            "sparse truncation",
+        ),
+    ] {
+        let err = PlannerConfig::new(gp(), unit())
+            .with_sparse(Some(switch))
+            .check()
+            .unwrap_err();
+        assert!(err.to_string().contains(name), "{name}: {err}");
+    }
 }

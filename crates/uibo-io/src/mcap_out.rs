@@ -32,6 +32,7 @@ use mcap::{Attachment, Compression, WriteOptions, Writer};
 use nalgebra::DMatrix;
 use serde_json::{Value, json};
 use uibo_core::Inputs;
+use uibo_core::surrogate::Surrogate;
 use uibo_sim::{Domain, IterationView, Terrain};
 
 use crate::atomic::AtomicFile;

@@ -13,6 +13,7 @@ use pyo3::types::{PyDict, PyTuple};
 use uibo_core::arrival::{ArrivalCovariance, ArrivalModel};
 use uibo_core::planner::{AcquisitionKind, Information, Method, RelearnPolicy};
 use uibo_core::safety::SafetyMode;
+use uibo_core::surrogate::Surrogate;
 use uibo_core::{LearnOptions, PlannerConfig, SafetyOptions, SquaredExponential};
 
 use crate::convert::{self, to_array1};

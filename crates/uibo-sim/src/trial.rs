@@ -11,9 +11,8 @@ use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 use uibo_core::arrival::{ArrivalModel, ConstantArrival};
 use uibo_core::planner::{Information, RelearnPolicy};
-use uibo_core::{
-    FittedGp, GpParams, Inputs, LearnOptions, Planner, PlannerConfig, SquaredExponential,
-};
+use uibo_core::surrogate::{Model, Surrogate};
+use uibo_core::{GpParams, Inputs, LearnOptions, Planner, PlannerConfig, SquaredExponential};
 
 use crate::config::{Experiment, ExperimentConfig, Hyperparameters, ObservationMode};
 use crate::domain::Domain;
@@ -88,8 +87,9 @@ pub struct TrialResult {
     pub distance: f64,
     /// Mean true vibration at the observation locations.
     pub mean_vibration: f64,
-    /// The final posterior (on input means for BO and UBO).
-    pub posterior: FittedGp<SquaredExponential>,
+    /// The final posterior (on input means for BO and UBO): the exact GP, or the sparse GP
+    /// if the trial outgrew it.
+    pub posterior: Model<SquaredExponential>,
 }
 
 /// The terrain of `trial` (common to every method).
@@ -467,8 +467,8 @@ pub fn run_trial_observed(
 }
 
 /// RMSE and WRMSE of a posterior mean at deterministic grid points against the terrain.
-pub fn evaluate(
-    posterior: &FittedGp<SquaredExponential>,
+pub fn evaluate<P: Surrogate + ?Sized>(
+    posterior: &P,
     terrain: &dyn Terrain,
     domain: &Domain,
     grid: usize,

@@ -86,6 +86,13 @@ pub trait Kernel: Clone + Send + Sync + std::fmt::Debug {
 
     /// `k(x, y)` between points.
     fn eval(&self, x: &[f64], y: &[f64]) -> f64;
+
+    /// This kernel as the squared-exponential kernel, if it is one (with the same
+    /// [`Kernel::log_params`]); the sparse GP ([`crate::sparse::SparseGp`]) needs it. `None` by
+    /// default.
+    fn squared_exponential(&self) -> Option<SquaredExponential> {
+        None
+    }
 }
 
 /// The closed-form expectation of a kernel between independent Gaussian inputs.

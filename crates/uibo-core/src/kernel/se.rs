@@ -316,6 +316,10 @@ impl Kernel for SquaredExponential {
         }
         self.variance() * (-0.5 * quad).exp()
     }
+
+    fn squared_exponential(&self) -> Option<SquaredExponential> {
+        Some(self.clone())
+    }
 }
 
 impl ExpectedKernel for SquaredExponential {

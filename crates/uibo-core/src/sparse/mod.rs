@@ -46,7 +46,9 @@ use crate::linalg::{Factor, par_for, view, view_mut};
 use crate::psi::check_inducing;
 
 mod grid;
+mod surrogate;
 use grid::{GridTables, GridTerm};
+pub use surrogate::SparseReduction;
 
 /// Relative jitter added to `K_mm`'s diagonal (times `sf²`).
 pub const DEFAULT_JITTER: f64 = 1e-10;
@@ -205,6 +207,42 @@ impl InducingGrid {
                 });
             }
             counts.push(k as usize);
+        }
+        InducingGrid::regular(bounds, &counts)
+    }
+
+    /// [`InducingGrid::covering`] with at most `max ≥ 1` points: when the covering grid has
+    /// `M > max` points, each axis's count is scaled by `(max / M)^(1/D)` (rounded down, at
+    /// least 1, then the largest counts lowered until the product fits), so the spacing widens
+    /// by the same factor in every axis.
+    pub fn covering_at_most(
+        bounds: &[(f64, f64)],
+        lengthscales: &[f64],
+        spacing: f64,
+        max: usize,
+    ) -> Result<Self> {
+        if max == 0 {
+            return Err(Error::Invalid {
+                what: "inducing grid size".into(),
+                reason: "at most 0 points".into(),
+            });
+        }
+        let full = InducingGrid::covering(bounds, lengthscales, spacing)?;
+        let m = full.len();
+        if m <= max {
+            return Ok(full);
+        }
+        let f = (max as f64 / m as f64).powf(1.0 / bounds.len() as f64);
+        let mut counts: Vec<usize> = full
+            .axes
+            .iter()
+            .map(|a| ((a.len() as f64 * f).floor() as usize).max(1))
+            .collect();
+        while counts.iter().product::<usize>() > max {
+            let Some(big) = counts.iter_mut().filter(|c| **c > 1).max_by_key(|c| **c) else {
+                break;
+            };
+            *big -= 1;
         }
         InducingGrid::regular(bounds, &counts)
     }

@@ -615,3 +615,27 @@ fn predictions_over_a_few_near_points_equal_the_dense_form() {
         );
     }
 }
+
+#[test]
+fn a_capped_covering_grid_widens_every_axis_evenly() {
+    let bounds = [(0.0, 100.0), (0.0, 50.0)];
+    let full = InducingGrid::covering(&bounds, &[3.0, 3.0], 0.6).unwrap();
+    // ⌈100 / 1.8⌉ + 1 = 57 and ⌈50 / 1.8⌉ + 1 = 29 points.
+    assert_eq!(full.axes()[0].len(), 57);
+    assert_eq!(full.axes()[1].len(), 29);
+    assert_eq!(
+        InducingGrid::covering_at_most(&bounds, &[3.0, 3.0], 0.6, 57 * 29).unwrap(),
+        full
+    );
+    let capped = InducingGrid::covering_at_most(&bounds, &[3.0, 3.0], 0.6, 800).unwrap();
+    assert!(capped.len() <= 800, "{}", capped.len());
+    // Scaled by √(800 / 1653) ≈ 0.696: 39 and 20 points, both spacings ≈ 1.44× wider.
+    assert_eq!(capped.axes()[0].len(), 39);
+    assert_eq!(capped.axes()[1].len(), 20);
+    assert!(capped.is_regular());
+    assert_eq!(capped.axes()[0][0], 0.0);
+    assert_eq!(capped.axes()[0][38], 100.0);
+    let one = InducingGrid::covering_at_most(&bounds, &[3.0, 3.0], 0.6, 1).unwrap();
+    assert_eq!(one.len(), 1);
+    assert!(InducingGrid::covering_at_most(&bounds, &[3.0, 3.0], 0.6, 0).is_err());
+}
