@@ -443,6 +443,10 @@ impl Psi2State {
         if self.pending.is_empty() {
             return;
         }
+        if self.dense_pays() {
+            self.flush_dense();
+            return;
+        }
         let mut order: Vec<usize> = (0..self.pending.len()).collect();
         order.sort_by_key(|&k| self.pending[k].key());
         let m = self.upper.nrows();
@@ -457,6 +461,65 @@ impl Psi2State {
                 for &k in &order {
                     pending[k].accumulate(tables, block, m, cols.clone());
                 }
+            });
+        self.pending.clear();
+    }
+}
+
+impl Psi2State {
+    /// Whether every pending term is rank-one and their near points cover so much of the `M`
+    /// that one matrix product beats the scattered updates: `5 Σ_t W_t² ≥ b M²` for `b` terms
+    /// of `W_t` points (a product does `b M²/2` multiply-adds for the upper triangle, several
+    /// times faster each than the scattered ones).
+    fn dense_pays(&self) -> bool {
+        let m = self.upper.nrows();
+        let mut pairs = 0usize;
+        for t in &self.pending {
+            match t {
+                Term::RankOne { idx, .. } => pairs += idx.len() * idx.len(),
+                Term::Grid(_) => return false,
+            }
+        }
+        5 * pairs >= self.pending.len() * m * m
+    }
+
+    /// The batch of rank-one terms as one product: with `V` (`b × M`) holding `√w_t ψ_t` in
+    /// row `t`, `Ψ2[:, cols] += Vᵀ V[:, cols]` over the upper triangle, one sequential product
+    /// per fixed block of columns (so the sums do not depend on the number of threads).
+    fn flush_dense(&mut self) {
+        let m = self.upper.nrows();
+        let b = self.pending.len();
+        let mut v = DMatrix::zeros(b, m);
+        for (t, term) in self.pending.iter().enumerate() {
+            if let Term::RankOne {
+                idx, v: vals, w, ..
+            } = term
+            {
+                let s = w.sqrt();
+                for (&a, &x) in idx.iter().zip(vals) {
+                    v[(t, a)] = s * x;
+                }
+            }
+        }
+        let vt = view(&v);
+        self.upper
+            .as_mut_slice()
+            .par_chunks_mut(m * COLUMN_BLOCK)
+            .enumerate()
+            .for_each(|(blk, block)| {
+                let start = blk * COLUMN_BLOCK;
+                let ncols = block.len() / m;
+                let end = start + ncols;
+                let dst =
+                    faer::MatMut::from_column_major_slice_mut(block, m, ncols).subrows_mut(0, end);
+                faer::linalg::matmul::matmul(
+                    dst,
+                    Accum::Add,
+                    vt.transpose().subrows(0, end),
+                    vt.subcols(start, ncols),
+                    1.0,
+                    faer::Par::Seq,
+                );
             });
         self.pending.clear();
     }

@@ -639,3 +639,46 @@ fn a_capped_covering_grid_widens_every_axis_evenly() {
     assert_eq!(one.len(), 1);
     assert!(InducingGrid::covering_at_most(&bounds, &[3.0, 3.0], 0.6, 0).is_err());
 }
+
+/// Expected-kernel terms whose near points cover the grid are added as one matrix product
+/// (`Psi2State::flush_dense`): the sum equals `Σ_i ψ_i ψ_iᵀ / λ_i` from the batch Ψ1 and does
+/// not depend on the number of threads; terms that touch a small part of the grid are not.
+#[test]
+fn covering_rank_one_terms_are_one_product_on_any_number_of_threads() {
+    let (inputs, y) = data(1300, 22);
+    let grid = InducingGrid::regular(&[(0.0, 1.0), (0.0, 1.0)], &[9, 7]).unwrap();
+    let kernel = SquaredExponential::new(&[0.5, 0.6], 1.1).unwrap();
+    let build = || {
+        let mut m = SparseGp::on_grid(kernel.clone(), 0.1, 3.0, grid.clone()).unwrap();
+        for i in 0..inputs.len() {
+            m.add(&inputs.gaussian(i).unwrap(), y[i]).unwrap();
+        }
+        m
+    };
+    let all = build();
+    assert!(all.stats.psi2.lock().dense_pays());
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let one = pool.install(build);
+    assert_eq!(all.psi2(), one.psi2(), "Φ depends on the number of threads");
+    let stats = psi_statistics(&kernel, &inputs, &grid.points()).unwrap();
+    let mut reference = DMatrix::zeros(63, 63);
+    for i in 0..inputs.len() {
+        let (lambda, _) = all.observation_variances(inputs.get(i)).unwrap();
+        let row = stats.psi1.row(i).transpose();
+        reference += &row * row.transpose() / lambda;
+    }
+    let err = (all.psi2() - &reference).abs().max() / reference.abs().max();
+    assert!(err < 1e-12, "{err}");
+
+    let narrow = SquaredExponential::new(&[0.02, 0.02], 1.1).unwrap();
+    let fine = InducingGrid::regular(&[(0.0, 1.0), (0.0, 1.0)], &[40, 40]).unwrap();
+    let mut m = SparseGp::on_grid(narrow, 0.1, 3.0, fine).unwrap();
+    for i in 0..100 {
+        m.add(&GaussianInput::point(inputs.get(i).mean).unwrap(), y[i])
+            .unwrap();
+    }
+    assert!(!m.stats.psi2.lock().dense_pays());
+}
