@@ -73,6 +73,10 @@ pub struct LearnOptions {
     pub seed: u64,
     /// Objective evaluations allowed per start.
     pub max_evaluations: usize,
+    /// L-BFGS stops when a step lowers the objective by less than
+    /// `f_tolerance · max(|f|, 1)` (default `1e-12`; SciPy's L-BFGS-B default, `factr = 1e7`,
+    /// is `2.2e-9`). COBYLA keeps its own tolerances.
+    pub f_tolerance: f64,
     /// `(lower, upper)` per hyperparameter, natural units, `0 < lower ≤ upper`.
     pub bounds: Vec<(f64, f64)>,
     /// Whether each hyperparameter is learnt (`false`: held at its current value).
@@ -99,6 +103,7 @@ impl LearnOptions {
             restarts: 5,
             seed: 0,
             max_evaluations: 500,
+            f_tolerance: 1e-12,
             bounds,
             learnt: vec![true; names.len()],
         }
@@ -114,6 +119,12 @@ impl LearnOptions {
     pub fn with_restarts(mut self, restarts: usize, seed: u64) -> Self {
         self.restarts = restarts;
         self.seed = seed;
+        self
+    }
+
+    /// Sets [`LearnOptions::f_tolerance`], L-BFGS's relative decrease for convergence.
+    pub fn with_f_tolerance(mut self, f_tolerance: f64) -> Self {
+        self.f_tolerance = f_tolerance;
         self
     }
 
@@ -141,8 +152,8 @@ impl LearnOptions {
     }
 
     /// Validates these options for `gp`'s hyperparameters, as [`Gp::learn`] does before it
-    /// starts: a bound and a mask entry per hyperparameter, finite `0 < lower ≤ upper`, and
-    /// `max_evaluations ≥ 1`.
+    /// starts: a bound and a mask entry per hyperparameter, finite `0 < lower ≤ upper`,
+    /// `max_evaluations ≥ 1` and a finite `f_tolerance ≥ 0`.
     pub fn check(&self, gp: &impl Hyperparameters) -> Result<()> {
         let current = gp.log_params();
         validate(self, current.len(), &current).map(|_| ())
@@ -221,6 +232,12 @@ fn validate(options: &LearnOptions, n_params: usize, current: &[f64]) -> Result<
         return Err(Error::Invalid {
             what: "max_evaluations".into(),
             reason: "must be ≥ 1".into(),
+        });
+    }
+    if !(options.f_tolerance >= 0.0 && options.f_tolerance.is_finite()) {
+        return Err(Error::Invalid {
+            what: "f_tolerance".into(),
+            reason: format!("must be finite and ≥ 0, got {}", options.f_tolerance),
         });
     }
     Ok(log_bounds)
@@ -319,6 +336,7 @@ pub(crate) fn maximise(
             Learner::Lbfgs => {
                 let opts = BoundedOptions {
                     max_evaluations: options.max_evaluations,
+                    f_tolerance: options.f_tolerance,
                     ..BoundedOptions::default()
                 };
                 minimize_bounded(|x, g| on_free(x, Some(g)), x0, &free_bounds, &opts)
@@ -495,6 +513,26 @@ mod tests {
         GpParams::new(SquaredExponential::isotropic(2, 0.6, 0.5).unwrap(), 0.5)
             .check()
             .unwrap()
+    }
+
+    /// A looser `f_tolerance` stops L-BFGS earlier near the same optimum; a NaN one is refused.
+    #[test]
+    fn a_looser_f_tolerance_stops_sooner_at_the_same_optimum() {
+        let (inputs, z) = gp_sample(4);
+        let gp = start_gp();
+        let tight = LearnOptions::for_gp(&gp).with_restarts(0, 0);
+        let loose = tight.clone().with_f_tolerance(1e-6);
+        let (_, t) = gp.learn(&inputs, &z, &tight).unwrap();
+        let (_, l) = gp.learn(&inputs, &z, &loose).unwrap();
+        assert!(t.converged && l.converged, "{t:?} {l:?}");
+        assert!(l.evaluations < t.evaluations, "{l:?} vs {t:?}");
+        let gap = t.log_marginal_likelihood - l.log_marginal_likelihood;
+        assert!((0.0..1e-2).contains(&gap), "{gap}");
+        let bad = tight.with_f_tolerance(f64::NAN);
+        match gp.learn(&inputs, &z, &bad) {
+            Err(Error::Invalid { what, .. }) => assert_eq!(what, "f_tolerance"),
+            other => panic!("{other:?}"),
+        }
     }
 
     #[test]

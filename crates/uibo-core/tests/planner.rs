@@ -326,6 +326,13 @@ fn every_invalid_setting_is_refused_at_construction_with_its_name() {
             }),
         ),
         (
+            "f_tolerance",
+            Box::new(|c| {
+                let learn = LearnOptions::for_gp(&gp()).with_f_tolerance(f64::NAN);
+                c.with_learning(learn, RelearnPolicy::Never)
+            }),
+        ),
+        (
             "hyperparameter bounds",
             Box::new(|c| {
                 let learn = LearnOptions {
