@@ -143,6 +143,14 @@ impl<K: ExpectedKernelGradient> Model<K> {
         }
     }
 
+    /// The constant prior mean `m0` (the estimate under the exact GP's optimal-mean policy).
+    pub fn mean(&self) -> f64 {
+        match self {
+            Model::Exact(m) => m.mean(),
+            Model::Sparse(m) => m.mean(),
+        }
+    }
+
     /// The log-hyperparameters `(log l_1 … log l_D, log sf, log σn)` for the SE kernel (the
     /// kernel's log-parameters, then `log σn`).
     pub fn log_params(&self) -> Vec<f64> {

@@ -38,7 +38,8 @@ use serde_json::json;
 use uibo_core::gp::MeanPolicy;
 use uibo_core::learn::LearnReport;
 use uibo_core::sparse::{DEFAULT_SPACING, InducingGrid, SparseGp};
-use uibo_core::{FittedGp, GpParams, Inputs, LearnOptions, Learner, SquaredExponential};
+use uibo_core::surrogate::{Model, Surrogate};
+use uibo_core::{GpParams, Inputs, LearnOptions, Learner, SquaredExponential};
 use uibo_sim::Domain;
 use uibo_sim::metrics::{rmse, wrmse};
 use uibo_sim::vibration::{VibrationEstimator, VibrationSettings};
@@ -360,41 +361,17 @@ fn pose_speed(previous: Option<&PoseSample>, current: &PoseSample) -> Option<f64
 pub const DEFAULT_SPARSE_ABOVE: usize = 10_000;
 
 /// A fitted field model: the exact GP, or the sparse one above
-/// [`ReplayOptions::sparse_above`] observations.
-#[derive(Debug, Clone)]
-pub enum FieldGp {
-    /// The exact GP, fitted on every observation.
-    Exact(Box<FittedGp<SquaredExponential>>),
-    /// The sparse GP (expected-kernel model) on every observation.
-    Sparse(Box<SparseGp>),
-}
+/// [`ReplayOptions::sparse_above`] observations (the planner's [`Model`], read through
+/// [`Surrogate`]).
+pub type FieldGp = Model<SquaredExponential>;
 
-impl FieldGp {
-    /// Posterior mean and latent std at the queries.
-    pub fn predict(&self, queries: &Inputs) -> uibo_core::Result<(Vec<f64>, Vec<f64>)> {
-        match self {
-            FieldGp::Exact(f) => {
-                let p = f.predict(queries)?;
-                Ok((
-                    p.mean.as_slice().to_vec(),
-                    p.latent_std().as_slice().to_vec(),
-                ))
-            }
-            FieldGp::Sparse(s) => {
-                let (mean, var) = s.predict(queries)?;
-                Ok((mean, var.iter().map(|v| v.max(0.0).sqrt()).collect()))
-            }
-        }
-    }
-
-    /// The constant prior mean `m0` (GLS-optimal for the exact GP, the observations' mean for
-    /// the sparse one).
-    pub fn mean(&self) -> f64 {
-        match self {
-            FieldGp::Exact(f) => f.mean(),
-            FieldGp::Sparse(s) => s.mean(),
-        }
-    }
+/// Posterior mean and latent std of a field model at the queries.
+fn mean_std(model: &FieldGp, queries: &Inputs) -> uibo_core::Result<(Vec<f64>, Vec<f64>)> {
+    let p = Surrogate::predict(model, queries)?;
+    Ok((
+        p.mean.as_slice().to_vec(),
+        p.latent_std().as_slice().to_vec(),
+    ))
 }
 
 /// A fitted model with its learning report.
@@ -457,9 +434,11 @@ pub fn fit_models(
     let uncertain = Inputs::from_covariances(&means, &covs).context("observation covariances")?;
     let standard = Inputs::from_points(&means).context("observation means")?;
     if n > sparse_above {
-        let u = fit_sparse("uncertain", &uncertain, &targets, restarts)?;
-        let s = fit_sparse("standard", &standard, &targets, restarts)?;
-        return Ok([u, s]);
+        let (u, s) = rayon::join(
+            || fit_sparse("uncertain", &uncertain, &targets, restarts),
+            || fit_sparse("standard", &standard, &targets, restarts),
+        );
+        return Ok([u?, s?]);
     }
 
     let stride = n.div_ceil(learn_max);
@@ -524,18 +503,32 @@ pub fn fit_models(
 /// Rounds of [`fit_sparse`] at most (each may refine the grid).
 const SPARSE_ROUNDS: usize = 4;
 
+/// Evaluations of the bound per start in [`fit_sparse`]'s first round, which only has to find
+/// the basin the later rounds converge in (on the field bag the random restarts used ~80
+/// evaluations each to reach worse optima than the first start; with 40 the learnt
+/// hyperparameters are the same).
+const FIRST_ROUND_EVALUATIONS: usize = 40;
+
+/// [`fit_sparse`]'s L-BFGS convergence, a step's relative decrease of the bound (SciPy's
+/// L-BFGS-B default, as GPy learns; on the field bag the learnt hyperparameters agree with
+/// those at `1e-12` to four digits in half the evaluations).
+const F_TOLERANCE: f64 = 2.2e-9;
+
 /// Most inducing points [`fit_sparse`] places (each evaluation of the bound refreshes an
 /// `M × M` posterior in `O(M³)`).
 pub const MAX_INDUCING: usize = 2048;
 
 /// The sparse GP of one model learnt on every observation: the expected-kernel model
 /// (`uibo_core::sparse`, docs/method.md §10) on a grid over the observations' bounding box
-/// (padded by 5 %) every 0.6 lengthscales, the observations' mean as `m0`, the
-/// hyperparameters learnt by L-BFGS on the bound's gradient from the exact GP's starting point
-/// (isotropic, a fifth of the extent) with `restarts` extra starts. The grid tracks the
-/// lengthscale: when the learnt one is below 0.8 of the grid's, the grid is rebuilt for it and
-/// learning continues from there (at most four rounds and [`MAX_INDUCING`] points; each
-/// round's lower bound on the lengthscales is half the grid's).
+/// (padded by 5 %) every [`DEFAULT_SPACING`] lengthscales, the observations' mean as `m0`, the
+/// hyperparameters learnt by L-BFGS on the bound's gradient. The first round starts from the
+/// exact GP's starting point (isotropic, a fifth of the extent) with `restarts` extra starts,
+/// each given [`FIRST_ROUND_EVALUATIONS`]; every later round rebuilds the grid for the
+/// lengthscale learnt so far and continues from there with one start to convergence, until the
+/// learnt lengthscale stays above 0.8 of its grid's (at most four rounds; each round's lower
+/// bound on the lengthscales is half the grid's). The final model holds every observation on
+/// the grid for the learnt lengthscale (at most [`MAX_INDUCING`] points, coarsened evenly to
+/// fit), and the report's bound is its bound.
 pub fn fit_sparse(
     name: &'static str,
     inputs: &Inputs,
@@ -565,7 +558,7 @@ pub fn fit_sparse(
         (0.5 * signal).ln(),
     ];
     let mut last = None;
-    for _ in 0..SPARSE_ROUNDS {
+    for round in 0..SPARSE_ROUNDS {
         let ls = [theta[0].exp(), theta[1].exp()];
         let grid = InducingGrid::covering(&bounds, &ls, DEFAULT_SPACING)
             .with_context(|| format!("the {name} sparse GP's inducing grid"))?;
@@ -576,8 +569,13 @@ pub fn fit_sparse(
             let kernel = SquaredExponential::new(&ls, theta[2].exp())?;
             let mut model = SparseGp::on_grid(kernel, theta[3].exp(), mean, grid)?;
             model.add_all(inputs, targets)?;
-            let options = LearnOptions::for_gp(&model)
-                .with_restarts(restarts, 0)
+            let mut options = LearnOptions::for_gp(&model)
+                .with_restarts(if round == 0 { restarts } else { 0 }, 0)
+                .with_f_tolerance(F_TOLERANCE);
+            if round == 0 {
+                options.max_evaluations = FIRST_ROUND_EVALUATIONS;
+            }
+            let options = options
                 .bound(
                     &model,
                     "lengthscale",
@@ -596,16 +594,34 @@ pub fn fit_sparse(
         let refine = learnt[0].exp().min(learnt[1].exp()) < 0.8 * ls[0].min(ls[1]);
         theta = learnt;
         last = Some((model, report));
-        if !refine {
+        if round > 0 && !refine {
             break;
         }
     }
-    let Some((model, report)) = last else {
+    let Some((learnt, mut report)) = last else {
         return Err(Error::invalid(format!(
             "the {name} sparse GP: a grid every {DEFAULT_SPACING} lengthscales over the \
              observations would have more than {MAX_INDUCING} inducing points"
         )));
     };
+    let model = (|| -> uibo_core::Result<_> {
+        let grid = InducingGrid::covering_at_most(
+            &bounds,
+            learnt.kernel().lengthscales(),
+            DEFAULT_SPACING,
+            MAX_INDUCING,
+        )?;
+        let mut model = SparseGp::on_grid(
+            learnt.kernel().clone(),
+            learnt.noise_std(),
+            learnt.mean(),
+            grid,
+        )?;
+        model.add_all(inputs, targets)?;
+        report.log_marginal_likelihood = model.bound()?;
+        Ok(model)
+    })()
+    .with_context(|| format!("the {name} sparse GP on its final grid ({n} observations)"))?;
     Ok(FittedModel {
         name,
         fitted: FieldGp::Sparse(Box::new(model)),
@@ -695,7 +711,7 @@ pub fn validate(
     models
         .iter()
         .map(|m| {
-            let (predicted, _) = m.fitted.predict(&queries).with_context(|| {
+            let (predicted, _) = mean_std(&m.fitted, &queries).with_context(|| {
                 format!("predicting the validation points with the {} GP", m.name)
             })?;
             let predicted = predicted.as_slice();
@@ -913,9 +929,7 @@ fn predict_map(models: &[FittedModel], grid: MapGrid) -> Result<FieldMap> {
     let queries = Inputs::from_points(&grid.points).context("the map grid")?;
     let mut columns = Vec::new();
     for m in models {
-        let (mean, std) = m
-            .fitted
-            .predict(&queries)
+        let (mean, std) = mean_std(&m.fitted, &queries)
             .with_context(|| format!("predicting the map with the {} GP", m.name))?;
         columns.push((format!("{}_mean", m.name), mean));
         columns.push((format!("{}_std", m.name), std));
