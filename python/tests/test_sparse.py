@@ -276,3 +276,43 @@ def test_bad_settings_are_typed():
         gp.optimize(method="newton")
     with pytest.raises(uibo.InvalidInputError):
         gp.optimize(fixed=["nope"])
+
+
+def test_the_planner_moves_to_a_sparse_gp_above_sparse_above():
+    # Independent reference: a SparseGaussianProcess built by hand on the planner's grid (its
+    # box every 0.6 lengthscales) from the planner's observations.
+    rng = np.random.default_rng(8)
+    X = rng.uniform(size=(30, 2))
+    S = np.full((30, 2), 0.002)
+    y = 3.0 + np.sin(6 * X[:, 0]) * np.cos(4 * X[:, 1])
+    gp = uibo.GaussianProcess(lengthscale=0.2, noise_std=0.1, mean=3.0)
+    planner = uibo.Planner(gp, [[0, 1], [0, 1]], sparse_above=20)
+    for i in range(20):
+        planner.observe(X[i], y[i], S[i])
+    assert planner.sparse_model is None
+    for i in range(20, 30):
+        planner.observe(X[i], y[i], S[i])
+    sparse = planner.sparse_model
+    assert isinstance(sparse, uibo.SparseGaussianProcess)
+    assert sparse.n_samples == 30
+    by_hand = uibo.SparseGaussianProcess(lengthscale=0.2, noise_std=0.1, mean=3.0,
+                                         grid_bounds=[(0, 1), (0, 1)], spacing=0.6)
+    by_hand.fit(X, y, X_cov=S)
+    np.testing.assert_array_equal(sparse.inducing_points, by_hand.inducing_points)
+    Xq = rng.uniform(size=(50, 2))
+    mean, std = planner.posterior(Xq)
+    ref_mean, ref_std = by_hand.predict(Xq, return_std=True)
+    np.testing.assert_allclose(mean, ref_mean, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(std, ref_std, rtol=0, atol=1e-10)
+    # ... and the exact GP on the same observations reads nearly the same map.
+    exact = uibo.GaussianProcess(lengthscale=0.2, noise_std=0.1, mean=3.0).fit(X, y, X_cov=S)
+    np.testing.assert_allclose(mean, exact.predict(Xq), rtol=0, atol=0.02)
+    target = planner.suggest([0.5, 0.5]).target
+    assert np.all((target >= 0) & (target <= 1))
+
+    never = uibo.Planner(gp, [[0, 1], [0, 1]], sparse_above=None)
+    for i in range(30):
+        never.observe(X[i], y[i], S[i])
+    assert never.sparse_model is None
+    with pytest.raises(ValueError, match="sparse_above"):
+        uibo.Planner(gp, [[0, 1], [0, 1]], sparse_above=0)

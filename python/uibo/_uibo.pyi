@@ -1170,6 +1170,7 @@ class Planner:
         arrival: _ArrivalModel | None = None,
         information: Literal["variance", "reduction"] = "variance",
         reference_points: int = 256,
+        sparse_above: int | None = 10000,
     ) -> Self: ...
     def suggest(self, estimate: ArrayLike, estimate_cov: ArrayLike | None = None) -> Suggestion:
         """Suggests the next target from the location estimate.
@@ -1333,6 +1334,13 @@ class Planner:
 
         It has the planner's current hyperparameters and keeps the uncertain inputs; changing it
         does not change the planner.
+        """
+    @property
+    def sparse_model(self) -> SparseGaussianProcess | None:
+        """A copy of the sparse GP the planner reads above ``sparse_above`` observations.
+
+        A new :class:`SparseGaussianProcess` on each access; ``None`` while the planner reads
+        the exact GP.
         """
     @property
     def n_observations(self) -> int:

@@ -149,6 +149,11 @@ class Planner(_uibo.Planner):
         its stored input covariance) would bring.
     reference_points : int, default=256
         The size of the reference set of ``information="reduction"``.
+    sparse_above : int or None, default=10000
+        Above this many observations the planner replaces its exact GP by a sparse GP over
+        Gaussian inputs on a grid over the box (every 0.6 lengthscales, at most 2,048 points),
+        which adds an observation in microseconds instead of ``O(n²)``; ``None`` keeps the
+        exact GP. See :attr:`sparse_model`.
 
     Attributes
     ----------
@@ -160,6 +165,9 @@ class Planner(_uibo.Planner):
         The dimension ``d``.
     hyperparameters : dict of str to float
         The current hyperparameters by name (natural units).
+    sparse_model : SparseGaussianProcess or None
+        A copy of the sparse GP the planner reads above ``sparse_above`` observations, else
+        ``None``.
 
     See Also
     --------

@@ -312,11 +312,12 @@ impl Planner {
         arrival=None,
         information="variance",
         reference_points=None,
+        sparse_above=Some(10_000),
     ),
     text_signature = "(model, bounds, *, method='uibo', acquisition='ducb', kappa=10.0, \
                       gamma=1.0, query_cov=0.01, safety=None, seed=0, xi=0.01, unscented_k=1.0, \
                       relearn_every=None, candidates=None, arrival=None, information='variance', \
-                      reference_points=256)"
+                      reference_points=256, sparse_above=10000)"
     )]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -337,6 +338,7 @@ impl Planner {
         arrival: Option<&Bound<'_, PyAny>>,
         information: &str,
         reference_points: Option<&Bound<'_, PyAny>>,
+        sparse_above: Option<i64>,
     ) -> Result<Self> {
         let model = model.cast::<GaussianProcess>().map_err(|_| {
             Error::Python(pyo3::exceptions::PyTypeError::new_err(format!(
@@ -401,6 +403,18 @@ impl Planner {
         if let Some(r) = reference_points.filter(|o| !o.is_none()) {
             config.reference_points = extract_usize(r, "reference_points")?;
         }
+        config.sparse = match sparse_above {
+            None => None,
+            Some(n) if n >= 1 => Some(uibo_core::planner::SparseSwitch {
+                above: usize::try_from(n).unwrap_or(usize::MAX),
+                ..uibo_core::planner::SparseSwitch::default()
+            }),
+            Some(n) => {
+                return Err(Error::Value(format!(
+                    "sparse_above must be a positive integer or None, got {n}"
+                )));
+            }
+        };
         let arrival = match arrival.filter(|o| !o.is_none()) {
             None => None,
             Some(f) if f.is_callable() => Some(Arc::new(PyArrival {
@@ -678,6 +692,21 @@ impl Planner {
         crate::threads::run(py, || {
             GaussianProcess::from_gp(&gp, Some((&inputs, &targets)))
         })
+    }
+
+    /// A copy of the sparse GP the planner reads above ``sparse_above`` observations.
+    ///
+    /// A new :class:`SparseGaussianProcess` on each access; ``None`` while the planner reads
+    /// the exact GP.
+    #[getter]
+    fn sparse_model(&self) -> Result<Option<crate::sparse::SparseGaussianProcess>> {
+        match self.inner.posterior().and_then(|m| m.sparse()) {
+            None => Ok(None),
+            Some(m) => Ok(Some(crate::sparse::SparseGaussianProcess::from_model(
+                m.clone(),
+                None,
+            )?)),
+        }
     }
 
     /// Number of observations so far.
