@@ -523,7 +523,7 @@ pub const MAX_INDUCING: usize = 2048;
 /// (padded by 5 %) every [`DEFAULT_SPACING`] lengthscales, the observations' mean as `m0`, the
 /// hyperparameters learnt by L-BFGS on the bound's gradient. The first round starts from the
 /// exact GP's starting point (isotropic, a fifth of the extent) with `restarts` extra starts,
-/// each given [`FIRST_ROUND_EVALUATIONS`]; every later round rebuilds the grid for the
+/// each given 40 evaluations; every later round rebuilds the grid for the
 /// lengthscale learnt so far and continues from there with one start to convergence, until the
 /// learnt lengthscale stays above 0.8 of its grid's (at most four rounds; each round's lower
 /// bound on the lengthscales is half the grid's). The final model holds every observation on
