@@ -36,8 +36,8 @@ fn main() -> Result<()> {
         config_toml: &config_toml,
     };
     let path = std::path::Path::new(out);
-    let grid = experiment.config().metrics.grid;
-    let mut writer = TrialMcap::create(path, &meta, &terrain, domain, grid)?;
+    let c = experiment.config();
+    let mut writer = TrialMcap::create(path, &meta, &terrain, domain, &c.mcap, c.iterations)?;
     run_trial_observed(&experiment, spec, 0, &terrain, &start, &mut |view| {
         writer.iteration(view).map_err(|e| e.chain().into())
     })?;

@@ -299,7 +299,12 @@ mod tests {
             seed: 42,
             config_toml: "seed = 42\n",
         };
-        let mut out = TrialMcap::create(&path, &meta, &terrain, &domain, 4).unwrap();
+        let mcap = uibo_sim::config::McapConfig {
+            grid: 4,
+            ..Default::default()
+        };
+        let mut out =
+            TrialMcap::create(&path, &meta, &terrain, &domain, &mcap, usize::MAX).unwrap();
         run_trial_observed(
             &config,
             MethodSpec::parse("bo-ducb").unwrap(),

@@ -33,6 +33,7 @@ use nalgebra::DMatrix;
 use serde_json::{Value, json};
 use uibo_core::Inputs;
 use uibo_core::surrogate::Surrogate;
+use uibo_sim::config::{McapConfig, PosteriorField};
 use uibo_sim::{Domain, IterationView, Terrain};
 
 use crate::atomic::AtomicFile;
@@ -100,7 +101,7 @@ pub(crate) struct MapGrid {
 }
 
 /// Most cells per side of a map grid in MCAP output.
-pub const MAX_MAP_CELLS: usize = 4096;
+pub const MAX_MAP_CELLS: usize = uibo_sim::config::MAX_MCAP_GRID;
 
 impl MapGrid {
     pub(crate) fn new(domain: &Domain, n: usize) -> Result<Self> {
@@ -217,6 +218,10 @@ pub struct TrialMcap<W: Write + Seek = AtomicFile> {
     channel_ids: [u16; CHANNELS.len()],
     sequences: [u32; CHANNELS.len()],
     grid: MapGrid,
+    /// What `/gp/posterior` holds and when, its fields in [`PosteriorField::ALL`]'s order.
+    mcap: McapConfig,
+    /// The final iteration (it always gets a `/gp/posterior` grid).
+    last: usize,
     path_true: Vec<GroundPose>,
     path_estimate: Vec<GroundPose>,
     last_time: u64,
@@ -239,7 +244,8 @@ impl TrialMcap<AtomicFile> {
         meta: &RunMeta<'_>,
         terrain: &dyn Terrain,
         domain: &Domain,
-        grid: usize,
+        mcap: &McapConfig,
+        last: usize,
     ) -> Result<Self> {
         let file = AtomicFile::create(path)?;
         Self::start(
@@ -248,7 +254,8 @@ impl TrialMcap<AtomicFile> {
             meta,
             terrain,
             domain,
-            grid,
+            mcap,
+            last,
         )
     }
 
@@ -266,19 +273,25 @@ impl<W: Write + Seek> TrialMcap<W> {
     /// Starts an MCAP stream in `sink` (named `label` in errors, e.g. the file it becomes) and
     /// writes metadata record `uibo.run` (version, method, trial, seed), attachment
     /// `config.toml`, and `/terrain/true` (foxglove.Grid, FLOAT32 field `vibration` at the
-    /// centres of `grid × grid` cells over the domain) at t = 0.
+    /// centres of `mcap.grid × mcap.grid` cells over the domain) at t = 0. `/gp/posterior`
+    /// holds the fields `mcap.posterior` at the iterations [`McapConfig::posterior_at`]
+    /// chooses, `last` being the final iteration (`iterations` of the experiment).
     ///
-    /// Errors if the domain or terrain is not 2-D, `grid` is not in `1..=4096`, or the sink
-    /// cannot be written.
+    /// Errors if the domain or terrain is not 2-D, `mcap.grid` is not in `1..=4096`,
+    /// `mcap.every` is 0, or the sink cannot be written.
     pub fn start(
         sink: W,
         label: String,
         meta: &RunMeta<'_>,
         terrain: &dyn Terrain,
         domain: &Domain,
-        grid: usize,
+        mcap: &McapConfig,
+        last: usize,
     ) -> Result<Self> {
-        let grid = MapGrid::new(domain, grid)?;
+        let grid = MapGrid::new(domain, mcap.grid)?;
+        if mcap.every == 0 {
+            return Err(Error::invalid("mcap.every must be at least 1"));
+        }
         if terrain.dim() != 2 {
             return Err(Error::invalid(format!(
                 "MCAP output draws 2-D maps, but the terrain has {} dimensions",
@@ -335,6 +348,14 @@ impl<W: Write + Seek> TrialMcap<W> {
             channel_ids,
             sequences: [0; CHANNELS.len()],
             grid,
+            mcap: McapConfig {
+                posterior: PosteriorField::ALL
+                    .into_iter()
+                    .filter(|f| mcap.posterior.contains(f))
+                    .collect(),
+                ..mcap.clone()
+            },
+            last,
             path_true: Vec::new(),
             path_estimate: Vec::new(),
             last_time: 0,
@@ -362,23 +383,35 @@ impl<W: Write + Seek> TrialMcap<W> {
         let target_xy = xy(&record.target_in_world, "target")?;
         let scale = self.grid.scale();
 
-        if let Some(posterior) = view.planner.posterior() {
+        if let Some(posterior) = view
+            .planner
+            .posterior()
+            .filter(|_| self.mcap.posterior_at(record.iteration, self.last))
+        {
             let context = || format!("the posterior map of iteration {}", record.iteration);
             let queries = Inputs::from_points(&self.grid.points).with_context(context)?;
-            let prediction = posterior.predict(&queries).with_context(context)?;
-            let std: Vec<f64> = prediction.latent_std().iter().copied().collect();
-            let acquisition = view
-                .planner
-                .acquisition_values(&record.estimate_in_world, &self.grid.points)
-                .with_context(context)?;
-            let message = self.grid.message(
-                stamp,
-                &[
-                    ("mean", prediction.mean.as_slice()),
-                    ("std", &std),
-                    ("acquisition", &acquisition),
-                ],
-            )?;
+            let wants = |f| self.mcap.posterior.contains(&f);
+            let prediction = if wants(PosteriorField::Mean) || wants(PosteriorField::Std) {
+                Some(posterior.predict(&queries).with_context(context)?)
+            } else {
+                None
+            };
+            let mut columns: Vec<(&str, Vec<f64>)> = Vec::with_capacity(3);
+            for field in &self.mcap.posterior {
+                let values = match (field, &prediction) {
+                    (PosteriorField::Mean, Some(p)) => p.mean.as_slice().to_vec(),
+                    (PosteriorField::Std, Some(p)) => p.latent_std().iter().copied().collect(),
+                    (PosteriorField::Acquisition, _) => view
+                        .planner
+                        .acquisition_values(&record.estimate_in_world, &self.grid.points)
+                        .with_context(context)?,
+                    (_, None) => continue,
+                };
+                columns.push((field.name(), values));
+            }
+            let fields: Vec<(&str, &[f64])> =
+                columns.iter().map(|(n, v)| (*n, v.as_slice())).collect();
+            let message = self.grid.message(stamp, &fields)?;
             self.write(GP_POSTERIOR, stamp, &message)?;
         }
 
@@ -1051,7 +1084,12 @@ mod tests {
             seed: config.config().seed,
             config_toml: "iterations = 3\n",
         };
-        let mut out = TrialMcap::create(&path, &meta, &terrain, &domain, grid).unwrap();
+        let mcap = McapConfig {
+            grid,
+            ..McapConfig::default()
+        };
+        let mut out =
+            TrialMcap::create(&path, &meta, &terrain, &domain, &mcap, usize::MAX).unwrap();
         let result = run_trial_observed(&config, spec, 0, &terrain, &start, &mut |view| {
             out.iteration(view).map_err(|e| e.chain().into())
         })
@@ -1218,6 +1256,96 @@ mod tests {
         assert_eq!(&*attachment.data, b"iterations = 3\n");
     }
 
+    /// `[mcap]` chooses the posterior grid's fields (stored mean, std, acquisition whatever the
+    /// order they are listed in) and iterations (every k-th and the last); the cells hold the
+    /// posterior at the cell centres, computed here from the domain.
+    #[test]
+    fn mcap_settings_choose_the_posterior_fields_and_iterations() {
+        let config = ExperimentConfig {
+            trials: 1,
+            iterations: 7,
+            ..Default::default()
+        }
+        .check()
+        .unwrap();
+        let spec = MethodSpec::parse("uibo-ducb").unwrap();
+        let terrain = trial::terrain(&config, 0).unwrap();
+        let start = trial::start(&config, 0).unwrap();
+        let meta = RunMeta {
+            version: "0.1.0-test",
+            method: "uibo-ducb",
+            trial: 0,
+            seed: 0,
+            config_toml: "",
+        };
+        let n = 5;
+        let centres = DMatrix::from_fn(n * n, 2, |k, q| {
+            let i = if q == 0 { k % n } else { k / n };
+            (i as f64 + 0.5) / n as f64
+        });
+        for (posterior, every, iterations) in [
+            (
+                vec![PosteriorField::Std, PosteriorField::Mean],
+                3,
+                vec![0, 3, 6, 7],
+            ),
+            (vec![], 1, vec![]),
+        ] {
+            let dir = tempfile::tempdir().unwrap();
+            let path = dir.path().join("t.mcap");
+            let mcap = McapConfig {
+                grid: n,
+                posterior: posterior.clone(),
+                every,
+            };
+            let mut out =
+                TrialMcap::create(&path, &meta, &terrain, config.domain(), &mcap, 7).unwrap();
+            let mut expected: BTreeMap<u64, (Vec<f64>, Vec<f64>)> = BTreeMap::new();
+            run_trial_observed(&config, spec, 0, &terrain, &start, &mut |view| {
+                let p = view.planner.posterior().unwrap();
+                let pred = p.predict(&Inputs::from_points(&centres).unwrap()).unwrap();
+                let std = pred.latent_std().iter().copied().collect();
+                expected.insert(
+                    view.record.iteration as u64,
+                    (pred.mean.as_slice().to_vec(), std),
+                );
+                out.iteration(view).map_err(|e| e.chain().into())
+            })
+            .unwrap();
+            out.finish().unwrap();
+            let bytes = std::fs::read(&path).unwrap();
+            let mut seen = Vec::new();
+            for message in mcap::MessageStream::new(&bytes).unwrap() {
+                let message = message.unwrap();
+                if message.channel.topic != "/gp/posterior" {
+                    continue;
+                }
+                let value: Value = serde_json::from_slice(&message.data).unwrap();
+                let names: Vec<&str> = value["fields"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|f| f["name"].as_str().unwrap())
+                    .collect();
+                assert_eq!(names, ["mean", "std"]);
+                let data = decode_base64(value["data"].as_str().unwrap());
+                assert_eq!(value["cell_stride"], 8);
+                let iteration = iterations[seen.len()];
+                let (mean, std) = &expected[&(iteration as u64)];
+                for k in 0..n * n {
+                    let cell = |f: usize| {
+                        let at = 8 * k + 4 * f;
+                        f64::from(f32::from_le_bytes(data[at..at + 4].try_into().unwrap()))
+                    };
+                    assert!((cell(0) - mean[k]).abs() <= 1e-6 * mean[k].abs().max(1.0));
+                    assert!((cell(1) - std[k]).abs() <= 1e-6 * std[k].abs().max(1.0));
+                }
+                seen.push(iteration);
+            }
+            assert_eq!(seen, iterations, "{posterior:?} every {every}");
+        }
+    }
+
     #[test]
     fn the_same_trial_writes_byte_identical_files() {
         let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
@@ -1239,7 +1367,19 @@ mod tests {
             config_toml: "",
         };
         let path = dir.path().join("t.mcap");
-        let mut out = TrialMcap::create(&path, &meta, &terrain, &Domain::unit_square(), 3).unwrap();
+        let mcap = McapConfig {
+            grid: 3,
+            ..McapConfig::default()
+        };
+        let mut out = TrialMcap::create(
+            &path,
+            &meta,
+            &terrain,
+            &Domain::unit_square(),
+            &mcap,
+            usize::MAX,
+        )
+        .unwrap();
         assert_eq!(out.log_time(0, 0.0).unwrap(), 0);
         assert_eq!(out.log_time(1, 2.5).unwrap(), 2_500_000_000);
         assert_eq!(out.log_time(3, 0.0).unwrap(), 3_000_000_000);

@@ -192,8 +192,15 @@ pub fn execute_into<W: Write + Seek>(
                 seed: config.seed,
                 config_toml,
             };
-            let mut writer =
-                TrialMcap::start(sink, label, &meta, &terrain, domain, config.metrics.grid)?;
+            let mut writer = TrialMcap::start(
+                sink,
+                label,
+                &meta,
+                &terrain,
+                domain,
+                &config.mcap,
+                config.iterations,
+            )?;
             // The writer's error is kept whole here; the simulation only learns that its
             // observer failed.
             let mut failure: Option<Error> = None;

@@ -43,6 +43,8 @@ pub struct ExperimentConfig {
     pub observations: ObservationConfig,
     /// Evaluation settings.
     pub metrics: MetricsConfig,
+    /// What the MCAP output holds (read by the I/O layer; the simulation ignores it).
+    pub mcap: McapConfig,
 }
 
 impl Default for ExperimentConfig {
@@ -59,6 +61,7 @@ impl Default for ExperimentConfig {
             planner: PlannerConfig::default(),
             observations: ObservationConfig::default(),
             metrics: MetricsConfig::default(),
+            mcap: McapConfig::default(),
         }
     }
 }
@@ -291,6 +294,40 @@ impl Default for MetricsConfig {
     }
 }
 
+/// `[mcap]`: what each trial's MCAP file holds, so its size is the user's choice. The CSV
+/// output does not depend on it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct McapConfig {
+    /// Cells per side of the `/terrain/true` and `/gp/posterior` grids (1 to [`MAX_MCAP_GRID`]).
+    pub grid: usize,
+    /// The fields of the `/gp/posterior` grid, each at most once; empty: no posterior grid.
+    pub posterior: Vec<PosteriorField>,
+    /// `/gp/posterior` is written at every `every`-th iteration (0 — the start —, k, 2k, …) and
+    /// at the last one; every other channel at each iteration.
+    pub every: usize,
+}
+
+impl Default for McapConfig {
+    fn default() -> Self {
+        McapConfig {
+            grid: 50,
+            posterior: PosteriorField::ALL.to_vec(),
+            every: 1,
+        }
+    }
+}
+
+impl McapConfig {
+    /// Whether `iteration` (0 is the start, `last` the final iteration) gets a `/gp/posterior`
+    /// grid: some field is chosen and `iteration` is a multiple of [`every`](Self::every) or
+    /// is the last.
+    pub fn posterior_at(&self, iteration: usize, last: usize) -> bool {
+        !self.posterior.is_empty()
+            && (iteration.is_multiple_of(self.every.max(1)) || iteration >= last)
+    }
+}
+
 fn finite_nonneg(key: &str, v: f64) -> Result<()> {
     if v.is_finite() && v >= 0.0 {
         Ok(())
@@ -381,6 +418,27 @@ named_enum! {
 }
 
 named_enum! {
+    /// An entry of `mcap.posterior`: a field of the `/gp/posterior` grid.
+    PosteriorField {
+        /// The posterior mean.
+        Mean = "mean",
+        /// The latent posterior std.
+        Std = "std",
+        /// The acquisition value the next target maximises.
+        Acquisition = "acquisition",
+    }
+}
+
+impl PosteriorField {
+    /// Every field, in the order the grid stores them.
+    pub const ALL: [PosteriorField; 3] = [
+        PosteriorField::Mean,
+        PosteriorField::Std,
+        PosteriorField::Acquisition,
+    ];
+}
+
+named_enum! {
     /// `observations.mode`: whether observations are taken on arrival or along the path.
     ObservationMode {
         /// One observation at each target (the paper's simulation).
@@ -398,6 +456,8 @@ pub const MAX_ITERATIONS: usize = 20_000;
 pub const MAX_CENTRES: usize = 10_000;
 /// Largest metrics grid side.
 pub const MAX_GRID: usize = 2_000;
+/// Largest MCAP map side (`mcap.grid`).
+pub const MAX_MCAP_GRID: usize = 4096;
 /// Longest vibration-estimator window (samples).
 pub const MAX_WINDOW: usize = 10_000_000;
 
@@ -542,6 +602,25 @@ impl ExperimentConfig {
         }
         if self.metrics.grid < 2 {
             return Err(invalid("metrics.grid", self.metrics.grid, "must be ≥ 2"));
+        }
+        if !(1..=MAX_MCAP_GRID).contains(&self.mcap.grid) {
+            return Err(invalid(
+                "mcap.grid",
+                self.mcap.grid,
+                &format!("must be 1 to {MAX_MCAP_GRID} cells per side"),
+            ));
+        }
+        if self.mcap.every == 0 {
+            return Err(invalid("mcap.every", 0, "must be ≥ 1"));
+        }
+        for (i, f) in self.mcap.posterior.iter().enumerate() {
+            if self.mcap.posterior[..i].contains(f) {
+                return Err(invalid(
+                    &format!("mcap.posterior[{i}]"),
+                    format!("{:?}", f.name()),
+                    "is listed twice",
+                ));
+            }
         }
         Ok((domain, localisation))
     }

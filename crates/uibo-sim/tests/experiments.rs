@@ -161,6 +161,41 @@ fn bad_configs_name_the_key() {
     c.methods = vec!["bo-es".parse().unwrap()];
     c.domain.upper = vec![0.0, 1.0];
     assert!(c.validate().unwrap_err().to_string().contains("domain[0]"));
+    c.domain.upper = vec![1.0, 1.0];
+    assert!(c.validate().is_ok());
+}
+
+/// `[mcap]`: each bad value names its key; unknown fields and keys are refused by name.
+#[test]
+fn bad_mcap_settings_name_the_key() {
+    use uibo_sim::config::PosteriorField;
+    let check = |edit: &dyn Fn(&mut ExperimentConfig), key: &str| {
+        let mut c = ExperimentConfig::default();
+        edit(&mut c);
+        let message = c.validate().unwrap_err().to_string();
+        assert!(message.contains(key), "{key}: {message}");
+    };
+    check(&|c| c.mcap.grid = 0, "mcap.grid");
+    check(&|c| c.mcap.grid = 4097, "mcap.grid");
+    check(&|c| c.mcap.every = 0, "mcap.every");
+    check(
+        &|c| c.mcap.posterior = vec![PosteriorField::Std, PosteriorField::Std],
+        "mcap.posterior[1]",
+    );
+    let unknown = toml::from_str::<ExperimentConfig>("[mcap]\nposterior = [\"variance\"]")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        unknown.contains("variance") && unknown.contains("acquisition"),
+        "{unknown}"
+    );
+    let key = toml::from_str::<ExperimentConfig>("[mcap]\nevery_k = 2")
+        .unwrap_err()
+        .to_string();
+    assert!(key.contains("every_k"), "{key}");
+    let ok: ExperimentConfig = toml::from_str("[mcap]\nposterior = []\nevery = 5").unwrap();
+    assert!(ok.validate().is_ok());
+    assert!(ok.mcap.posterior.is_empty() && ok.mcap.grid == 50);
 }
 
 #[test]
