@@ -765,6 +765,8 @@ pub struct QueryCache {
     cap: usize,
     rows: usize,
     colnorm: Vec<f64>,
+    /// `k(P*, P*)` of each query under the fingerprinted hyperparameters.
+    prior: Vec<f64>,
     /// Fingerprint of the posterior the rows were computed from.
     params: Vec<f64>,
     jitter: f64,
@@ -782,6 +784,7 @@ impl QueryCache {
             cap: 0,
             rows: 0,
             colnorm: Vec::new(),
+            prior: Vec::new(),
             params: Vec::new(),
             jitter: 0.0,
             diagonal: Vec::new(),
@@ -827,6 +830,9 @@ impl QueryCache {
                 }
             });
         self.rows = n;
+        self.prior = (0..q)
+            .map(|j| post.gp.prior_variance(self.queries.get(j)))
+            .collect();
         self.params = post.gp.log_params();
         self.jitter = post.jitter();
         self.diagonal = (0..n).map(|i| post.factor.get(i, i)).collect();
@@ -851,19 +857,23 @@ impl QueryCache {
             .collect();
         let kernel = &post.gp.kernel;
         let (queries, inputs) = (&self.queries, &post.inputs);
+        // Blocks of columns per task: one column is only O(n) work.
+        let cap = self.cap;
         self.v
-            .par_chunks_mut(self.cap)
-            .zip(self.colnorm.par_iter_mut())
+            .par_chunks_mut(cap * PREDICT_BLOCK)
+            .zip(self.colnorm.par_chunks_mut(PREDICT_BLOCK))
             .enumerate()
-            .for_each(|(j, (col, norm))| {
-                let qj = queries.get(j);
-                for (k, row) in new_rows.iter().enumerate() {
-                    let i = done + k;
-                    let kij = kernel.expected(qj, inputs.get(i));
-                    let s: f64 = row[..i].iter().zip(&col[..i]).map(|(l, v)| l * v).sum();
-                    let vij = (kij - s) / row[i];
-                    col[i] = vij;
-                    *norm += vij * vij;
+            .for_each(|(b, (cols, norms))| {
+                for (jj, (col, norm)) in cols.chunks_mut(cap).zip(norms.iter_mut()).enumerate() {
+                    let qj = queries.get(b * PREDICT_BLOCK + jj);
+                    for (k, row) in new_rows.iter().enumerate() {
+                        let i = done + k;
+                        let kij = kernel.expected(qj, inputs.get(i));
+                        let s: f64 = row[..i].iter().zip(&col[..i]).map(|(l, v)| l * v).sum();
+                        let vij = (kij - s) / row[i];
+                        col[i] = vij;
+                        *norm += vij * vij;
+                    }
                 }
             });
         self.rows = n;
@@ -894,7 +904,7 @@ impl QueryCache {
         for j in 0..self.queries.len() {
             let col = &self.v[j * self.cap..j * self.cap + n];
             let mu = post.mean + col.iter().zip(beta.iter()).map(|(v, b)| v * b).sum::<f64>();
-            let prior = post.gp.prior_variance(self.queries.get(j));
+            let prior = self.prior[j];
             let v = (prior - self.colnorm[j]).clamp(0.0, prior);
             if !mu.is_finite() || !v.is_finite() {
                 return Err(Error::Numerical {
