@@ -1115,6 +1115,127 @@ impl<K: ExpectedKernelGradient> Planner<K> {
     }
 }
 
+/// The posterior and the acquisition on one fixed set of points (a map drawn at every step),
+/// kept up to date as [`QueryCache`]s: with the exact GP each new observation costs `O(n q)`
+/// instead of the `O(n² q)` of predicting afresh; [`Planner::map_values`] fills it.
+#[derive(Debug, Clone)]
+pub struct MapCache {
+    points: DMatrix<f64>,
+    posterior: QueryCache,
+    acquisition: Option<QueryCache>,
+}
+
+impl MapCache {
+    /// A cache for the rows of `points` (`q × D`, finite).
+    pub fn new(points: &DMatrix<f64>) -> Result<Self> {
+        Ok(MapCache {
+            points: points.clone(),
+            posterior: QueryCache::new(Inputs::from_points(points)?),
+            acquisition: None,
+        })
+    }
+
+    /// The map's points.
+    pub fn points(&self) -> &DMatrix<f64> {
+        &self.points
+    }
+}
+
+/// What [`Planner::map_values`] computes at a map's points.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct MapValues {
+    /// The posterior mean at each point (empty when not asked for).
+    pub mean: Vec<f64>,
+    /// The latent posterior variance at each point (empty when not asked for).
+    pub variance: Vec<f64>,
+    /// [`Planner::acquisition_values`] at each point (empty when not asked for).
+    pub acquisition: Vec<f64>,
+}
+
+/// Moments of `post` at the cached queries: incremental for the exact GP, predicted for the
+/// sparse one.
+fn cached_moments<K: ExpectedKernelGradient>(
+    cache: &mut QueryCache,
+    post: &Model<K>,
+) -> Result<(Vec<f64>, Vec<f64>)> {
+    match post {
+        Model::Exact(exact) => cache.moments(exact),
+        Model::Sparse(sparse) => {
+            let p = Surrogate::predict(sparse.as_ref(), cache.queries())?;
+            Ok((
+                p.mean.as_slice().to_vec(),
+                p.latent_variance.as_slice().to_vec(),
+            ))
+        }
+    }
+}
+
+impl<K: ExpectedKernelGradient> Planner<K> {
+    /// The posterior mean and latent variance at the map's points (at points, `S* = 0`) when
+    /// `posterior` is set, and [`Planner::acquisition_values`] from `estimate` when
+    /// `acquisition` is set, from `map`'s caches (the same values up to rounding; an
+    /// acquisition whose queries move with the estimate is evaluated directly). Before any
+    /// observation the values are the prior mean and variance, and acquisition 0.
+    ///
+    /// Errors as [`Planner::acquisition_values`], or if the map's points do not have the
+    /// GP's dimension.
+    pub fn map_values(
+        &self,
+        estimate: &[f64],
+        map: &mut MapCache,
+        posterior: bool,
+        acquisition: bool,
+    ) -> Result<MapValues> {
+        let dim = self.gp.dim();
+        check_dim("map point dimension", dim, map.points.ncols())?;
+        let here = self.clamped_estimate(estimate)?;
+        let mut out = MapValues::default();
+        let Some(post) = &self.posterior else {
+            if posterior {
+                let q = map.points.nrows();
+                out.mean = vec![self.gp.mean(); q];
+                out.variance = (0..q)
+                    .map(|j| self.gp.prior_variance(map.posterior.queries().get(j)))
+                    .collect();
+            }
+            if acquisition {
+                out.acquisition = vec![0.0; map.points.nrows()];
+            }
+            return Ok(out);
+        };
+        if posterior {
+            let (mean, variance) = cached_moments(&mut map.posterior, post)?;
+            out.mean = mean;
+            out.variance = variance;
+        }
+        if acquisition {
+            let zero = DMatrix::zeros(dim, dim);
+            let arrival = self.arrival_query(&here, &zero)?;
+            let acq = self.acquisition(post, &here, arrival)?;
+            out.acquisition = if acq.is_target_dependent() {
+                acq.values(&map.points)?
+            } else {
+                let queries = acq.query_inputs(&map.points)?;
+                let stale = map
+                    .acquisition
+                    .as_ref()
+                    .is_none_or(|c| c.queries() != &queries);
+                if stale {
+                    map.acquisition = Some(QueryCache::new(queries));
+                }
+                let Some(cache) = map.acquisition.as_mut() else {
+                    return Err(Error::Numerical {
+                        what: "map cache".into(),
+                    });
+                };
+                let (mean, variance) = cached_moments(cache, post)?;
+                acq.values_from_moments(&map.points, &mean, &variance)?
+            };
+        }
+        Ok(out)
+    }
+}
+
 /// `a(m, v) = m`, for the EI incumbent.
 #[derive(Debug, Clone, Copy)]
 struct PosteriorMean;

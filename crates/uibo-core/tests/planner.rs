@@ -621,3 +621,73 @@ fn a_bad_sparse_switch_is_refused_by_name() {
         assert!(err.to_string().contains(name), "{name}: {err}");
     }
 }
+
+/// `Planner::map_values` from its incremental caches equals predicting the posterior afresh
+/// and `Planner::acquisition_values` at every step: for each method, through relearning (the
+/// caches are rebuilt for new hyperparameters) and past the switch to the sparse GP.
+#[test]
+fn map_values_from_the_caches_equal_fresh_predictions_at_every_step() {
+    use uibo_core::planner::MapCache;
+    let points = DMatrix::from_fn(49, 2, |k, q| {
+        let i = if q == 0 { k % 7 } else { k / 7 };
+        (i as f64 + 0.5) / 7.0
+    });
+    let close = |a: &[f64], b: &[f64], what: &str| {
+        assert_eq!(a.len(), b.len(), "{what}");
+        for (x, y) in a.iter().zip(b) {
+            assert!(
+                (x - y).abs() <= 1e-9 * y.abs().max(1.0),
+                "{what}: {x} vs {y}"
+            );
+        }
+    };
+    for (method, acquisition) in [
+        ("bo", "ducb"),
+        ("ubo", "es"),
+        ("uibo", "ducb"),
+        ("uibo", "ei"),
+    ] {
+        let options = LearnOptions::for_gp(&gp()).with_restarts(0, 0);
+        let config = PlannerConfig::new(gp(), unit())
+            .with_method_name(method)
+            .unwrap()
+            .with_acquisition_name(acquisition)
+            .unwrap()
+            .with_learning(options, RelearnPolicy::Every(4))
+            .with_sparse(sparse_above(9));
+        let mut planner = Planner::new(config).unwrap();
+        let mut map = MapCache::new(&points).unwrap();
+        let before = planner
+            .map_values(&[0.5, 0.5], &mut map, true, true)
+            .unwrap();
+        assert!(before.mean.iter().all(|&m| m == 3.0));
+        assert!(before.variance.iter().all(|&v| (v - 1.0).abs() < 1e-12));
+        assert!(before.acquisition.iter().all(|&a| a == 0.0));
+        let mut estimate = vec![0.5, 0.5];
+        let cov = DMatrix::from_diagonal_element(2, 2, 0.0049);
+        for step in 0..12 {
+            let s = planner.suggest(&estimate).unwrap();
+            planner
+                .observe_with_covariance(&s.target, &cov, terrain(&s.target))
+                .unwrap();
+            estimate = s.target.clone();
+            let what = format!("{method}-{acquisition} step {step}");
+            let got = planner.map_values(&estimate, &mut map, true, true).unwrap();
+            let fresh = planner
+                .posterior()
+                .unwrap()
+                .predict(&Inputs::from_points(&points).unwrap())
+                .unwrap();
+            close(&got.mean, fresh.mean.as_slice(), &what);
+            close(&got.variance, fresh.latent_variance.as_slice(), &what);
+            let acq = planner.acquisition_values(&estimate, &points).unwrap();
+            close(&got.acquisition, &acq, &what);
+            let only = planner
+                .map_values(&estimate, &mut map, false, true)
+                .unwrap();
+            assert!(only.mean.is_empty() && only.variance.is_empty());
+            assert_eq!(only.acquisition, got.acquisition);
+        }
+        assert!(planner.posterior().unwrap().sparse().is_some());
+    }
+}
