@@ -31,8 +31,7 @@ use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, Compression, WriteOptions, Writer};
 use nalgebra::DMatrix;
 use serde_json::{Value, json};
-use uibo_core::Inputs;
-use uibo_core::surrogate::Surrogate;
+use uibo_core::planner::MapCache;
 use uibo_sim::config::{McapConfig, PosteriorField};
 use uibo_sim::{Domain, IterationView, Terrain};
 
@@ -222,6 +221,8 @@ pub struct TrialMcap<W: Write + Seek = AtomicFile> {
     mcap: McapConfig,
     /// The final iteration (it always gets a `/gp/posterior` grid).
     last: usize,
+    /// The posterior and acquisition at the cell centres, kept up to date incrementally.
+    map: Option<MapCache>,
     path_true: Vec<GroundPose>,
     path_estimate: Vec<GroundPose>,
     last_time: u64,
@@ -356,6 +357,7 @@ impl<W: Write + Seek> TrialMcap<W> {
                 ..mcap.clone()
             },
             last,
+            map: None,
             path_true: Vec::new(),
             path_estimate: Vec::new(),
             last_time: 0,
@@ -383,31 +385,32 @@ impl<W: Write + Seek> TrialMcap<W> {
         let target_xy = xy(&record.target_in_world, "target")?;
         let scale = self.grid.scale();
 
-        if let Some(posterior) = view
-            .planner
-            .posterior()
-            .filter(|_| self.mcap.posterior_at(record.iteration, self.last))
+        if view.planner.posterior().is_some() && self.mcap.posterior_at(record.iteration, self.last)
         {
             let context = || format!("the posterior map of iteration {}", record.iteration);
-            let queries = Inputs::from_points(&self.grid.points).with_context(context)?;
             let wants = |f| self.mcap.posterior.contains(&f);
-            let prediction = if wants(PosteriorField::Mean) || wants(PosteriorField::Std) {
-                Some(posterior.predict(&queries).with_context(context)?)
-            } else {
-                None
+            let posterior = wants(PosteriorField::Mean) || wants(PosteriorField::Std);
+            let acquisition = wants(PosteriorField::Acquisition);
+            if self.map.is_none() {
+                self.map = Some(MapCache::new(&self.grid.points).with_context(context)?);
+            }
+            let Some(map) = self.map.as_mut() else {
+                return Err(Error::invalid("internal: the map cache is missing"));
             };
+            let mut values = view
+                .planner
+                .map_values(&record.estimate_in_world, map, posterior, acquisition)
+                .with_context(context)?;
             let mut columns: Vec<(&str, Vec<f64>)> = Vec::with_capacity(3);
             for field in &self.mcap.posterior {
-                let values = match (field, &prediction) {
-                    (PosteriorField::Mean, Some(p)) => p.mean.as_slice().to_vec(),
-                    (PosteriorField::Std, Some(p)) => p.latent_std().iter().copied().collect(),
-                    (PosteriorField::Acquisition, _) => view
-                        .planner
-                        .acquisition_values(&record.estimate_in_world, &self.grid.points)
-                        .with_context(context)?,
-                    (_, None) => continue,
+                let column = match field {
+                    PosteriorField::Mean => std::mem::take(&mut values.mean),
+                    PosteriorField::Std => {
+                        values.variance.iter().map(|v| v.max(0.0).sqrt()).collect()
+                    }
+                    PosteriorField::Acquisition => std::mem::take(&mut values.acquisition),
                 };
-                columns.push((field.name(), values));
+                columns.push((field.name(), column));
             }
             let fields: Vec<(&str, &[f64])> =
                 columns.iter().map(|(n, v)| (*n, v.as_slice())).collect();
@@ -1060,6 +1063,8 @@ mod tests {
     use super::*;
     use std::collections::BTreeMap;
     use std::path::PathBuf;
+    use uibo_core::Inputs;
+    use uibo_core::surrogate::Surrogate;
     use uibo_sim::{ExperimentConfig, MethodSpec, run_trial_observed, trial};
 
     /// Runs a short trial and writes it to `dir/trial.mcap`; returns the path and the number of
