@@ -439,17 +439,20 @@ const PENDING: usize = 512;
 const COLUMN_BLOCK: usize = 32;
 
 impl Psi2State {
+    /// Adds the pending terms to the upper triangle, in parallel over fixed blocks of
+    /// [`COLUMN_BLOCK`] columns: as one product when [`dense_pays`](Self::dense_pays), else
+    /// each term scattered in the batch's sorted order.
     fn flush(&mut self, tables: Option<&GridTables>) {
         if self.pending.is_empty() {
             return;
         }
-        if self.dense_pays() {
-            self.flush_dense();
-            return;
-        }
-        let mut order: Vec<usize> = (0..self.pending.len()).collect();
-        order.sort_by_key(|&k| self.pending[k].key());
         let m = self.upper.nrows();
+        let dense = self.dense_pays().then(|| self.dense_rows());
+        let mut order: Vec<usize> = Vec::new();
+        if dense.is_none() {
+            order = (0..self.pending.len()).collect();
+            order.sort_by_key(|&k| self.pending[k].key());
+        }
         let pending = &self.pending;
         self.upper
             .as_mut_slice()
@@ -457,16 +460,34 @@ impl Psi2State {
             .enumerate()
             .for_each(|(blk, block)| {
                 let start = blk * COLUMN_BLOCK;
-                let cols = start..start + block.len() / m;
-                for &k in &order {
-                    pending[k].accumulate(tables, block, m, cols.clone());
+                let ncols = block.len() / m;
+                match &dense {
+                    // Ψ2[:, cols] += Vᵀ V[:, cols] over rows 0..end (the upper triangle),
+                    // one sequential product per block.
+                    Some(v) => {
+                        let vt = view(v);
+                        let end = start + ncols;
+                        let dst = faer::MatMut::from_column_major_slice_mut(block, m, ncols)
+                            .subrows_mut(0, end);
+                        faer::linalg::matmul::matmul(
+                            dst,
+                            Accum::Add,
+                            vt.transpose().subrows(0, end),
+                            vt.subcols(start, ncols),
+                            1.0,
+                            faer::Par::Seq,
+                        );
+                    }
+                    None => {
+                        for &k in &order {
+                            pending[k].accumulate(tables, block, m, start..start + ncols);
+                        }
+                    }
                 }
             });
         self.pending.clear();
     }
-}
 
-impl Psi2State {
     /// Whether every pending term is rank-one and their near points cover so much of the `M`
     /// that one matrix product beats the scattered updates: `5 Σ_t W_t² ≥ b M²` for `b` terms
     /// of `W_t` points (a product does `b M²/2` multiply-adds for the upper triangle, several
@@ -483,13 +504,10 @@ impl Psi2State {
         5 * pairs >= self.pending.len() * m * m
     }
 
-    /// The batch of rank-one terms as one product: with `V` (`b × M`) holding `√w_t ψ_t` in
-    /// row `t`, `Ψ2[:, cols] += Vᵀ V[:, cols]` over the upper triangle, one sequential product
-    /// per fixed block of columns (so the sums do not depend on the number of threads).
-    fn flush_dense(&mut self) {
-        let m = self.upper.nrows();
-        let b = self.pending.len();
-        let mut v = DMatrix::zeros(b, m);
+    /// The batch of rank-one terms as `V` (`b × M`), `√w_t ψ_t` in row `t`, so that the
+    /// batch's sum is `Vᵀ V`.
+    fn dense_rows(&self) -> DMatrix<f64> {
+        let mut v = DMatrix::zeros(self.pending.len(), self.upper.nrows());
         for (t, term) in self.pending.iter().enumerate() {
             if let Term::RankOne {
                 idx, v: vals, w, ..
@@ -501,27 +519,7 @@ impl Psi2State {
                 }
             }
         }
-        let vt = view(&v);
-        self.upper
-            .as_mut_slice()
-            .par_chunks_mut(m * COLUMN_BLOCK)
-            .enumerate()
-            .for_each(|(blk, block)| {
-                let start = blk * COLUMN_BLOCK;
-                let ncols = block.len() / m;
-                let end = start + ncols;
-                let dst =
-                    faer::MatMut::from_column_major_slice_mut(block, m, ncols).subrows_mut(0, end);
-                faer::linalg::matmul::matmul(
-                    dst,
-                    Accum::Add,
-                    vt.transpose().subrows(0, end),
-                    vt.subcols(start, ncols),
-                    1.0,
-                    faer::Par::Seq,
-                );
-            });
-        self.pending.clear();
+        v
     }
 }
 

@@ -641,8 +641,9 @@ fn a_capped_covering_grid_widens_every_axis_evenly() {
 }
 
 /// Expected-kernel terms whose near points cover the grid are added as one matrix product
-/// (`Psi2State::flush_dense`): the sum equals `Σ_i ψ_i ψ_iᵀ / λ_i` from the batch Ψ1 and does
-/// not depend on the number of threads; terms that touch a small part of the grid are not.
+/// (`Psi2State::flush` with `dense_rows`): the sum equals `Σ_i ψ_i ψ_iᵀ / λ_i` from the batch
+/// Ψ1 and does not depend on the number of threads; terms that touch a small part of the grid
+/// are not.
 #[test]
 fn covering_rank_one_terms_are_one_product_on_any_number_of_threads() {
     let (inputs, y) = data(1300, 22);
