@@ -1061,16 +1061,7 @@ impl<K: ExpectedKernelGradient> Planner<K> {
                 what: "scan cache".into(),
             });
         };
-        let (mean, var) = match post {
-            Model::Exact(exact) => cache.moments(exact)?,
-            Model::Sparse(sparse) => {
-                let p = Surrogate::predict(sparse.as_ref(), cache.queries())?;
-                (
-                    p.mean.as_slice().to_vec(),
-                    p.latent_variance.as_slice().to_vec(),
-                )
-            }
-        };
+        let (mean, var) = cached_moments(cache, post)?;
         let mut values = acq.values_from_moments(cand, &mean, &var)?;
         let scan = scan_points(bounds, &[here.to_vec()], options)?;
         let last = scan.nrows() - 1;
@@ -1216,18 +1207,16 @@ impl<K: ExpectedKernelGradient> Planner<K> {
                 acq.values(&map.points)?
             } else {
                 let queries = acq.query_inputs(&map.points)?;
-                let stale = map
+                if map
                     .acquisition
                     .as_ref()
-                    .is_none_or(|c| c.queries() != &queries);
-                if stale {
-                    map.acquisition = Some(QueryCache::new(queries));
+                    .is_some_and(|c| c.queries() != &queries)
+                {
+                    map.acquisition = None;
                 }
-                let Some(cache) = map.acquisition.as_mut() else {
-                    return Err(Error::Numerical {
-                        what: "map cache".into(),
-                    });
-                };
+                let cache = map
+                    .acquisition
+                    .get_or_insert_with(|| QueryCache::new(queries));
                 let (mean, variance) = cached_moments(cache, post)?;
                 acq.values_from_moments(&map.points, &mean, &variance)?
             };
