@@ -222,7 +222,7 @@ pub struct TrialMcap<W: Write + Seek = AtomicFile> {
     /// The final iteration (it always gets a `/gp/posterior` grid).
     last: usize,
     /// The posterior and acquisition at the cell centres, kept up to date incrementally.
-    map: Option<MapCache>,
+    map: MapCache,
     path_true: Vec<GroundPose>,
     path_estimate: Vec<GroundPose>,
     last_time: u64,
@@ -290,6 +290,7 @@ impl<W: Write + Seek> TrialMcap<W> {
         last: usize,
     ) -> Result<Self> {
         let grid = MapGrid::new(domain, mcap.grid)?;
+        let map = MapCache::new(&grid.points).context("the MCAP map's cell centres")?;
         if mcap.every == 0 {
             return Err(Error::invalid("mcap.every must be at least 1"));
         }
@@ -357,7 +358,7 @@ impl<W: Write + Seek> TrialMcap<W> {
                 ..mcap.clone()
             },
             last,
-            map: None,
+            map,
             path_true: Vec::new(),
             path_estimate: Vec::new(),
             last_time: 0,
@@ -391,15 +392,14 @@ impl<W: Write + Seek> TrialMcap<W> {
             let wants = |f| self.mcap.posterior.contains(&f);
             let posterior = wants(PosteriorField::Mean) || wants(PosteriorField::Std);
             let acquisition = wants(PosteriorField::Acquisition);
-            if self.map.is_none() {
-                self.map = Some(MapCache::new(&self.grid.points).with_context(context)?);
-            }
-            let Some(map) = self.map.as_mut() else {
-                return Err(Error::invalid("internal: the map cache is missing"));
-            };
             let mut values = view
                 .planner
-                .map_values(&record.estimate_in_world, map, posterior, acquisition)
+                .map_values(
+                    &record.estimate_in_world,
+                    &mut self.map,
+                    posterior,
+                    acquisition,
+                )
                 .with_context(context)?;
             let mut columns: Vec<(&str, Vec<f64>)> = Vec::with_capacity(3);
             for field in &self.mcap.posterior {
@@ -1070,6 +1070,22 @@ mod tests {
     /// Runs a short trial and writes it to `dir/trial.mcap`; returns the path and the number of
     /// iterations (including iteration 0).
     fn write_trial(dir: &Path, iterations: usize, grid: usize) -> (PathBuf, usize) {
+        let mcap = McapConfig {
+            grid,
+            ..McapConfig::default()
+        };
+        write_trial_with(dir, iterations, &mcap, usize::MAX, &mut |_| {})
+    }
+
+    /// As [`write_trial`] with the `[mcap]` settings `mcap` and final iteration `last`, calling
+    /// `watch` with each iteration before it is written.
+    fn write_trial_with(
+        dir: &Path,
+        iterations: usize,
+        mcap: &McapConfig,
+        last: usize,
+        watch: &mut dyn FnMut(&IterationView<'_>),
+    ) -> (PathBuf, usize) {
         let config = ExperimentConfig {
             trials: 1,
             iterations,
@@ -1089,13 +1105,9 @@ mod tests {
             seed: config.config().seed,
             config_toml: "iterations = 3\n",
         };
-        let mcap = McapConfig {
-            grid,
-            ..McapConfig::default()
-        };
-        let mut out =
-            TrialMcap::create(&path, &meta, &terrain, &domain, &mcap, usize::MAX).unwrap();
+        let mut out = TrialMcap::create(&path, &meta, &terrain, &domain, mcap, last).unwrap();
         let result = run_trial_observed(&config, spec, 0, &terrain, &start, &mut |view| {
+            watch(view);
             out.iteration(view).map_err(|e| e.chain().into())
         })
         .unwrap();
@@ -1266,23 +1278,6 @@ mod tests {
     /// posterior at the cell centres, computed here from the domain.
     #[test]
     fn mcap_settings_choose_the_posterior_fields_and_iterations() {
-        let config = ExperimentConfig {
-            trials: 1,
-            iterations: 7,
-            ..Default::default()
-        }
-        .check()
-        .unwrap();
-        let spec = MethodSpec::parse("uibo-ducb").unwrap();
-        let terrain = trial::terrain(&config, 0).unwrap();
-        let start = trial::start(&config, 0).unwrap();
-        let meta = RunMeta {
-            version: "0.1.0-test",
-            method: "uibo-ducb",
-            trial: 0,
-            seed: 0,
-            config_toml: "",
-        };
         let n = 5;
         let centres = DMatrix::from_fn(n * n, 2, |k, q| {
             let i = if q == 0 { k % n } else { k / n };
@@ -1297,16 +1292,13 @@ mod tests {
             (vec![], 1, vec![]),
         ] {
             let dir = tempfile::tempdir().unwrap();
-            let path = dir.path().join("t.mcap");
             let mcap = McapConfig {
                 grid: n,
                 posterior: posterior.clone(),
                 every,
             };
-            let mut out =
-                TrialMcap::create(&path, &meta, &terrain, config.domain(), &mcap, 7).unwrap();
             let mut expected: BTreeMap<u64, (Vec<f64>, Vec<f64>)> = BTreeMap::new();
-            run_trial_observed(&config, spec, 0, &terrain, &start, &mut |view| {
+            let (path, _) = write_trial_with(dir.path(), 7, &mcap, 7, &mut |view| {
                 let p = view.planner.posterior().unwrap();
                 let pred = p.predict(&Inputs::from_points(&centres).unwrap()).unwrap();
                 let std = pred.latent_std().iter().copied().collect();
@@ -1314,10 +1306,7 @@ mod tests {
                     view.record.iteration as u64,
                     (pred.mean.as_slice().to_vec(), std),
                 );
-                out.iteration(view).map_err(|e| e.chain().into())
-            })
-            .unwrap();
-            out.finish().unwrap();
+            });
             let bytes = std::fs::read(&path).unwrap();
             let mut seen = Vec::new();
             for message in mcap::MessageStream::new(&bytes).unwrap() {
