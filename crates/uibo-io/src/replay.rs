@@ -611,6 +611,9 @@ pub fn fit_sparse(
             DEFAULT_SPACING,
             MAX_INDUCING,
         )?;
+        if learnt.grid() == Some(&grid) {
+            return Ok(learnt);
+        }
         let mut model = SparseGp::on_grid(
             learnt.kernel().clone(),
             learnt.noise_std(),
