@@ -311,15 +311,54 @@ def test_a_simulated_bag_is_read_by_rosbags_from_its_own_schemas_and_replays(tmp
     out = tmp_path / "out"
     uibo_cli("replay", str(bag), "--imu-topic", "/imu/data", "--pose-topic", "/odometry/filtered",
              "--out", str(out), "--quiet")
+    check_map_mcap(out)
+
+
+def check_map_mcap(out: Path) -> None:
+    """map.mcap, decoded by mcap-protobuf-support from the schemas it carries, holds map.csv's
+    cells and observations.csv's points (as float32), all in frame `map`."""
+    import struct
+
     from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
 
     with open(out / "map.mcap", "rb") as f:
-        topics = {
-            (channel.topic, schema.name)
-            for schema, channel, _ in make_reader(f, validate_crcs=True).iter_messages()
+        reader = make_reader(f, validate_crcs=True, decoder_factories=[DecoderFactory()])
+        decoded = {
+            (channel.topic, schema.name): message
+            for schema, channel, _, message in reader.iter_decoded_messages()
         }
-    assert topics == {
+    assert set(decoded) == {
         ("/map", "foxglove.Grid"),
         ("/observations", "foxglove.PointCloud"),
         ("/path", "foxglove.PosesInFrame"),
     }
+
+    def f32(v: str) -> float:
+        return struct.unpack("<f", struct.pack("<f", float(v)))[0]
+
+    with open(out / "map.csv", newline="") as f:
+        cells = list(csv.DictReader(f))
+    grid = decoded[("/map", "foxglove.Grid")]
+    assert grid.frame_id == "map"
+    names = [field.name for field in grid.fields]
+    assert names == ["uncertain_mean", "uncertain_std", "standard_mean", "standard_std"]
+    values = struct.unpack(f"<{len(grid.data) // 4}f", grid.data)
+    assert len(values) == len(names) * len(cells)
+    for k, cell in enumerate(cells):
+        r, c = divmod(k, grid.column_count)
+        assert f32(cell["x"]) == pytest.approx(grid.pose.position.x + (c + 0.5) * grid.cell_size.x)
+        assert f32(cell["y"]) == pytest.approx(grid.pose.position.y + (r + 0.5) * grid.cell_size.y)
+        got = values[len(names) * k : len(names) * (k + 1)]
+        assert list(got) == [f32(cell[n]) for n in names], k
+    with open(out / "observations.csv", newline="") as f:
+        observations = list(csv.DictReader(f))
+    cloud = decoded[("/observations", "foxglove.PointCloud")]
+    assert cloud.frame_id == "map" and cloud.point_stride == 16
+    points = struct.unpack(f"<{len(cloud.data) // 4}f", cloud.data)
+    assert len(points) == 4 * len(observations)
+    for k, o in enumerate(observations):
+        expected = [f32(o["x"]), f32(o["y"]), 0.0, f32(o["vibration"])]
+        assert list(points[4 * k : 4 * k + 4]) == expected, k
+    path = decoded[("/path", "foxglove.PosesInFrame")]
+    assert path.frame_id == "map" and len(path.poses) > 0

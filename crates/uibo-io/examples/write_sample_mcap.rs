@@ -4,8 +4,9 @@
 //! cargo run -q -p uibo-io --example write_sample_mcap -- OUT.mcap
 //! ```
 //!
-//! The Python test `python/tests/test_mcap_outputs.py` reads it back with the official `mcap`
-//! reader and validates it against Foxglove's published schemas.
+//! It is the writer `uibo run` uses for every trial (`uibo_io::mcap_out::TrialMcap`), driven
+//! from the simulation's observer; `python/tests/test_mcap_outputs.py` checks that writer's
+//! files against the official readers and the run's CSV.
 
 use anyhow::{Context, Result, bail};
 use uibo_io::mcap_out::{RunMeta, TrialMcap};

@@ -114,6 +114,17 @@ pub enum Error {
         #[source]
         source: mcap::McapError,
     },
+    /// The Foxglove SDK failed to write an MCAP file or to serve a live view; `context` names
+    /// the file or the address.
+    #[error("{context}")]
+    Foxglove {
+        /// What was being done and to which file or address.
+        context: String,
+        /// The SDK's error (a [`foxglove::FoxgloveError::IoError`] when the file system failed,
+        /// [`foxglove::FoxgloveError::Bind`] when the address is taken).
+        #[source]
+        source: foxglove::FoxgloveError,
+    },
     /// An argument or option is out of range or inconsistent with another (e.g. `--jobs 0`,
     /// two shards of different runs); `option` names it when there is one.
     #[error("{message}")]
@@ -189,7 +200,7 @@ impl Error {
     }
 
     /// The operating-system error underneath, if the file system failed: the source of an
-    /// [`Error::Io`], or the I/O error inside an [`Error::Mcap`].
+    /// [`Error::Io`], or the I/O error inside an [`Error::Mcap`] or an [`Error::Foxglove`].
     pub fn io_error(&self) -> Option<&io::Error> {
         match self.root() {
             Error::Io { source, .. } => Some(source),
@@ -197,6 +208,11 @@ impl Error {
                 source: mcap::McapError::Io(e),
                 ..
             } => Some(e),
+            Error::Foxglove { source, .. } => match source {
+                foxglove::FoxgloveError::IoError(e) | foxglove::FoxgloveError::Bind(e) => Some(e),
+                foxglove::FoxgloveError::McapError(mcap::McapError::Io(e)) => Some(e),
+                _ => None,
+            },
             _ => None,
         }
     }

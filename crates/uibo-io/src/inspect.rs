@@ -325,16 +325,16 @@ mod tests {
         let mut text = Vec::new();
         inspect(&path, &mut text).unwrap();
         let text = String::from_utf8(text).unwrap();
-        // 1 terrain grid + 9 channels × 3 iterations (the start and 2 planner iterations).
-        assert!(text.contains("messages:    28"), "{text}");
-        assert!(text.contains("channels:    10"), "{text}");
-        assert!(text.contains("library:     uibo 9.9.9"), "{text}");
+        // 1 terrain grid + 10 channels × 3 iterations (the start and 2 planner iterations).
+        assert!(text.contains("messages:    31"), "{text}");
+        assert!(text.contains("channels:    11"), "{text}");
+        assert!(text.contains("library:     foxglove-sdk-rust/"), "{text}");
         let terrain_row = text
             .lines()
             .find(|l| l.trim_start().starts_with("/terrain/true"))
             .unwrap();
         assert!(
-            terrain_row.contains("foxglove.Grid (jsonschema)"),
+            terrain_row.contains("foxglove.Grid (protobuf)"),
             "{terrain_row}"
         );
         assert!(terrain_row.trim_end().ends_with(" 1"), "{terrain_row}");

@@ -1,78 +1,79 @@
-//! One MCAP file per (method, trial), ready for Foxglove (docs/outputs.md, "MCAP with Foxglove
-//! schemas").
+//! One MCAP file per (method, trial), ready for Foxglove (docs/outputs.md, "MCAP for Foxglove").
 //!
-//! Messages are JSON with `jsonschema` schemas named as Foxglove's (`foxglove.Grid`, …) so the 3D
-//! panel renders them; the schema text is ours, with Foxglove's field names, enums as integers
-//! and binary fields as standard base64 (`"contentEncoding": "base64"`). Chunks are compressed
-//! with zstd, inline (no compression threads: trials are written in parallel). Everything is in
-//! frame `world`, with `z = 0` for the ground.
+//! Every file is written through the Foxglove SDK (the `foxglove` crate): its built-in
+//! protobuf schemas (`foxglove.Grid`, `foxglove.PoseInFrame`, …) for everything Foxglove draws,
+//! and a schema derived from a Rust struct ([`Metrics`], `metrics.Metrics`) for the numbers the
+//! Plot panel reads. Chunks are compressed with zstd, inline (no compression threads: trials
+//! are written in parallel). Each file has a [`foxglove::Context`] of its own, so files written
+//! at the same time never see each other's channels.
 //!
-//! | topic | schema | content |
-//! |---|---|---|
-//! | `/terrain/true` | `foxglove.Grid` | the true vibration `f` at the cell centres (once, at t = 0), FLOAT32 field `vibration` |
-//! | `/gp/posterior` | `foxglove.Grid` | FLOAT32 fields `mean`, `std` (latent posterior at the cell centres) and `acquisition` (what the next target maximises) |
-//! | `/robot/true`, `/robot/estimate` | `foxglove.PoseInFrame` | the true pose and the localisation estimate on arrival, heading along the last move |
-//! | `/robot/uncertainty` | `foxglove.SceneUpdate` | a flat sphere (ellipse) of radius 2σ along the eigenvectors of the estimate's 2×2 covariance |
-//! | `/robot/path_true`, `/robot/path_estimate` | `foxglove.PosesInFrame` | the arrival poses so far, the start first |
-//! | `/observations` | `foxglove.PointCloud` | every observation so far at its true location: FLOAT32 `x`, `y`, `z` (0) and `vibration` (the observed value) |
-//! | `/planner/target` | `foxglove.SceneUpdate` | the chosen target as a sphere with a text label |
-//! | `/metrics` | `uibo.Metrics` (JSON) | per-iteration numbers for the Plot panel |
+//! Frames: `world` is the ground truth, `map` the frame localisation estimates are in
+//! (identical to `world` in the simulation, joined by an identity transform); `base_link`
+//! follows the estimated robot (parent `map`) and `base_link_true` the true one (parent
+//! `world`). The ground is `z = 0`.
 //!
-//! Log time is the simulated time of the event in nanoseconds: the iteration's arrival time
-//! ([`uibo_sim::IterationRecord::time`]), or one second per iteration when the robot model gives
-//! no time (time 0 after the start). The run is described by the metadata record `uibo.run`
-//! (`version`, `method`, `trial`, `seed`) and the attachment `config.toml`.
+//! | topic | schema | frame | content |
+//! |---|---|---|---|
+//! | `/terrain/true` | `foxglove.Grid` | `world` | the true vibration `f` at the cell centres (once, at t = 0), FLOAT32 field `vibration` |
+//! | `/gp/posterior` | `foxglove.Grid` | `map` | FLOAT32 fields `mean`, `std` (latent posterior at the cell centres) and `acquisition` (what the next target maximises), as `[mcap]` chooses |
+//! | `/tf` | `foxglove.FrameTransforms` | | `world → map` (identity), `map → base_link` (estimate), `world → base_link_true` (truth) |
+//! | `/robot/true`, `/robot/estimate` | `foxglove.PoseInFrame` | `world`, `map` | the true pose and the localisation estimate on arrival, heading along the last move |
+//! | `/robot/uncertainty` | `foxglove.SceneUpdate` | `map` | a flat sphere (ellipse) of diameter 4σ along the eigenvectors of the estimate's 2×2 covariance |
+//! | `/robot/path_true`, `/robot/path_estimate` | `foxglove.PosesInFrame` | `world`, `map` | the arrival poses so far, the start first |
+//! | `/observations` | `foxglove.PointCloud` | `world` | every observation so far at its true location: FLOAT32 `x`, `y`, `z` (0) and `vibration` (the observed value) |
+//! | `/planner/target` | `foxglove.SceneUpdate` | `map` | the chosen target as a sphere with a text label |
+//! | `/metrics` | `metrics.Metrics` | | per-iteration numbers for the Plot panel ([`Metrics`]) |
+//!
+//! Log time (and every message's timestamp) is the simulated time of the event in nanoseconds:
+//! the iteration's arrival time ([`uibo_sim::IterationRecord::time`]), or one second per
+//! iteration when the robot model gives no time (time 0 after the start). The run is described
+//! by the metadata record `uibo.run` (`version`, `method`, `trial`, `seed`) and the attachment
+//! `config.toml`.
 
-use std::io::{Seek, Write};
+use std::collections::BTreeMap;
+use std::io::{self, Seek, SeekFrom, Write};
 use std::path::Path;
+use std::sync::Arc;
 
 use crate::error::{Error, Result, ResultExt as _};
-use mcap::records::{MessageHeader, Metadata};
-use mcap::{Attachment, Compression, WriteOptions, Writer};
+use foxglove::bytes::Bytes;
+use foxglove::messages::packed_element_field::NumericType;
+use foxglove::messages::{
+    Color, FrameTransform, FrameTransforms, Grid, PackedElementField, PointCloud, Pose,
+    PoseInFrame, PosesInFrame, Quaternion, SceneEntity, SceneEntityDeletion, SceneUpdate,
+    SpherePrimitive, TextPrimitive, Timestamp, Vector2, Vector3,
+};
+use foxglove::{Channel, Context, FoxgloveError, McapCompression, McapWriteOptions};
 use nalgebra::DMatrix;
-use serde_json::{Value, json};
 use uibo_core::planner::MapCache;
 use uibo_sim::config::{McapConfig, PosteriorField};
 use uibo_sim::{Domain, IterationView, Terrain};
 
 use crate::atomic::AtomicFile;
 
-/// The frame of every message.
-pub(crate) const FRAME: &str = "world";
+/// The ground-truth frame.
+pub const WORLD: &str = "world";
+/// The frame of localisation estimates, the posterior and the planner (identity to `world`).
+pub const MAP: &str = "map";
+/// The estimated robot's frame (parent [`MAP`]).
+pub const BASE_LINK: &str = "base_link";
+/// The true robot's frame (parent [`WORLD`]).
+pub const BASE_LINK_TRUE: &str = "base_link_true";
 
-pub(crate) const GRID: &str = "foxglove.Grid";
-const POSE: &str = "foxglove.PoseInFrame";
-pub(crate) const POSES: &str = "foxglove.PosesInFrame";
-const SCENE: &str = "foxglove.SceneUpdate";
-pub(crate) const CLOUD: &str = "foxglove.PointCloud";
-const METRICS: &str = "uibo.Metrics";
-
-/// Topic and schema name of every channel, in channel-id order.
-const CHANNELS: [(&str, &str); 10] = [
-    ("/terrain/true", GRID),
-    ("/gp/posterior", GRID),
-    ("/robot/true", POSE),
-    ("/robot/estimate", POSE),
-    ("/robot/uncertainty", SCENE),
-    ("/robot/path_true", POSES),
-    ("/robot/path_estimate", POSES),
-    ("/observations", CLOUD),
-    ("/planner/target", SCENE),
-    ("/metrics", METRICS),
+/// Every topic of a trial file, in the order its channels are created.
+pub const TOPICS: [&str; 11] = [
+    "/terrain/true",
+    "/gp/posterior",
+    "/tf",
+    "/robot/true",
+    "/robot/estimate",
+    "/robot/uncertainty",
+    "/robot/path_true",
+    "/robot/path_estimate",
+    "/observations",
+    "/planner/target",
+    "/metrics",
 ];
-const TERRAIN_TRUE: usize = 0;
-const GP_POSTERIOR: usize = 1;
-const ROBOT_TRUE: usize = 2;
-const ROBOT_ESTIMATE: usize = 3;
-const ROBOT_UNCERTAINTY: usize = 4;
-const PATH_TRUE: usize = 5;
-const PATH_ESTIMATE: usize = 6;
-const OBSERVATIONS: usize = 7;
-const PLANNER_TARGET: usize = 8;
-const METRICS_CHANNEL: usize = 9;
-
-/// foxglove.NumericType FLOAT32.
-pub(crate) const FLOAT32: u8 = 7;
 
 /// What the metadata record `uibo.run` and the attachment `config.toml` say about a run.
 #[derive(Debug, Clone, Copy)]
@@ -87,6 +88,43 @@ pub struct RunMeta<'a> {
     pub seed: u64,
     /// The fully resolved configuration (attached as `config.toml`).
     pub config_toml: &'a str,
+}
+
+/// The numbers of one iteration on `/metrics` (schema `metrics.Metrics`, derived by the
+/// Foxglove SDK), one message per iteration; NaN where a quantity is undefined (no estimate
+/// variance, no vibration yet).
+#[derive(Debug, Clone, foxglove::Encode)]
+pub struct Metrics {
+    /// Simulated time of the iteration (the message's log time).
+    pub timestamp: Timestamp,
+    /// Iteration (0: the first observation at the start).
+    pub iteration: u64,
+    /// Simulated time on arrival (s).
+    pub time: f64,
+    /// Cumulative true distance travelled.
+    pub distance: f64,
+    /// Mean true vibration over the iteration's observations.
+    pub vibration: f64,
+    /// The last observed vibration.
+    pub observation: f64,
+    /// Isotropic variance the localisation reported.
+    pub estimate_variance: f64,
+    /// Distance between the true position and the estimate.
+    pub localisation_error: f64,
+    /// Observations so far.
+    pub observations: u64,
+    /// Planner target x.
+    pub target_x: f64,
+    /// Planner target y.
+    pub target_y: f64,
+    /// True position x.
+    pub true_x: f64,
+    /// True position y.
+    pub true_y: f64,
+    /// Estimated position x.
+    pub estimate_x: f64,
+    /// Estimated position y.
+    pub estimate_y: f64,
 }
 
 /// The cell-centre grid the maps are drawn on: `n × n` cells over the domain, row `r` along y,
@@ -138,8 +176,14 @@ impl MapGrid {
         (self.cell[0] * self.n as f64).min(self.cell[1] * self.n as f64)
     }
 
-    /// A `foxglove.Grid` with one FLOAT32 field per `(name, values)`, values in `points` order.
-    pub(crate) fn message(&self, stamp: u64, fields: &[(&str, &[f64])]) -> Result<Value> {
+    /// A `foxglove.Grid` in `frame` with one FLOAT32 field per `(name, values)`, values in
+    /// `points` order (cell stride 4 × fields, row stride `n` × cell stride, little-endian).
+    pub(crate) fn message(
+        &self,
+        stamp: u64,
+        frame: &str,
+        fields: &[(&str, &[f64])],
+    ) -> Result<Grid> {
         let cells = self.n * self.n;
         for (name, values) in fields {
             if values.len() != cells {
@@ -156,22 +200,56 @@ impl MapGrid {
                 data.extend_from_slice(&(values[k] as f32).to_le_bytes());
             }
         }
-        let packed: Vec<Value> = fields
-            .iter()
-            .enumerate()
-            .map(|(i, (name, _))| json!({"name": name, "offset": 4 * i, "type": FLOAT32}))
-            .collect();
-        Ok(json!({
-            "timestamp": timestamp(stamp),
-            "frame_id": FRAME,
-            "pose": pose(self.corner[0], self.corner[1], 0.0, 0.0),
-            "column_count": self.n,
-            "cell_size": {"x": self.cell[0], "y": self.cell[1]},
-            "row_stride": self.n * cell_stride,
-            "cell_stride": cell_stride,
-            "fields": packed,
-            "data": base64(&data),
-        }))
+        let names: Vec<&str> = fields.iter().map(|(name, _)| *name).collect();
+        Ok(Grid {
+            timestamp: Some(timestamp(stamp)),
+            frame_id: frame.into(),
+            pose: Some(pose(self.corner[0], self.corner[1], 0.0, 0.0)),
+            column_count: self.n as u32,
+            cell_size: Some(Vector2 {
+                x: self.cell[0],
+                y: self.cell[1],
+            }),
+            row_stride: (self.n * cell_stride) as u32,
+            cell_stride: cell_stride as u32,
+            fields: float32_fields(&names),
+            data: Bytes::from(data),
+        })
+    }
+}
+
+/// Packed FLOAT32 fields one after the other, from offset 0.
+pub(crate) fn float32_fields(names: &[&str]) -> Vec<PackedElementField> {
+    names
+        .iter()
+        .enumerate()
+        .map(|(i, name)| PackedElementField {
+            name: (*name).into(),
+            offset: 4 * i as u32,
+            r#type: NumericType::Float32 as i32,
+        })
+        .collect()
+}
+
+/// A `foxglove.PointCloud` in `frame` of FLOAT32 `x`, `y`, `z`, `vibration` per point.
+pub(crate) fn vibration_cloud(
+    stamp: u64,
+    frame: &str,
+    points: impl ExactSizeIterator<Item = [f64; 4]>,
+) -> PointCloud {
+    let mut data = Vec::with_capacity(16 * points.len());
+    for point in points {
+        for v in point {
+            data.extend_from_slice(&(v as f32).to_le_bytes());
+        }
+    }
+    PointCloud {
+        timestamp: Some(timestamp(stamp)),
+        frame_id: frame.into(),
+        pose: Some(pose(0.0, 0.0, 0.0, 0.0)),
+        point_stride: 16,
+        fields: float32_fields(&["x", "y", "z", "vibration"]),
+        data: Bytes::from(data),
     }
 }
 
@@ -198,24 +276,178 @@ impl GroundPose {
         }
     }
 
-    fn json(self) -> Value {
+    fn pose(self) -> Pose {
         pose(self.x, self.y, 0.0, self.yaw)
+    }
+
+    /// The transform `parent → child` that puts `child` at this pose.
+    fn transform(self, stamp: u64, parent: &str, child: &str) -> FrameTransform {
+        let p = self.pose();
+        FrameTransform {
+            timestamp: Some(timestamp(stamp)),
+            parent_frame_id: parent.into(),
+            child_frame_id: child.into(),
+            translation: p.position,
+            rotation: p.orientation,
+        }
     }
 }
 
-fn poses_json(path: &[GroundPose]) -> Vec<Value> {
-    path.iter().map(|p| p.json()).collect()
+/// A `Write + Seek` sink that keeps the first I/O error it meets: the SDK only logs write
+/// errors, so [`SdkFile::close`] reports it from here and the file is never committed.
+#[derive(Debug)]
+pub(crate) struct Latched<W> {
+    inner: W,
+    failure: Option<io::Error>,
+}
+
+impl<W> Latched<W> {
+    fn note<T>(&mut self, result: io::Result<T>) -> io::Result<T> {
+        if let Some(first) = &self.failure {
+            return Err(io::Error::new(first.kind(), first.to_string()));
+        }
+        result.map_err(|e| {
+            let copy = io::Error::new(e.kind(), e.to_string());
+            self.failure = Some(e);
+            copy
+        })
+    }
+}
+
+impl<W: Write> Write for Latched<W> {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        if self.failure.is_some() {
+            return self.note(Ok(0));
+        }
+        let result = self.inner.write(buf);
+        self.note(result)
+    }
+
+    fn flush(&mut self) -> io::Result<()> {
+        if self.failure.is_some() {
+            return self.note(Ok(()));
+        }
+        let result = self.inner.flush();
+        self.note(result)
+    }
+}
+
+impl<W: Seek> Seek for Latched<W> {
+    fn seek(&mut self, pos: SeekFrom) -> io::Result<u64> {
+        if self.failure.is_some() {
+            return self.note(Ok(0));
+        }
+        let result = self.inner.seek(pos);
+        self.note(result)
+    }
+}
+
+/// An MCAP file written through the Foxglove SDK into a [`Context`] of its own: its channels
+/// reach this file (and any other sink of the context, such as a live server) only.
+pub(crate) struct SdkFile<W: Write + Seek + Send + 'static> {
+    pub(crate) context: Arc<Context>,
+    handle: foxglove::McapWriterHandle<Latched<W>>,
+    label: String,
+}
+
+impl<W: Write + Seek + Send + 'static> SdkFile<W> {
+    /// Starts the file in `sink` (zstd chunks, compressed on this thread) on `context`.
+    pub(crate) fn start(context: Arc<Context>, sink: W, label: String) -> Result<Self> {
+        let options = McapWriteOptions::new()
+            .compression(Some(McapCompression::Zstd))
+            .compression_threads(0)
+            .profile("");
+        let handle = context
+            .mcap_writer_with_options(options)
+            .create(Latched {
+                inner: sink,
+                failure: None,
+            })
+            .map_err(|source| Error::Foxglove {
+                context: format!("cannot start MCAP file {label}"),
+                source,
+            })?;
+        Ok(SdkFile {
+            context,
+            handle,
+            label,
+        })
+    }
+
+    /// Writes the metadata record `name`.
+    pub(crate) fn metadata(&self, name: &str, entries: &[(&str, String)]) -> Result<()> {
+        let map: BTreeMap<String, String> = entries
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.clone()))
+            .collect();
+        self.handle
+            .write_metadata(name, map)
+            .map_err(|source| Error::Foxglove {
+                context: format!("cannot write metadata {name} to {}", self.label),
+                source,
+            })
+    }
+
+    /// Attaches `data` as `name` (`media_type`) at time 0.
+    pub(crate) fn attach(&self, name: &str, media_type: &str, data: &[u8]) -> Result<()> {
+        let attachment = foxglove::McapAttachment {
+            log_time: 0,
+            create_time: 0,
+            name: name.into(),
+            media_type: media_type.into(),
+            data: data.into(),
+        };
+        self.handle
+            .attach(&attachment)
+            .map_err(|source| Error::Foxglove {
+                context: format!("cannot attach {name} to {}", self.label),
+                source,
+            })
+    }
+
+    /// A typed channel on this file's context.
+    pub(crate) fn channel<T: foxglove::Encode>(&self, topic: &str) -> Channel<T> {
+        self.context.channel_builder(topic).build()
+    }
+
+    /// Finishes the file (summary, footer) and hands back the sink, or the first error any
+    /// write met.
+    pub(crate) fn close(self) -> Result<W> {
+        let label = self.label;
+        let fail = |source| Error::Foxglove {
+            context: format!("cannot finish MCAP file {label}"),
+            source,
+        };
+        let latched = self.handle.close().map_err(fail)?;
+        match latched.failure {
+            Some(e) => Err(fail(FoxgloveError::IoError(e))),
+            None => Ok(latched.inner),
+        }
+    }
+}
+
+/// The channels of a trial file.
+struct TrialChannels {
+    terrain: Channel<Grid>,
+    posterior: Channel<Grid>,
+    tf: Channel<FrameTransforms>,
+    robot_true: Channel<PoseInFrame>,
+    robot_estimate: Channel<PoseInFrame>,
+    uncertainty: Channel<SceneUpdate>,
+    path_true: Channel<PosesInFrame>,
+    path_estimate: Channel<PosesInFrame>,
+    observations: Channel<PointCloud>,
+    target: Channel<SceneUpdate>,
+    metrics: Channel<Metrics>,
 }
 
 /// An MCAP file being written for one trial (see the [module docs](self)), into any
 /// `Write + Seek` sink: an [`AtomicFile`] (what [`TrialMcap::create`] opens) or an in-memory
 /// buffer.
-pub struct TrialMcap<W: Write + Seek = AtomicFile> {
-    /// What the sink is called in errors (the file's path).
-    label: String,
-    writer: Writer<W>,
-    channel_ids: [u16; CHANNELS.len()],
-    sequences: [u32; CHANNELS.len()],
+pub struct TrialMcap<W: Write + Seek + Send + 'static = AtomicFile> {
+    file: SdkFile<W>,
+    channels: TrialChannels,
+    messages: u64,
     grid: MapGrid,
     /// What `/gp/posterior` holds and when, its fields in [`PosteriorField::ALL`]'s order.
     mcap: McapConfig,
@@ -228,11 +460,11 @@ pub struct TrialMcap<W: Write + Seek = AtomicFile> {
     last_time: u64,
 }
 
-impl<W: Write + Seek> std::fmt::Debug for TrialMcap<W> {
+impl<W: Write + Seek + Send + 'static> std::fmt::Debug for TrialMcap<W> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("TrialMcap")
-            .field("sink", &self.label)
-            .field("messages", &self.sequences.iter().sum::<u32>())
+            .field("sink", &self.file.label)
+            .field("messages", &self.messages)
             .finish_non_exhaustive()
     }
 }
@@ -263,14 +495,14 @@ impl TrialMcap<AtomicFile> {
     /// Finishes the file (see [`finish_into`](Self::finish_into)), then flushes, fsyncs and
     /// renames it into place.
     pub fn finish(self) -> Result<()> {
-        let label = self.label.clone();
+        let label = self.file.label.clone();
         self.finish_into()?
             .commit()
             .map_err(|e| e.context(format!("cannot finish {label}")))
     }
 }
 
-impl<W: Write + Seek> TrialMcap<W> {
+impl<W: Write + Seek + Send + 'static> TrialMcap<W> {
     /// Starts an MCAP stream in `sink` (named `label` in errors, e.g. the file it becomes) and
     /// writes metadata record `uibo.run` (version, method, trial, seed), attachment
     /// `config.toml`, and `/terrain/true` (foxglove.Grid, FLOAT32 field `vibration` at the
@@ -300,55 +532,51 @@ impl<W: Write + Seek> TrialMcap<W> {
                 terrain.dim()
             )));
         }
-        let options = WriteOptions::new()
-            .compression(Some(Compression::Zstd))
-            .compression_threads(0)
-            .profile("")
-            .library(format!("uibo {}", meta.version));
-        let mcap_error = |source| Error::Mcap {
-            context: format!("cannot start MCAP file {label}"),
-            source,
+        let file = SdkFile::start(Context::new(), sink, label)?;
+        file.metadata(
+            "uibo.run",
+            &[
+                ("version", meta.version.to_string()),
+                ("method", meta.method.to_string()),
+                ("trial", meta.trial.to_string()),
+                ("seed", meta.seed.to_string()),
+            ],
+        )?;
+        file.attach(
+            "config.toml",
+            "application/toml",
+            meta.config_toml.as_bytes(),
+        )?;
+        let [
+            terrain_topic,
+            posterior,
+            tf,
+            robot_true,
+            robot_estimate,
+            uncertainty,
+            path_true,
+            path_estimate,
+            observations,
+            target,
+            metrics,
+        ] = TOPICS;
+        let channels = TrialChannels {
+            terrain: file.channel(terrain_topic),
+            posterior: file.channel(posterior),
+            tf: file.channel(tf),
+            robot_true: file.channel(robot_true),
+            robot_estimate: file.channel(robot_estimate),
+            uncertainty: file.channel(uncertainty),
+            path_true: file.channel(path_true),
+            path_estimate: file.channel(path_estimate),
+            observations: file.channel(observations),
+            target: file.channel(target),
+            metrics: file.channel(metrics),
         };
-        let mut writer = options.create(sink).map_err(mcap_error)?;
-        let mut channel_ids = [0u16; CHANNELS.len()];
-        for (slot, (topic, schema)) in channel_ids.iter_mut().zip(CHANNELS) {
-            let text = serde_json::to_vec(&schema_of(schema))
-                .map_err(|e| Error::invalid(format!("cannot encode the schema {schema}: {e}")))?;
-            let schema_id = writer
-                .add_schema(schema, "jsonschema", &text)
-                .map_err(mcap_error)?;
-            *slot = writer
-                .add_channel(schema_id, topic, "json", &Default::default())
-                .map_err(mcap_error)?;
-        }
-        writer
-            .write_metadata(&Metadata {
-                name: "uibo.run".into(),
-                metadata: [
-                    ("version", meta.version.to_string()),
-                    ("method", meta.method.to_string()),
-                    ("trial", meta.trial.to_string()),
-                    ("seed", meta.seed.to_string()),
-                ]
-                .into_iter()
-                .map(|(k, v)| (k.to_string(), v))
-                .collect(),
-            })
-            .map_err(mcap_error)?;
-        writer
-            .attach(&Attachment {
-                log_time: 0,
-                create_time: 0,
-                name: "config.toml".into(),
-                media_type: "application/toml".into(),
-                data: meta.config_toml.as_bytes().into(),
-            })
-            .map_err(mcap_error)?;
         let mut out = TrialMcap {
-            label,
-            writer,
-            channel_ids,
-            sequences: [0; CHANNELS.len()],
+            file,
+            channels,
+            messages: 0,
             grid,
             mcap: McapConfig {
                 posterior: PosteriorField::ALL
@@ -366,25 +594,34 @@ impl<W: Write + Seek> TrialMcap<W> {
         let truth: Vec<f64> = (0..out.grid.points.nrows())
             .map(|k| terrain.value(&[out.grid.points[(k, 0)], out.grid.points[(k, 1)]]))
             .collect();
-        let message = out.grid.message(0, &[("vibration", &truth)])?;
-        out.write(TERRAIN_TRUE, 0, &message)?;
+        let message = out.grid.message(0, WORLD, &[("vibration", &truth)])?;
+        out.channels.terrain.log_with_time(&message, 0);
+        out.messages += 1;
         Ok(out)
     }
 
     /// Logs one finished iteration (call it from the observer of
-    /// [`uibo_sim::run_trial_observed`]): the posterior grid, both poses, the uncertainty
-    /// ellipse, both paths, the observations so far, the target and the metrics, all at the
-    /// iteration's simulated time.
+    /// [`uibo_sim::run_trial_observed`]): the posterior grid, the transforms, both poses, the
+    /// uncertainty ellipse, both paths, the observations so far, the target and the metrics,
+    /// all at the iteration's simulated time.
     ///
     /// Errors if a position is not 2-D or not finite, the posterior cannot be evaluated, or the
-    /// file cannot be written.
+    /// simulated time does not fit a Foxglove timestamp.
     pub fn iteration(&mut self, view: &IterationView<'_>) -> Result<()> {
         let record = view.record;
         let stamp = self.log_time(record.iteration, record.time)?;
         let true_xy = xy(&record.true_in_world, "true position")?;
         let estimate_xy = xy(&record.estimate_in_world, "estimate")?;
         let target_xy = xy(&record.target_in_world, "target")?;
+        let observations = view
+            .observations
+            .iter()
+            .map(|o| {
+                xy(&o.true_in_world, "observation position").map(|p| [p[0], p[1], 0.0, o.value])
+            })
+            .collect::<Result<Vec<_>>>()?;
         let scale = self.grid.scale();
+        let ts = Some(timestamp(stamp));
 
         if view.planner.posterior().is_some() && self.mcap.posterior_at(record.iteration, self.last)
         {
@@ -414,74 +651,83 @@ impl<W: Write + Seek> TrialMcap<W> {
             }
             let fields: Vec<(&str, &[f64])> =
                 columns.iter().map(|(n, v)| (*n, v.as_slice())).collect();
-            let message = self.grid.message(stamp, &fields)?;
-            self.write(GP_POSTERIOR, stamp, &message)?;
+            let message = self.grid.message(stamp, MAP, &fields)?;
+            self.channels.posterior.log_with_time(&message, stamp);
+            self.messages += 1;
         }
 
         let true_pose = GroundPose::after(self.path_true.last().copied(), true_xy);
         let estimate_pose = GroundPose::after(self.path_estimate.last().copied(), estimate_xy);
         self.path_true.push(true_pose);
         self.path_estimate.push(estimate_pose);
-        for (channel, pose) in [(ROBOT_TRUE, true_pose), (ROBOT_ESTIMATE, estimate_pose)] {
-            let message = json!({
-                "timestamp": timestamp(stamp),
-                "frame_id": FRAME,
-                "pose": pose.json(),
-            });
-            self.write(channel, stamp, &message)?;
+        let identity = GroundPose {
+            x: 0.0,
+            y: 0.0,
+            yaw: 0.0,
+        };
+        let transforms = FrameTransforms {
+            transforms: vec![
+                identity.transform(stamp, WORLD, MAP),
+                estimate_pose.transform(stamp, MAP, BASE_LINK),
+                true_pose.transform(stamp, WORLD, BASE_LINK_TRUE),
+            ],
+        };
+        self.channels.tf.log_with_time(&transforms, stamp);
+        for (channel, frame, pose) in [
+            (&self.channels.robot_true, WORLD, true_pose),
+            (&self.channels.robot_estimate, MAP, estimate_pose),
+        ] {
+            let message = PoseInFrame {
+                timestamp: ts,
+                frame_id: frame.into(),
+                pose: Some(pose.pose()),
+            };
+            channel.log_with_time(&message, stamp);
         }
 
         let variance = record.estimate_variance;
         let uncertainty = if variance.is_finite() && variance >= 0.0 {
             let ellipse = Ellipse::two_sigma(&[[variance, 0.0], [0.0, variance]]);
-            let sphere = json!({
-                "pose": pose(estimate_xy[0], estimate_xy[1], 0.0, ellipse.yaw),
-                "size": {"x": ellipse.diameters[0], "y": ellipse.diameters[1], "z": 0.01 * scale},
-                "color": color(0.2, 0.5, 1.0, 0.35),
-            });
-            json!({
-                "deletions": [],
-                "entities": [entity("estimate_2sigma", stamp, vec![sphere], vec![])],
-            })
+            let sphere = SpherePrimitive {
+                pose: Some(pose(estimate_xy[0], estimate_xy[1], 0.0, ellipse.yaw)),
+                size: Some(Vector3 {
+                    x: ellipse.diameters[0],
+                    y: ellipse.diameters[1],
+                    z: 0.01 * scale,
+                }),
+                color: Some(color(0.2, 0.5, 1.0, 0.35)),
+            };
+            SceneUpdate {
+                deletions: vec![],
+                entities: vec![entity("estimate_2sigma", stamp, vec![sphere], vec![])],
+            }
         } else {
             // No covariance this iteration: remove the previous ellipse.
-            json!({
-                "deletions": [{"timestamp": timestamp(stamp), "type": 0, "id": "estimate_2sigma"}],
-                "entities": [],
-            })
-        };
-        self.write(ROBOT_UNCERTAINTY, stamp, &uncertainty)?;
-
-        let paths = [
-            (PATH_TRUE, poses_json(&self.path_true)),
-            (PATH_ESTIMATE, poses_json(&self.path_estimate)),
-        ];
-        for (channel, poses) in paths {
-            let message = json!({"timestamp": timestamp(stamp), "frame_id": FRAME, "poses": poses});
-            self.write(channel, stamp, &message)?;
-        }
-
-        let mut data = Vec::with_capacity(16 * view.observations.len());
-        for o in view.observations {
-            let p = xy(&o.true_in_world, "observation position")?;
-            for v in [p[0], p[1], 0.0, o.value] {
-                data.extend_from_slice(&(v as f32).to_le_bytes());
+            SceneUpdate {
+                deletions: vec![SceneEntityDeletion {
+                    timestamp: ts,
+                    r#type: 0,
+                    id: "estimate_2sigma".into(),
+                }],
+                entities: vec![],
             }
+        };
+        self.channels.uncertainty.log_with_time(&uncertainty, stamp);
+
+        for (channel, frame, path) in [
+            (&self.channels.path_true, WORLD, &self.path_true),
+            (&self.channels.path_estimate, MAP, &self.path_estimate),
+        ] {
+            let message = PosesInFrame {
+                timestamp: ts,
+                frame_id: frame.into(),
+                poses: path.iter().map(|p| p.pose()).collect(),
+            };
+            channel.log_with_time(&message, stamp);
         }
-        let fields: Vec<Value> = ["x", "y", "z", "vibration"]
-            .iter()
-            .enumerate()
-            .map(|(i, name)| json!({"name": name, "offset": 4 * i, "type": FLOAT32}))
-            .collect();
-        let cloud = json!({
-            "timestamp": timestamp(stamp),
-            "frame_id": FRAME,
-            "pose": pose(0.0, 0.0, 0.0, 0.0),
-            "point_stride": 16,
-            "fields": fields,
-            "data": base64(&data),
-        });
-        self.write(OBSERVATIONS, stamp, &cloud)?;
+
+        let cloud = vibration_cloud(stamp, WORLD, observations.into_iter());
+        self.channels.observations.log_with_time(&cloud, stamp);
 
         let label = if record.iteration == 0 {
             "start".to_string()
@@ -491,55 +737,56 @@ impl<W: Write + Seek> TrialMcap<W> {
                 record.iteration, target_xy[0], target_xy[1]
             )
         };
-        let marker = json!({
-            "pose": pose(target_xy[0], target_xy[1], 0.0, 0.0),
-            "size": {"x": 0.03 * scale, "y": 0.03 * scale, "z": 0.03 * scale},
-            "color": color(1.0, 0.3, 0.1, 0.9),
-        });
-        let text = json!({
-            "pose": pose(target_xy[0], target_xy[1], 0.04 * scale, 0.0),
-            "billboard": true,
-            "font_size": 14.0,
-            "scale_invariant": true,
-            "color": color(1.0, 1.0, 1.0, 1.0),
-            "text": label,
-        });
-        let target = json!({
-            "deletions": [],
-            "entities": [entity("target", stamp, vec![marker], vec![text])],
-        });
-        self.write(PLANNER_TARGET, stamp, &target)?;
+        let marker = SpherePrimitive {
+            pose: Some(pose(target_xy[0], target_xy[1], 0.0, 0.0)),
+            size: Some(Vector3 {
+                x: 0.03 * scale,
+                y: 0.03 * scale,
+                z: 0.03 * scale,
+            }),
+            color: Some(color(1.0, 0.3, 0.1, 0.9)),
+        };
+        let text = TextPrimitive {
+            pose: Some(pose(target_xy[0], target_xy[1], 0.04 * scale, 0.0)),
+            billboard: true,
+            font_size: 14.0,
+            scale_invariant: true,
+            color: Some(color(1.0, 1.0, 1.0, 1.0)),
+            text: label,
+        };
+        let target = SceneUpdate {
+            deletions: vec![],
+            entities: vec![entity("target", stamp, vec![marker], vec![text])],
+        };
+        self.channels.target.log_with_time(&target, stamp);
 
         let localisation_error = (true_xy[0] - estimate_xy[0]).hypot(true_xy[1] - estimate_xy[1]);
-        let metrics = json!({
-            "timestamp": timestamp(stamp),
-            "iteration": record.iteration,
-            "time": record.time,
-            "distance": record.distance,
-            "vibration": record.vibration,
-            "observation": record.observation,
-            "estimate_variance": record.estimate_variance,
-            "localisation_error": localisation_error,
-            "observations": view.observations.len(),
-            "target_x": target_xy[0],
-            "target_y": target_xy[1],
-            "true_x": true_xy[0],
-            "true_y": true_xy[1],
-            "estimate_x": estimate_xy[0],
-            "estimate_y": estimate_xy[1],
-        });
-        self.write(METRICS_CHANNEL, stamp, &metrics)?;
+        let metrics = Metrics {
+            timestamp: timestamp(stamp),
+            iteration: record.iteration as u64,
+            time: record.time,
+            distance: record.distance,
+            vibration: record.vibration,
+            observation: record.observation,
+            estimate_variance: record.estimate_variance,
+            localisation_error,
+            observations: view.observations.len() as u64,
+            target_x: target_xy[0],
+            target_y: target_xy[1],
+            true_x: true_xy[0],
+            true_y: true_xy[1],
+            estimate_x: estimate_xy[0],
+            estimate_y: estimate_xy[1],
+        };
+        self.channels.metrics.log_with_time(&metrics, stamp);
+        self.messages += 10;
         Ok(())
     }
 
-    /// Finishes the stream: calls the MCAP writer's `finish()` explicitly and checks its result
-    /// (its drop would discard errors), and hands back the sink.
-    pub fn finish_into(mut self) -> Result<W> {
-        self.writer.finish().map_err(|source| Error::Mcap {
-            context: format!("cannot finish MCAP file {}", self.label),
-            source,
-        })?;
-        Ok(self.writer.into_inner())
+    /// Finishes the stream (summary and footer), reports the first error any write met (the
+    /// SDK only logs them), and hands back the sink.
+    pub fn finish_into(self) -> Result<W> {
+        self.file.close()
     }
 
     /// The log time (ns) of an iteration: its simulated time, or one second per iteration when
@@ -550,39 +797,15 @@ impl<W: Write + Seek> TrialMcap<W> {
         } else {
             iteration as f64
         };
-        if seconds >= 1.8e10 {
+        if seconds >= f64::from(u32::MAX) {
             return Err(Error::invalid(format!(
-                "iteration {iteration}: simulated time {seconds} s does not fit in u64 nanoseconds"
+                "iteration {iteration}: simulated time {seconds} s does not fit a Foxglove \
+                 timestamp (u32 seconds)"
             )));
         }
         let ns = ((seconds * 1e9).round() as u64).max(self.last_time);
         self.last_time = ns;
         Ok(ns)
-    }
-
-    fn write(&mut self, channel: usize, log_time: u64, message: &Value) -> Result<()> {
-        let data = serde_json::to_vec(message).map_err(|e| {
-            Error::invalid(format!(
-                "cannot encode a {} message: {e}",
-                CHANNELS[channel].0
-            ))
-        })?;
-        let sequence = self.sequences[channel];
-        self.sequences[channel] = sequence.wrapping_add(1);
-        self.writer
-            .write_to_known_channel(
-                &MessageHeader {
-                    channel_id: self.channel_ids[channel],
-                    sequence,
-                    log_time,
-                    publish_time: log_time,
-                },
-                &data,
-            )
-            .map_err(|source| Error::Mcap {
-                context: format!("cannot write {} to {}", CHANNELS[channel].0, self.label),
-                source,
-            })
     }
 }
 
@@ -625,436 +848,47 @@ impl Ellipse {
     }
 }
 
-pub(crate) fn timestamp(ns: u64) -> Value {
-    json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
+/// A Foxglove timestamp of `ns` nanoseconds (below 2³² seconds).
+pub(crate) fn timestamp(ns: u64) -> Timestamp {
+    Timestamp::new(
+        (ns / 1_000_000_000).min(u64::from(u32::MAX)) as u32,
+        (ns % 1_000_000_000) as u32,
+    )
 }
 
 /// A pose at `(x, y, z)` rotated by `yaw` about z.
-pub(crate) fn pose(x: f64, y: f64, z: f64, yaw: f64) -> Value {
+pub(crate) fn pose(x: f64, y: f64, z: f64, yaw: f64) -> Pose {
     let half = 0.5 * yaw;
-    json!({
-        "position": {"x": x, "y": y, "z": z},
-        "orientation": {"x": 0.0, "y": 0.0, "z": half.sin(), "w": half.cos()},
-    })
-}
-
-fn color(r: f64, g: f64, b: f64, a: f64) -> Value {
-    json!({"r": r, "g": g, "b": b, "a": a})
-}
-
-/// A `foxglove.SceneEntity` with spheres and texts only (every primitive list is present, as
-/// the schema requires).
-fn entity(id: &str, stamp: u64, spheres: Vec<Value>, texts: Vec<Value>) -> Value {
-    json!({
-        "timestamp": timestamp(stamp),
-        "frame_id": FRAME,
-        "id": id,
-        "lifetime": {"sec": 0, "nsec": 0},
-        "frame_locked": false,
-        "metadata": [],
-        "arrows": [],
-        "cubes": [],
-        "spheres": spheres,
-        "cylinders": [],
-        "lines": [],
-        "triangles": [],
-        "texts": texts,
-        "models": [],
-    })
-}
-
-/// Standard base64 (RFC 4648, with padding).
-pub(crate) fn base64(bytes: &[u8]) -> String {
-    const ALPHABET: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-    let mut out = String::with_capacity(bytes.len().div_ceil(3) * 4);
-    for chunk in bytes.chunks(3) {
-        let b = [
-            chunk[0],
-            chunk.get(1).copied().unwrap_or(0),
-            chunk.get(2).copied().unwrap_or(0),
-        ];
-        let n = (u32::from(b[0]) << 16) | (u32::from(b[1]) << 8) | u32::from(b[2]);
-        for (i, shift) in [18, 12, 6, 0].into_iter().enumerate() {
-            if i <= chunk.len() {
-                out.push(char::from(ALPHABET[((n >> shift) & 63) as usize]));
-            } else {
-                out.push('=');
-            }
-        }
-    }
-    out
-}
-
-// ---- schemas: our own text, with Foxglove's names and fields ----
-
-fn object(title: Option<&str>, description: &str, properties: Value) -> Value {
-    let required: Vec<String> = properties
-        .as_object()
-        .map(|p| p.keys().cloned().collect())
-        .unwrap_or_default();
-    let mut schema = json!({
-        "type": "object",
-        "description": description,
-        "properties": properties,
-        "required": required,
-    });
-    if let (Some(t), Some(map)) = (title, schema.as_object_mut()) {
-        map.insert("title".into(), json!(t));
-    }
-    schema
-}
-
-fn number(description: &str) -> Value {
-    json!({"type": "number", "description": description})
-}
-
-fn integer(description: &str, minimum: Option<u64>) -> Value {
-    match minimum {
-        Some(m) => json!({"type": "integer", "minimum": m, "description": description}),
-        None => json!({"type": "integer", "description": description}),
+    Pose {
+        position: Some(Vector3 { x, y, z }),
+        orientation: Some(Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: half.sin(),
+            w: half.cos(),
+        }),
     }
 }
 
-fn string(description: &str) -> Value {
-    json!({"type": "string", "description": description})
+fn color(r: f64, g: f64, b: f64, a: f64) -> Color {
+    Color { r, g, b, a }
 }
 
-fn boolean(description: &str) -> Value {
-    json!({"type": "boolean", "description": description})
-}
-
-fn bytes(description: &str) -> Value {
-    json!({"type": "string", "contentEncoding": "base64", "description": description})
-}
-
-fn array(items: Value, description: &str) -> Value {
-    json!({"type": "array", "items": items, "description": description})
-}
-
-fn time_schema(description: &str) -> Value {
-    json!({
-        "type": "object",
-        "title": "time",
-        "description": description,
-        "properties": {
-            "sec": {"type": "integer", "minimum": 0},
-            "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999},
-        },
-    })
-}
-
-fn duration_schema(description: &str) -> Value {
-    json!({
-        "type": "object",
-        "title": "duration",
-        "description": description,
-        "properties": {
-            "sec": {"type": "integer"},
-            "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999},
-        },
-    })
-}
-
-fn vector3_schema(description: &str) -> Value {
-    object(
-        Some("foxglove.Vector3"),
-        description,
-        json!({"x": number("x coordinate"), "y": number("y coordinate"), "z": number("z coordinate")}),
-    )
-}
-
-fn point3_schema(description: &str) -> Value {
-    object(
-        Some("foxglove.Point3"),
-        description,
-        json!({"x": number("x coordinate"), "y": number("y coordinate"), "z": number("z coordinate")}),
-    )
-}
-
-fn pose_schema(description: &str) -> Value {
-    object(
-        Some("foxglove.Pose"),
-        description,
-        json!({
-            "position": vector3_schema("Point denoting position in 3D space"),
-            "orientation": object(
-                Some("foxglove.Quaternion"),
-                "Quaternion denoting orientation in 3D space",
-                json!({
-                    "x": number("x value"),
-                    "y": number("y value"),
-                    "z": number("z value"),
-                    "w": number("w value"),
-                }),
-            ),
-        }),
-    )
-}
-
-fn color_schema(description: &str) -> Value {
-    object(
-        Some("foxglove.Color"),
-        description,
-        json!({
-            "r": number("Red value between 0 and 1"),
-            "g": number("Green value between 0 and 1"),
-            "b": number("Blue value between 0 and 1"),
-            "a": number("Alpha value between 0 and 1"),
-        }),
-    )
-}
-
-fn enumeration(title: &str, description: &str, values: &[(&str, u8)]) -> Value {
-    let one_of: Vec<Value> = values
-        .iter()
-        .map(|(name, code)| json!({"title": name, "const": code}))
-        .collect();
-    json!({"title": title, "description": description, "oneOf": one_of})
-}
-
-fn packed_field_schema() -> Value {
-    object(
-        Some("foxglove.PackedElementField"),
-        "A field present within each element in a byte array of packed elements",
-        json!({
-            "name": string("Name of the field"),
-            "offset": integer("Byte offset from start of data buffer", Some(0)),
-            "type": enumeration(
-                "foxglove.NumericType",
-                "Type of data in the field; integers are little-endian",
-                &[
-                    ("UNKNOWN", 0),
-                    ("UINT8", 1),
-                    ("INT8", 2),
-                    ("UINT16", 3),
-                    ("INT16", 4),
-                    ("UINT32", 5),
-                    ("INT32", 6),
-                    ("FLOAT32", 7),
-                    ("FLOAT64", 8),
-                ],
-            ),
-        }),
-    )
-}
-
-fn grid_schema() -> Value {
-    object(
-        Some(GRID),
-        "A 2D grid of data",
-        json!({
-            "timestamp": time_schema("Timestamp of grid"),
-            "frame_id": string("Frame of reference"),
-            "pose": pose_schema("Origin of grid's corner relative to frame of reference"),
-            "column_count": integer("Number of grid columns", Some(0)),
-            "cell_size": object(
-                Some("foxglove.Vector2"),
-                "Size of single grid cell along x and y axes, relative to `pose`",
-                json!({"x": number("x coordinate length"), "y": number("y coordinate length")}),
-            ),
-            "row_stride": integer("Number of bytes between rows in `data`", Some(0)),
-            "cell_stride": integer("Number of bytes between cells within a row in `data`", Some(0)),
-            "fields": array(packed_field_schema(), "Fields in `data`"),
-            "data": bytes("Grid cell data, row-major (y-major)"),
-        }),
-    )
-}
-
-fn pose_in_frame_schema() -> Value {
-    object(
-        Some(POSE),
-        "A timestamped pose for an object or reference frame in 3D space",
-        json!({
-            "timestamp": time_schema("Timestamp of pose"),
-            "frame_id": string("Frame of reference for pose position and orientation"),
-            "pose": pose_schema("Pose in 3D space"),
-        }),
-    )
-}
-
-fn poses_in_frame_schema() -> Value {
-    object(
-        Some(POSES),
-        "An array of timestamped poses for an object or reference frame in 3D space",
-        json!({
-            "timestamp": time_schema("Timestamp of pose"),
-            "frame_id": string("Frame of reference for pose position and orientation"),
-            "poses": array(pose_schema("A pose"), "Poses in 3D space"),
-        }),
-    )
-}
-
-fn point_cloud_schema() -> Value {
-    object(
-        Some(CLOUD),
-        "A collection of N-dimensional points, which may contain additional fields",
-        json!({
-            "timestamp": time_schema("Timestamp of point cloud"),
-            "frame_id": string("Frame of reference"),
-            "pose": pose_schema("The origin of the point cloud relative to the frame of reference"),
-            "point_stride": integer("Number of bytes between points in the `data`", Some(0)),
-            "fields": array(packed_field_schema(), "Fields in `data`"),
-            "data": bytes("Point data, interpreted using `fields`"),
-        }),
-    )
-}
-
-fn scene_update_schema() -> Value {
-    let posed = |title: &str, description: &str, mut extra: Value| {
-        if let Some(map) = extra.as_object_mut() {
-            map.insert(
-                "pose".into(),
-                pose_schema("Position of the primitive's centre and its orientation"),
-            );
-        }
-        array(object(Some(title), description, extra), description)
-    };
-    let points = || array(point3_schema("A point"), "Vertices");
-    let colors = || array(color_schema("A colour"), "Per-vertex colours");
-    let indices = || {
-        array(
-            json!({"type": "integer", "minimum": 0}),
-            "Indices into `points` and `colors`",
-        )
-    };
-    let entity = object(
-        Some("foxglove.SceneEntity"),
-        "A visual element in a 3D scene",
-        json!({
-            "timestamp": time_schema("Timestamp of the entity"),
-            "frame_id": string("Frame of reference"),
-            "id": string("Identifier for the entity, unique within its topic"),
-            "lifetime": duration_schema("How long the entity stays visible (0: until replaced)"),
-            "frame_locked": boolean("Whether the entity moves with its frame"),
-            "metadata": array(
-                object(
-                    Some("foxglove.KeyValuePair"),
-                    "Additional user-provided metadata",
-                    json!({"key": string("Key"), "value": string("Value")}),
-                ),
-                "Additional user-provided metadata",
-            ),
-            "arrows": posed("foxglove.ArrowPrimitive", "Arrow primitives", json!({
-                "shaft_length": number("Length of the arrow shaft"),
-                "shaft_diameter": number("Diameter of the arrow shaft"),
-                "head_length": number("Length of the arrow head"),
-                "head_diameter": number("Diameter of the arrow head"),
-                "color": color_schema("Color of the arrow"),
-            })),
-            "cubes": posed("foxglove.CubePrimitive", "Cube primitives", json!({
-                "size": vector3_schema("Size of the cube along each axis"),
-                "color": color_schema("Color of the cube"),
-            })),
-            "spheres": posed("foxglove.SpherePrimitive", "Sphere primitives", json!({
-                "size": vector3_schema("Size (diameter) of the sphere along each axis"),
-                "color": color_schema("Color of the sphere"),
-            })),
-            "cylinders": posed("foxglove.CylinderPrimitive", "Cylinder primitives", json!({
-                "size": vector3_schema("Size of the cylinder's bounding box"),
-                "bottom_scale": number("0-1, ratio of the bottom diameter to size.x/size.y"),
-                "top_scale": number("0-1, ratio of the top diameter to size.x/size.y"),
-                "color": color_schema("Color of the cylinder"),
-            })),
-            "lines": posed("foxglove.LinePrimitive", "Line primitives", json!({
-                "type": enumeration(
-                    "foxglove.LineType",
-                    "Drawing primitive to use for lines",
-                    &[("LINE_STRIP", 0), ("LINE_LOOP", 1), ("LINE_LIST", 2)],
-                ),
-                "thickness": number("Width of the line"),
-                "scale_invariant": boolean("Whether `thickness` is in pixels"),
-                "points": points(),
-                "color": color_schema("Solid color of the line"),
-                "colors": colors(),
-                "indices": indices(),
-            })),
-            "triangles": posed("foxglove.TriangleListPrimitive", "Triangle list primitives", json!({
-                "points": points(),
-                "color": color_schema("Solid color of the triangles"),
-                "colors": colors(),
-                "indices": indices(),
-            })),
-            "texts": posed("foxglove.TextPrimitive", "Text primitives", json!({
-                "billboard": boolean("Whether the text always faces the camera"),
-                "font_size": number("Font size (height of one line of text)"),
-                "scale_invariant": boolean("Whether `font_size` is in pixels"),
-                "color": color_schema("Color of the text"),
-                "text": string("Text"),
-            })),
-            "models": posed("foxglove.ModelPrimitive", "Model primitives", json!({
-                "scale": vector3_schema("Scale factor along each axis"),
-                "color": color_schema("Solid color of the model"),
-                "override_color": boolean("Whether `color` overrides the model's own"),
-                "url": string("URL of the model"),
-                "media_type": string("Media type of embedded model data"),
-                "data": bytes("Embedded model data"),
-            })),
-        }),
-    );
-    let deletion = object(
-        Some("foxglove.SceneEntityDeletion"),
-        "Command to remove previously published entities",
-        json!({
-            "timestamp": time_schema("Timestamp of the deletion"),
-            "type": enumeration(
-                "foxglove.SceneEntityDeletionType",
-                "Which entities to delete",
-                &[("MATCHING_ID", 0), ("ALL", 1)],
-            ),
-            "id": string("Identifier of the entity to delete (MATCHING_ID)"),
-        }),
-    );
-    object(
-        Some(SCENE),
-        "An update to the entities displayed in a 3D scene",
-        json!({
-            "deletions": array(deletion, "Scene entities to delete"),
-            "entities": array(entity, "Scene entities to add or replace"),
-        }),
-    )
-}
-
-fn metrics_schema() -> Value {
-    let nullable = |d: &str| json!({"type": ["number", "null"], "description": d});
-    object(
-        Some(METRICS),
-        "Per-iteration numbers of a uibo trial (null where undefined)",
-        json!({
-            "timestamp": time_schema("Simulated time of the iteration"),
-            "iteration": integer("Iteration (0: the first observation at the start)", Some(0)),
-            "time": nullable("Simulated time on arrival (s)"),
-            "distance": nullable("Cumulative true distance travelled"),
-            "vibration": nullable("Mean true vibration over the iteration's observations"),
-            "observation": nullable("The last observed vibration"),
-            "estimate_variance": nullable("Isotropic variance localisation reported"),
-            "localisation_error": nullable("Distance between the true position and the estimate"),
-            "observations": integer("Observations so far", Some(0)),
-            "target_x": nullable("Planner target x"),
-            "target_y": nullable("Planner target y"),
-            "true_x": nullable("True position x"),
-            "true_y": nullable("True position y"),
-            "estimate_x": nullable("Estimated position x"),
-            "estimate_y": nullable("Estimated position y"),
-        }),
-    )
-}
-
-pub(crate) fn schema_of(name: &str) -> Value {
-    let mut schema = match name {
-        GRID => grid_schema(),
-        POSE => pose_in_frame_schema(),
-        POSES => poses_in_frame_schema(),
-        SCENE => scene_update_schema(),
-        CLOUD => point_cloud_schema(),
-        _ => metrics_schema(),
-    };
-    if let Some(map) = schema.as_object_mut() {
-        map.insert(
-            "$schema".into(),
-            json!("https://json-schema.org/draft/2020-12/schema"),
-        );
+/// A `foxglove.SceneEntity` in `map` with spheres and texts only, kept until replaced.
+fn entity(
+    id: &str,
+    stamp: u64,
+    spheres: Vec<SpherePrimitive>,
+    texts: Vec<TextPrimitive>,
+) -> SceneEntity {
+    SceneEntity {
+        timestamp: Some(timestamp(stamp)),
+        frame_id: MAP.into(),
+        id: id.into(),
+        spheres,
+        texts,
+        ..Default::default()
     }
-    schema
 }
 
 #[cfg(test)]
@@ -1115,46 +949,33 @@ mod tests {
         (path, result.iterations.len())
     }
 
-    fn decode_base64(s: &str) -> Vec<u8> {
-        let value = |c: u8| -> u32 {
-            match c {
-                b'A'..=b'Z' => u32::from(c - b'A'),
-                b'a'..=b'z' => u32::from(c - b'a') + 26,
-                b'0'..=b'9' => u32::from(c - b'0') + 52,
-                b'+' => 62,
-                b'/' => 63,
-                _ => panic!("not base64: {c}"),
-            }
-        };
-        let mut out = Vec::new();
-        for chunk in s.as_bytes().chunks(4) {
-            let pad = chunk.iter().filter(|&&c| c == b'=').count();
-            let n = chunk
-                .iter()
-                .map(|&c| if c == b'=' { 0 } else { value(c) })
-                .fold(0u32, |acc, v| (acc << 6) | v);
-            out.extend_from_slice(&n.to_be_bytes()[1..4 - pad]);
-        }
-        out
+    /// Every message of an MCAP file as (topic, schema name, encoding, log time, data), chunk
+    /// CRCs checked.
+    fn messages(bytes: &[u8]) -> Vec<(String, String, String, u64, Vec<u8>)> {
+        let options = mcap::read::Options::ValidateChunkCrcs.into();
+        mcap::MessageStream::new_with_options(bytes, options)
+            .unwrap()
+            .map(|m| {
+                let m = m.unwrap();
+                let schema = m.channel.schema.as_ref().unwrap();
+                assert_eq!(schema.encoding, "protobuf", "{}", m.channel.topic);
+                (
+                    m.channel.topic.clone(),
+                    schema.name.clone(),
+                    m.channel.message_encoding.clone(),
+                    m.log_time,
+                    m.data.to_vec(),
+                )
+            })
+            .collect()
     }
 
-    #[test]
-    fn base64_matches_the_rfc_4648_test_vectors() {
-        // RFC 4648 §10.
-        for (plain, encoded) in [
-            ("", ""),
-            ("f", "Zg=="),
-            ("fo", "Zm8="),
-            ("foo", "Zm9v"),
-            ("foob", "Zm9vYg=="),
-            ("fooba", "Zm9vYmE="),
-            ("foobar", "Zm9vYmFy"),
-        ] {
-            assert_eq!(base64(plain.as_bytes()), encoded);
-            assert_eq!(decode_base64(encoded), plain.as_bytes());
-        }
-        let all: Vec<u8> = (0..=255).collect();
-        assert_eq!(decode_base64(&base64(&all)), all);
+    fn decode<T: foxglove::Decode>(data: &[u8]) -> T {
+        T::decode(data).unwrap()
+    }
+
+    fn stamp_ns(t: &Option<Timestamp>) -> u64 {
+        t.as_ref().unwrap().total_nanos()
     }
 
     #[test]
@@ -1196,9 +1017,9 @@ mod tests {
 
         let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
         let stats = summary.stats.as_ref().unwrap();
-        // 1 terrain grid + 10 messages per iteration on the other 9 channels... minus none.
-        assert_eq!(stats.channel_count, 10);
-        assert_eq!(stats.message_count, 1 + 9 * iterations as u64);
+        // 1 terrain grid + one message per iteration on each of the other 10 channels.
+        assert_eq!(stats.channel_count as usize, TOPICS.len());
+        assert_eq!(stats.message_count, 1 + 10 * iterations as u64);
         assert_eq!(stats.metadata_count, 1);
         assert_eq!(stats.attachment_count, 1);
         assert_eq!(stats.message_start_time, 0);
@@ -1207,51 +1028,90 @@ mod tests {
             assert_eq!(index.compression, "zstd");
         }
 
+        let expected_schema: BTreeMap<&str, &str> = TOPICS
+            .iter()
+            .copied()
+            .zip([
+                "foxglove.Grid",
+                "foxglove.Grid",
+                "foxglove.FrameTransforms",
+                "foxglove.PoseInFrame",
+                "foxglove.PoseInFrame",
+                "foxglove.SceneUpdate",
+                "foxglove.PosesInFrame",
+                "foxglove.PosesInFrame",
+                "foxglove.PointCloud",
+                "foxglove.SceneUpdate",
+                "metrics.Metrics",
+            ])
+            .collect();
         let mut counts: BTreeMap<String, usize> = BTreeMap::new();
         let mut last_time = 0;
-        let options = mcap::read::Options::ValidateChunkCrcs.into();
-        for message in mcap::MessageStream::new_with_options(&bytes, options).unwrap() {
-            let message = message.unwrap();
-            let topic = message.channel.topic.clone();
-            let schema = message.channel.schema.as_ref().unwrap();
-            assert_eq!(schema.encoding, "jsonschema");
-            assert_eq!(message.channel.message_encoding, "json");
-            assert!(message.log_time >= last_time, "log times never go back");
-            last_time = message.log_time;
-            let value: Value = serde_json::from_slice(&message.data).unwrap();
-            if schema.name == GRID {
-                let data = decode_base64(value["data"].as_str().unwrap());
-                let row_stride = value["row_stride"].as_u64().unwrap() as usize;
-                let cell_stride = value["cell_stride"].as_u64().unwrap() as usize;
-                let fields = value["fields"].as_array().unwrap().len();
-                assert_eq!(cell_stride, 4 * fields);
-                assert_eq!(row_stride, 7 * cell_stride, "column_count 7");
-                assert_eq!(
-                    data.len(),
-                    7 * row_stride,
-                    "rows = len(data) / row_stride = 7"
-                );
-                let first = f32::from_le_bytes(data[0..4].try_into().unwrap());
-                assert!(first.is_finite());
-            }
-            if topic == "/observations" {
-                let data = decode_base64(value["data"].as_str().unwrap());
-                let n = counts.get("/observations").copied().unwrap_or(0) + 1;
-                assert_eq!(
-                    data.len(),
-                    16 * n,
-                    "one observation per iteration on arrival"
-                );
-            }
-            if topic == "/robot/path_true" {
-                let n = counts.get(&topic).copied().unwrap_or(0) + 1;
-                assert_eq!(value["poses"].as_array().unwrap().len(), n);
+        let mut estimates = Vec::new();
+        let mut base_links = Vec::new();
+        for (topic, schema, encoding, log_time, data) in messages(&bytes) {
+            assert_eq!(schema, expected_schema[topic.as_str()], "{topic}");
+            assert_eq!(encoding, "protobuf");
+            assert!(log_time >= last_time, "log times never go back");
+            last_time = log_time;
+            let n = counts.get(&topic).copied().unwrap_or(0) + 1;
+            match topic.as_str() {
+                "/terrain/true" | "/gp/posterior" => {
+                    let grid: Grid = decode(&data);
+                    assert_eq!(stamp_ns(&grid.timestamp), log_time);
+                    let fields = grid.fields.len();
+                    assert_eq!(grid.cell_stride as usize, 4 * fields);
+                    assert_eq!(grid.column_count, 7);
+                    assert_eq!(grid.row_stride, 7 * grid.cell_stride, "column_count 7");
+                    assert_eq!(grid.data.len(), 7 * grid.row_stride as usize, "7 rows");
+                    let frame = if topic == "/terrain/true" { WORLD } else { MAP };
+                    assert_eq!(grid.frame_id, frame);
+                    let first = f32::from_le_bytes(grid.data[0..4].try_into().unwrap());
+                    assert!(first.is_finite());
+                }
+                "/observations" => {
+                    let cloud: PointCloud = decode(&data);
+                    assert_eq!(cloud.data.len(), 16 * n, "one observation per iteration");
+                }
+                "/robot/path_true" => {
+                    let path: PosesInFrame = decode(&data);
+                    assert_eq!(path.poses.len(), n);
+                    assert_eq!(path.frame_id, WORLD);
+                }
+                "/robot/estimate" => {
+                    let pose: PoseInFrame = decode(&data);
+                    assert_eq!(pose.frame_id, MAP);
+                    estimates.push(pose.pose.unwrap().position.unwrap());
+                }
+                "/tf" => {
+                    let tf: FrameTransforms = decode(&data);
+                    let edges: Vec<(&str, &str)> = tf
+                        .transforms
+                        .iter()
+                        .map(|t| (t.parent_frame_id.as_str(), t.child_frame_id.as_str()))
+                        .collect();
+                    assert_eq!(
+                        edges,
+                        [(WORLD, MAP), (MAP, BASE_LINK), (WORLD, BASE_LINK_TRUE)]
+                    );
+                    let at = tf.transforms[1].translation.unwrap();
+                    base_links.push((at.x, at.y));
+                }
+                "/metrics" => {
+                    let m: Metrics = decode_metrics(&data);
+                    assert_eq!(m.iteration as usize, n - 1);
+                    assert_eq!(m.observations as usize, n);
+                    assert_eq!(m.timestamp.total_nanos(), log_time);
+                    let last = estimates.last().unwrap();
+                    assert_eq!((m.estimate_x, m.estimate_y), (last.x, last.y));
+                }
+                _ => {}
             }
             *counts.entry(topic).or_default() += 1;
         }
-        let expected: BTreeMap<String, usize> = CHANNELS
+        let expected: BTreeMap<String, usize> = TOPICS
             .iter()
-            .map(|(topic, _)| {
+            .map(|topic| {
                 let n = if *topic == "/terrain/true" {
                     1
                 } else {
@@ -1261,6 +1121,8 @@ mod tests {
             })
             .collect();
         assert_eq!(counts, expected);
+        let estimates: Vec<(f64, f64)> = estimates.iter().map(|p| (p.x, p.y)).collect();
+        assert_eq!(base_links, estimates, "base_link follows the estimate");
 
         let index = &summary.metadata_indexes[0];
         let run = mcap::read::metadata(&bytes, index).unwrap();
@@ -1271,6 +1133,33 @@ mod tests {
         let attachment = mcap::read::attachment(&bytes, &summary.attachment_indexes[0]).unwrap();
         assert_eq!(attachment.name, "config.toml");
         assert_eq!(&*attachment.data, b"iterations = 3\n");
+    }
+
+    /// The derived `metrics.Metrics` schema numbers its fields 1, 2, … in declaration order
+    /// (proto3 wire format: a varint key `field << 3 | wire type`); decoded by hand here so the
+    /// test does not trust the encoder it checks.
+    fn decode_metrics(data: &[u8]) -> Metrics {
+        let (ints, floats, nested) = wire_fields(data);
+        let (sec, _, _) = wire_fields(&nested[&1]);
+        let stamp = Timestamp::new(ints_or_zero(&sec, 1) as u32, ints_or_zero(&sec, 2) as u32);
+        let f = |k: u64| floats.get(&k).copied().unwrap_or(0.0);
+        Metrics {
+            timestamp: stamp,
+            iteration: ints.get(&2).copied().unwrap_or(0),
+            time: f(3),
+            distance: f(4),
+            vibration: f(5),
+            observation: f(6),
+            estimate_variance: f(7),
+            localisation_error: f(8),
+            observations: ints.get(&9).copied().unwrap_or(0),
+            target_x: f(10),
+            target_y: f(11),
+            true_x: f(12),
+            true_y: f(13),
+            estimate_x: f(14),
+            estimate_y: f(15),
+        }
     }
 
     /// `[mcap]` chooses the posterior grid's fields (stored mean, std, acquisition whatever the
@@ -1314,16 +1203,11 @@ mod tests {
                 if message.channel.topic != "/gp/posterior" {
                     continue;
                 }
-                let value: Value = serde_json::from_slice(&message.data).unwrap();
-                let names: Vec<&str> = value["fields"]
-                    .as_array()
-                    .unwrap()
-                    .iter()
-                    .map(|f| f["name"].as_str().unwrap())
-                    .collect();
+                let grid: Grid = decode(&message.data);
+                let names: Vec<&str> = grid.fields.iter().map(|f| f.name.as_str()).collect();
                 assert_eq!(names, ["mean", "std"]);
-                let data = decode_base64(value["data"].as_str().unwrap());
-                assert_eq!(value["cell_stride"], 8);
+                let data = grid.data;
+                assert_eq!(grid.cell_stride, 8);
                 let iteration = iterations[seen.len()];
                 let (mean, std) = &expected[&(iteration as u64)];
                 for k in 0..n * n {
@@ -1383,22 +1267,150 @@ mod tests {
             "never before the previous message"
         );
         assert!(out.log_time(5, 1e300).is_err());
+        assert!(out.log_time(6, 4.3e9).is_err(), "beyond u32 seconds");
         out.finish().unwrap();
     }
 
-    #[test]
-    fn schemas_require_every_field_they_describe_and_carry_foxglove_names() {
-        for (_, name) in CHANNELS {
-            let schema = schema_of(name);
-            assert_eq!(schema["title"], name);
-            let props = schema["properties"].as_object().unwrap();
-            let required = schema["required"].as_array().unwrap();
-            assert_eq!(props.len(), required.len(), "{name}");
+    type WireFields = (
+        BTreeMap<u64, u64>,
+        BTreeMap<u64, f64>,
+        BTreeMap<u64, Vec<u8>>,
+    );
+
+    /// The varint, 64-bit and length-delimited fields of a protobuf message by field number.
+    fn wire_fields(data: &[u8]) -> WireFields {
+        let mut at = 0;
+        let varint = |at: &mut usize| {
+            let mut v = 0u64;
+            for shift in (0..64).step_by(7) {
+                let b = data[*at];
+                *at += 1;
+                v |= u64::from(b & 0x7f) << shift;
+                if b & 0x80 == 0 {
+                    break;
+                }
+            }
+            v
+        };
+        let (mut ints, mut floats, mut nested) = WireFields::default();
+        while at < data.len() {
+            let key = varint(&mut at);
+            let (field, wire) = (key >> 3, key & 7);
+            match wire {
+                0 => {
+                    ints.insert(field, varint(&mut at));
+                }
+                1 => {
+                    let v = f64::from_le_bytes(data[at..at + 8].try_into().unwrap());
+                    floats.insert(field, v);
+                    at += 8;
+                }
+                2 => {
+                    let len = varint(&mut at) as usize;
+                    nested.insert(field, data[at..at + len].to_vec());
+                    at += len;
+                }
+                _ => panic!("unexpected wire type {wire}"),
+            }
         }
-        let grid = grid_schema();
-        assert_eq!(grid["properties"]["data"]["contentEncoding"], "base64");
-        let float32 = &grid["properties"]["fields"]["items"]["properties"]["type"]["oneOf"][7];
-        assert_eq!(float32["title"], "FLOAT32");
-        assert_eq!(float32["const"], 7);
+        (ints, floats, nested)
+    }
+
+    fn ints_or_zero(ints: &BTreeMap<u64, u64>, field: u64) -> u64 {
+        ints.get(&field).copied().unwrap_or(0)
+    }
+
+    /// A sink that fails every write after `budget` bytes.
+    #[derive(Debug)]
+    struct Failing {
+        inner: std::io::Cursor<Vec<u8>>,
+        budget: usize,
+    }
+
+    impl Write for Failing {
+        fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+            if self.inner.get_ref().len() + buf.len() > self.budget {
+                return Err(io::Error::new(io::ErrorKind::StorageFull, "disk full"));
+            }
+            self.inner.write(buf)
+        }
+
+        fn flush(&mut self) -> io::Result<()> {
+            Ok(())
+        }
+    }
+
+    impl Seek for Failing {
+        fn seek(&mut self, pos: SeekFrom) -> io::Result<u64> {
+            self.inner.seek(pos)
+        }
+    }
+
+    /// The SDK only logs a failed write; finishing the file must still report it (and so the
+    /// run never commits a damaged file).
+    #[test]
+    fn a_write_that_fails_mid_file_is_reported_when_the_file_finishes() {
+        let config = ExperimentConfig::default().check().unwrap();
+        let terrain = trial::terrain(&config, 0).unwrap();
+        let meta = RunMeta {
+            version: "0",
+            method: "m",
+            trial: 0,
+            seed: 0,
+            config_toml: "",
+        };
+        let mcap = McapConfig {
+            grid: 64,
+            ..McapConfig::default()
+        };
+        let sink = Failing {
+            inner: std::io::Cursor::new(Vec::new()),
+            budget: 2000,
+        };
+        let label = "full.mcap".to_string();
+        let out = TrialMcap::start(
+            sink,
+            label,
+            &meta,
+            &terrain,
+            &Domain::unit_square(),
+            &mcap,
+            usize::MAX,
+        );
+        let e = match out {
+            Ok(out) => out.finish_into().unwrap_err(),
+            Err(e) => e,
+        };
+        assert!(e.chain().contains("full.mcap"), "{}", e.chain());
+        assert_eq!(
+            e.io_error().map(io::Error::kind),
+            Some(io::ErrorKind::StorageFull),
+            "{}",
+            e.chain()
+        );
+    }
+
+    /// Each file has a context of its own: files written at the same time on other threads
+    /// are byte for byte the files written alone.
+    #[test]
+    fn files_written_in_parallel_equal_files_written_alone() {
+        let dir = tempfile::tempdir().unwrap();
+        let (alone, _) = write_trial(dir.path(), 2, 5);
+        let alone = std::fs::read(alone).unwrap();
+        let files: Vec<Vec<u8>> = std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..3)
+                .map(|_| {
+                    scope.spawn(|| {
+                        let d = tempfile::tempdir().unwrap();
+                        let (p, _) = write_trial(d.path(), 2, 5);
+                        std::fs::read(p).unwrap()
+                    })
+                })
+                .collect();
+            handles.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        for file in files {
+            assert_eq!(file, alone);
+        }
     }
 }

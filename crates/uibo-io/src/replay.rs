@@ -31,10 +31,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use crate::error::{Context as _, Error, Result, ResultExt as _, csv_error};
-use mcap::records::MessageHeader;
-use mcap::{Compression, WriteOptions};
 use nalgebra::DMatrix;
-use serde_json::json;
 use uibo_core::gp::MeanPolicy;
 use uibo_core::learn::LearnReport;
 use uibo_core::sparse::{DEFAULT_SPACING, InducingGrid, SparseGp};
@@ -45,10 +42,11 @@ use uibo_sim::metrics::{rmse, wrmse};
 use uibo_sim::vibration::{VibrationEstimator, VibrationSettings};
 
 use crate::atomic::{AtomicFile, write_text};
-use crate::mcap_out::{self, CLOUD, FLOAT32, FRAME, GRID, MapGrid, POSES};
+use crate::mcap_out::{self, MAP, MapGrid, SdkFile};
 use crate::results::num;
 use crate::ros2::bag::{BagMessage, MessageKind, OnBadMessage, read_bag};
 use crate::ros2::cdr::{PoseWithCovariance, Time};
+use foxglove::messages::{Grid, PointCloud, PosesInFrame};
 
 /// One localisation estimate: time (s), mean and x-y covariance `[xx, xy, yy]`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -961,10 +959,11 @@ fn write_map_csv(path: &Path, map: &FieldMap) -> Result<()> {
     write_text(path, &s)
 }
 
-/// `map.mcap`: `/map` (foxglove.Grid, FLOAT32 fields `uncertain_mean`, `uncertain_std`,
-/// `standard_mean`, `standard_std`), `/observations` (foxglove.PointCloud: `x`, `y`, `z` = 0,
-/// `vibration` at the pose means), `/path` (foxglove.PosesInFrame: the pose estimates, at most
-/// 10 000 at an even stride, heading along the path), all at the last observation's time.
+/// `map.mcap`, written through the Foxglove SDK, everything in frame `map`: `/map`
+/// (foxglove.Grid, FLOAT32 fields `uncertain_mean`, `uncertain_std`, `standard_mean`,
+/// `standard_std`), `/observations` (foxglove.PointCloud: `x`, `y`, `z` = 0, `vibration` at the
+/// pose means), `/path` (foxglove.PosesInFrame: the pose estimates, at most 10 000 at an even
+/// stride, heading along the path), all at the last observation's time.
 fn write_map_mcap(path: &Path, map: &FieldMap, data: &FieldData) -> Result<()> {
     let grid = &map.grid;
     let stamp = data
@@ -972,59 +971,28 @@ fn write_map_mcap(path: &Path, map: &FieldMap, data: &FieldData) -> Result<()> {
         .last()
         .map(|o| (o.t.max(0.0) * 1e9) as u64)
         .unwrap_or(0);
-    let mcap = |source| Error::Mcap {
-        context: "the MCAP writer".into(),
-        source,
-    };
-    let json = |e: serde_json::Error| Error::invalid(format!("cannot encode a message: {e}"));
     let result = (|| -> Result<()> {
-        let file = AtomicFile::create(path)?;
-        let mut writer = WriteOptions::new()
-            .compression(Some(Compression::Zstd))
-            .compression_threads(0)
-            .profile("")
-            .library(format!("uibo {}", env!("CARGO_PKG_VERSION")))
-            .create(file)
-            .map_err(mcap)?;
-        let mut channel = |topic: &str, schema: &str| -> Result<u16> {
-            let text = serde_json::to_vec(&mcap_out::schema_of(schema)).map_err(json)?;
-            let id = writer
-                .add_schema(schema, "jsonschema", &text)
-                .map_err(mcap)?;
-            writer
-                .add_channel(id, topic, "json", &BTreeMap::new())
-                .map_err(mcap)
-        };
-        let map_channel = channel("/map", GRID)?;
-        let cloud_channel = channel("/observations", CLOUD)?;
-        let path_channel = channel("/path", POSES)?;
+        let file = SdkFile::start(
+            foxglove::Context::new(),
+            AtomicFile::create(path)?,
+            path.display().to_string(),
+        )?;
+        let map_channel = file.channel::<Grid>("/map");
+        let cloud_channel = file.channel::<PointCloud>("/observations");
+        let path_channel = file.channel::<PosesInFrame>("/path");
 
         let fields: Vec<(&str, &[f64])> = map
             .columns
             .iter()
             .map(|(n, v)| (n.as_str(), v.as_slice()))
             .collect();
-        let grid_message = grid.message(stamp, &fields)?;
+        map_channel.log_with_time(&grid.message(stamp, MAP, &fields)?, stamp);
 
-        let mut points = Vec::with_capacity(16 * data.observations.len());
-        for o in &data.observations {
-            for v in [o.pose.x, o.pose.y, 0.0, o.vibration] {
-                points.extend_from_slice(&(v as f32).to_le_bytes());
-            }
-        }
-        let packed: Vec<_> = ["x", "y", "z", "vibration"]
+        let points = data
+            .observations
             .iter()
-            .enumerate()
-            .map(|(i, name)| json!({"name": name, "offset": 4 * i, "type": FLOAT32}))
-            .collect();
-        let cloud = json!({
-            "timestamp": mcap_out::timestamp(stamp),
-            "frame_id": FRAME,
-            "pose": mcap_out::pose(0.0, 0.0, 0.0, 0.0),
-            "point_stride": 16,
-            "fields": packed,
-            "data": mcap_out::base64(&points),
-        });
+            .map(|o| [o.pose.x, o.pose.y, 0.0, o.vibration]);
+        cloud_channel.log_with_time(&mcap_out::vibration_cloud(stamp, MAP, points), stamp);
 
         let samples = data.track.samples();
         let stride = samples.len().div_ceil(10_000).max(1);
@@ -1040,30 +1008,13 @@ fn write_map_mcap(path: &Path, map: &FieldMap, data: &FieldData) -> Result<()> {
             poses.push(mcap_out::pose(p.x, p.y, 0.0, yaw));
             previous = Some(p);
         }
-        let path_message = json!({
-            "timestamp": mcap_out::timestamp(stamp),
-            "frame_id": FRAME,
-            "poses": poses,
-        });
-        for (id, message) in [
-            (map_channel, grid_message),
-            (cloud_channel, cloud),
-            (path_channel, path_message),
-        ] {
-            writer
-                .write_to_known_channel(
-                    &MessageHeader {
-                        channel_id: id,
-                        sequence: 0,
-                        log_time: stamp,
-                        publish_time: stamp,
-                    },
-                    &serde_json::to_vec(&message).map_err(json)?,
-                )
-                .map_err(mcap)?;
-        }
-        writer.finish().map_err(mcap)?;
-        writer.into_inner().commit()
+        let path_message = PosesInFrame {
+            timestamp: Some(mcap_out::timestamp(stamp)),
+            frame_id: MAP.into(),
+            poses,
+        };
+        path_channel.log_with_time(&path_message, stamp);
+        file.close()?.commit()
     })();
     result.with_context(|| format!("cannot write {}", path.display()))
 }

@@ -171,7 +171,7 @@ pub fn execute(
 /// Runs one job, writing its MCAP file (for a visible job) into the sink of `sink = (sink,
 /// label)` (the label names it in errors), which is handed back finished: a file, or an
 /// in-memory buffer whose bytes are exactly those [`execute`] writes.
-pub fn execute_into<W: Write + Seek>(
+pub fn execute_into<W: Write + Seek + Send + 'static>(
     experiment: &Experiment,
     config_toml: &str,
     job: &Job,
