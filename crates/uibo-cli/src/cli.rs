@@ -166,6 +166,28 @@ pub struct ReplayArgs {
     /// Extra random starts of the hyperparameter search.
     #[arg(long, default_value_t = 2)]
     pub restarts: usize,
+    #[command(flatten)]
+    pub live: LiveArgs,
+}
+
+/// The live view of `uibo run` and `uibo replay` (Foxglove's WebSocket protocol).
+#[derive(Debug, Clone, clap::Args)]
+pub struct LiveArgs {
+    /// Serve a live view for Foxglove ("Open connection") on ADDR while the work runs
+    /// (default 127.0.0.1:8765: this machine only; another address only when named).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1,
+          default_missing_value = uibo_io::live::DEFAULT_ADDRESS)]
+    pub live: Option<String>,
+    /// Start the work only once a client has connected and subscribed.
+    #[arg(long, requires = "live")]
+    pub live_wait: bool,
+    /// Pace the streamed work at X simulated seconds per wall-clock second (default: as fast
+    /// as it runs).
+    #[arg(long, value_name = "X", requires = "live")]
+    pub live_speed: Option<f64>,
+    /// Keep serving after the work ends, until Ctrl-C.
+    #[arg(long, requires = "live")]
+    pub live_hold: bool,
 }
 
 impl SimulateBagArgs {
@@ -248,6 +270,14 @@ pub struct RunArgs {
     /// (`0.12`, `"gps-denied"`, `[0.0, 1.0]`); anything that is not TOML is a string.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    #[command(flatten)]
+    pub live: LiveArgs,
+    /// With --live: the method whose trial is streamed (default: the first configured).
+    #[arg(long, value_name = "NAME", requires = "live")]
+    pub live_method: Option<String>,
+    /// With --live: the trial that is streamed (default: the first the run has).
+    #[arg(long, value_name = "K", requires = "live")]
+    pub live_trial: Option<usize>,
 }
 
 impl RunArgs {
@@ -303,6 +333,40 @@ mod tests {
         assert_eq!(args.out, PathBuf::from("results"));
         assert_eq!(args.format, vec![Format::Csv, Format::Mcap]);
         assert!(!args.resume && !args.quiet && args.trials.is_none());
+        assert!(args.live.live.is_none());
+    }
+
+    #[test]
+    fn live_defaults_to_loopback_and_its_options_need_it() {
+        let parse = |extra: &[&str]| {
+            let mut argv = vec!["uibo", "run"];
+            argv.extend_from_slice(extra);
+            Cli::try_parse_from(argv).map(|cli| match cli.command {
+                Command::Run(a) => a,
+                _ => panic!("not run"),
+            })
+        };
+        let a = parse(&["--live"]).unwrap();
+        assert_eq!(a.live.live.as_deref(), Some("127.0.0.1:8765"));
+        let a = parse(&[
+            "--live",
+            "0.0.0.0:9000",
+            "--live-wait",
+            "--live-speed",
+            "2.5",
+        ])
+        .unwrap();
+        assert_eq!(a.live.live.as_deref(), Some("0.0.0.0:9000"));
+        assert!(a.live.live_wait && !a.live.live_hold);
+        assert_eq!(a.live.live_speed, Some(2.5));
+        for alone in [
+            &["--live-wait"][..],
+            &["--live-hold"],
+            &["--live-speed", "2"],
+            &["--live-trial", "1"],
+        ] {
+            assert!(parse(alone).is_err(), "{alone:?} without --live");
+        }
     }
 
     #[test]

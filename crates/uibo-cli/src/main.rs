@@ -45,6 +45,41 @@ fn progress_bar(quiet: bool) -> Option<indicatif::ProgressBar> {
     })
 }
 
+/// Binds the live view before any work (a taken port is an error naming the address).
+fn start_live(address: &str, name: &str, quiet: bool) -> anyhow::Result<uibo_io::live::LiveServer> {
+    let server = uibo_io::live::LiveServer::bind(address, name, "--live")?;
+    if !quiet {
+        eprintln!(
+            "live view on ws://{} (Foxglove: Open connection)",
+            server.address()
+        );
+    }
+    Ok(server)
+}
+
+fn wait_for_client(server: &uibo_io::live::LiveServer, live: &cli::LiveArgs, quiet: bool) {
+    if live.live_wait {
+        if !quiet {
+            eprintln!("waiting for a client on ws://{} ...", server.address());
+        }
+        server.wait_for_subscriber();
+    }
+}
+
+/// Ends the live view: at once, or with `--live-hold` (after work that succeeded) only when
+/// the process is interrupted.
+fn finish_live(server: uibo_io::live::LiveServer, live: &cli::LiveArgs, quiet: bool, ok: bool) {
+    if live.live_hold && ok {
+        if !quiet {
+            eprintln!("done; still serving ws://{} until Ctrl-C", server.address());
+        }
+        loop {
+            std::thread::sleep(std::time::Duration::from_secs(3600));
+        }
+    }
+    server.stop();
+}
+
 fn run(args: &cli::RunArgs) -> anyhow::Result<()> {
     let config = uibo_io::config::resolve(&args.overrides())?;
     let (trials, iterations, methods) = (
@@ -52,16 +87,47 @@ fn run(args: &cli::RunArgs) -> anyhow::Result<()> {
         config.config().iterations,
         config.methods().len(),
     );
-    let bar = progress_bar(args.quiet);
-    let report = uibo_io::run::run(config, &args.options(), &|done, total| {
-        if let Some(bar) = &bar {
-            bar.set_length(total as u64);
-            bar.set_position(done as u64);
+    let live = match &args.live.live {
+        Some(address) => {
+            let server = start_live(address, "uibo run", args.quiet)?;
+            let method = match &args.live_method {
+                Some(m) => m.clone(),
+                None => config
+                    .methods()
+                    .first()
+                    .map(|m| m.name())
+                    .unwrap_or_default(),
+            };
+            let trial = args
+                .live_trial
+                .or_else(|| args.shard.map(|s| s.trials(trials).start))
+                .unwrap_or(0);
+            let stream = server.stream(args.live.live_speed)?;
+            let live = uibo_io::run::LiveRun::new(method, trial, stream);
+            wait_for_client(&server, &args.live, args.quiet);
+            Some((server, live))
         }
-    })?;
+        None => None,
+    };
+    let bar = progress_bar(args.quiet);
+    let outcome = uibo_io::run::run_with(
+        config,
+        &args.options(),
+        live.as_ref().map(|(_, l)| l),
+        &|done, total| {
+            if let Some(bar) = &bar {
+                bar.set_length(total as u64);
+                bar.set_position(done as u64);
+            }
+        },
+    );
     if let Some(bar) = &bar {
         bar.finish_and_clear();
     }
+    if let Some((server, _)) = live {
+        finish_live(server, &args.live, args.quiet, outcome.is_ok());
+    }
+    let report = outcome?;
     if args.quiet {
         return Ok(());
     }
@@ -121,11 +187,23 @@ fn dispatch(command: Command) -> anyhow::Result<()> {
         )?),
         Command::Replay(args) => {
             let quiet = args.quiet;
-            let report = uibo_io::replay::replay(&args.options(), &mut |line| {
+            let mut log = |line: &str| {
                 if !quiet {
                     eprintln!("{line}");
                 }
-            })?;
+            };
+            let report = match &args.live.live {
+                Some(address) => {
+                    let server = start_live(address, "uibo replay", quiet)?;
+                    let stream = server.map_stream(args.live.live_speed)?;
+                    wait_for_client(&server, &args.live, quiet);
+                    let outcome =
+                        uibo_io::replay::replay_streamed(&args.options(), &mut log, stream);
+                    finish_live(server, &args.live, quiet, outcome.is_ok());
+                    outcome?
+                }
+                None => uibo_io::replay::replay(&args.options(), &mut log)?,
+            };
             if let (Some(rows), false) = (&report.validation, quiet) {
                 std::io::stdout().write_all(uibo_io::replay::validation_table(rows).as_bytes())?;
             }

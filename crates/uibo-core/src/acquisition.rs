@@ -590,6 +590,11 @@ impl<P: Surrogate + ?Sized, A: PointAcquisition> Acquisition<'_, P, A> {
         Ok(out)
     }
 
+    /// How targets become GP queries here.
+    pub fn query_model(&self) -> &QueryModel {
+        &self.query
+    }
+
     /// The GP queries of every target row, `queries_per_target` consecutive ones per target.
     pub fn query_inputs(&self, points: &DMatrix<f64>) -> Result<Inputs> {
         let dim = self.dim();

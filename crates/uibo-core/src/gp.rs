@@ -337,6 +337,32 @@ fn dot_and_norm(v: &[f64], b: &[f64]) -> (f64, f64) {
     (sum(dot), sum(sq))
 }
 
+/// `Σ_k a_k b_k` in 8 interleaved partial sums (vectorised; the rounding differs from the
+/// sequential sum's).
+fn dot_lanes(a: &[f64], b: &[f64]) -> f64 {
+    let mut dot = [0.0; 8];
+    let (ac, bc) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ar, br) = (ac.remainder(), bc.remainder());
+    for (a8, b8) in ac.zip(bc) {
+        for k in 0..8 {
+            dot[k] += a8[k] * b8[k];
+        }
+    }
+    for (k, (x, y)) in ar.iter().zip(br).enumerate() {
+        dot[k] += x * y;
+    }
+    ((dot[0] + dot[1]) + (dot[2] + dot[3])) + ((dot[4] + dot[5]) + (dot[6] + dot[7]))
+}
+
+/// `Σ_k a_k b_k` in index order, or [`dot_lanes`] when `lanes` is set.
+fn dot(a: &[f64], b: &[f64], lanes: bool) -> f64 {
+    if lanes {
+        dot_lanes(a, b)
+    } else {
+        a.iter().zip(b).map(|(x, y)| x * y).sum()
+    }
+}
+
 impl<K: ExpectedKernelGradient> FittedGp<K> {
     /// The prior this posterior was fitted with.
     pub fn gp(&self) -> &Gp<K> {
@@ -772,13 +798,27 @@ pub struct QueryCache {
     jitter: f64,
     diagonal: Vec<f64>,
     inputs: Inputs,
+    /// Dot products in vectorised partial sums ([`QueryCache::with_lane_sums`]).
+    lanes: bool,
 }
 
 impl QueryCache {
     /// An empty cache for `queries`.
     pub fn new(queries: Inputs) -> Self {
+        Self::build(queries, false)
+    }
+
+    /// As [`QueryCache::new`], with the dot products of new rows and of the mean in vectorised
+    /// partial sums: several times faster, and equal to [`QueryCache::new`]'s moments up to
+    /// rounding (not to the bit). For maps that are drawn, not for the planner's decisions.
+    pub fn with_lane_sums(queries: Inputs) -> Self {
+        Self::build(queries, true)
+    }
+
+    fn build(queries: Inputs, lanes: bool) -> Self {
         let dim = queries.dim();
         QueryCache {
+            lanes,
             queries,
             v: Vec::new(),
             cap: 0,
@@ -856,7 +896,7 @@ impl QueryCache {
             .map(|i| (0..=i).map(|r| post.factor.get(i, r)).collect())
             .collect();
         let kernel = &post.gp.kernel;
-        let (queries, inputs) = (&self.queries, &post.inputs);
+        let (queries, inputs, lanes) = (&self.queries, &post.inputs, self.lanes);
         // Blocks of columns per task: one column is only O(n) work.
         let cap = self.cap;
         self.v
@@ -869,7 +909,7 @@ impl QueryCache {
                     for (k, row) in new_rows.iter().enumerate() {
                         let i = done + k;
                         let kij = kernel.expected(qj, inputs.get(i));
-                        let s: f64 = row[..i].iter().zip(&col[..i]).map(|(l, v)| l * v).sum();
+                        let s = dot(&row[..i], &col[..i], lanes);
                         let vij = (kij - s) / row[i];
                         col[i] = vij;
                         *norm += vij * vij;
@@ -897,13 +937,15 @@ impl QueryCache {
         } else if self.rows < post.len() {
             self.extend(post);
         }
-        let beta = post.beta();
+        // A slice: nalgebra's own iterator is strided and several times slower here.
+        let beta_vector = post.beta();
+        let beta = beta_vector.as_slice();
         let n = self.rows;
         let mut mean = Vec::with_capacity(self.queries.len());
         let mut var = Vec::with_capacity(self.queries.len());
         for j in 0..self.queries.len() {
             let col = &self.v[j * self.cap..j * self.cap + n];
-            let mu = post.mean + col.iter().zip(beta.iter()).map(|(v, b)| v * b).sum::<f64>();
+            let mu = post.mean + dot(col, beta, self.lanes);
             let prior = self.prior[j];
             let v = (prior - self.colnorm[j]).clamp(0.0, prior);
             if !mu.is_finite() || !v.is_finite() {
@@ -1010,6 +1052,14 @@ mod tests {
 
     #[test]
     fn query_cache_moments_equal_predict_through_adds_and_a_change_of_hyperparameters() {
+        for lanes in [false, true] {
+            query_cache_follows_predict(lanes);
+        }
+    }
+
+    /// The cache (sequential or lane sums) against fresh predictions, through single adds
+    /// (odd counts, so the lane sums have remainders) and new hyperparameters.
+    fn query_cache_follows_predict(lanes: bool) {
         let (inputs, z) = random_inputs(40, 8, true);
         let (queries, _) = random_inputs(50, 9, true);
         let gp = gp();
@@ -1019,7 +1069,11 @@ mod tests {
                 &z[..1],
             )
             .unwrap();
-        let mut cache = QueryCache::new(queries.clone());
+        let mut cache = if lanes {
+            QueryCache::with_lane_sums(queries.clone())
+        } else {
+            QueryCache::new(queries.clone())
+        };
         let check = |cache: &mut QueryCache, fitted: &FittedGp<SquaredExponential>| {
             let (m, v) = cache.moments(fitted).unwrap();
             let p = fitted.predict(&queries).unwrap();

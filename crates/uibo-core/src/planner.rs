@@ -1108,12 +1108,15 @@ impl<K: ExpectedKernelGradient> Planner<K> {
 
 /// The posterior and the acquisition on one fixed set of points (a map drawn at every step),
 /// kept up to date as [`QueryCache`]s: with the exact GP each new observation costs `O(n q)`
-/// instead of the `O(n² q)` of predicting afresh; [`Planner::map_values`] fills it.
+/// instead of the `O(n² q)` of predicting afresh; [`Planner::map_values`] fills it. Its dot
+/// products are vectorised partial sums ([`QueryCache::with_lane_sums`]), so the maps equal
+/// the planner's own evaluations up to rounding.
 #[derive(Debug, Clone)]
 pub struct MapCache {
     points: DMatrix<f64>,
     posterior: QueryCache,
-    acquisition: Option<QueryCache>,
+    /// The acquisition's queries at `points` and the query model they were made with.
+    acquisition: Option<(QueryModel, QueryCache)>,
 }
 
 impl MapCache {
@@ -1121,7 +1124,7 @@ impl MapCache {
     pub fn new(points: &DMatrix<f64>) -> Result<Self> {
         Ok(MapCache {
             points: points.clone(),
-            posterior: QueryCache::new(Inputs::from_points(points)?),
+            posterior: QueryCache::with_lane_sums(Inputs::from_points(points)?),
             acquisition: None,
         })
     }
@@ -1206,17 +1209,17 @@ impl<K: ExpectedKernelGradient> Planner<K> {
             out.acquisition = if acq.is_target_dependent() {
                 acq.values(&map.points)?
             } else {
-                let queries = acq.query_inputs(&map.points)?;
-                if map
-                    .acquisition
-                    .as_ref()
-                    .is_some_and(|c| c.queries() != &queries)
-                {
-                    map.acquisition = None;
+                // The queries depend on the query model only: rebuilt when it changes.
+                let model = acq.query_model();
+                if map.acquisition.as_ref().is_none_or(|(m, _)| m != model) {
+                    let queries = acq.query_inputs(&map.points)?;
+                    map.acquisition = Some((model.clone(), QueryCache::with_lane_sums(queries)));
                 }
-                let cache = map
-                    .acquisition
-                    .get_or_insert_with(|| QueryCache::new(queries));
+                let Some((_, cache)) = map.acquisition.as_mut() else {
+                    return Err(Error::Numerical {
+                        what: "map acquisition cache".into(),
+                    });
+                };
                 let (mean, variance) = cached_moments(cache, post)?;
                 acq.values_from_moments(&map.points, &mean, &variance)?
             };

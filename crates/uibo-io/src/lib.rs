@@ -12,6 +12,7 @@ pub mod atomic;
 pub mod config;
 pub mod error;
 pub mod inspect;
+pub mod live;
 pub mod mcap_check;
 pub mod mcap_out;
 pub mod replay;

@@ -50,6 +50,7 @@ use uibo_sim::config::{McapConfig, PosteriorField};
 use uibo_sim::{Domain, IterationView, Terrain};
 
 use crate::atomic::AtomicFile;
+use crate::live::{LiveLink, LiveStream};
 
 /// The ground-truth frame.
 pub const WORLD: &str = "world";
@@ -342,6 +343,10 @@ impl<W: Seek> Seek for Latched<W> {
     }
 }
 
+/// The zstd level of every chunk: level 1 is about as small as the default 3 on these
+/// messages (mostly float32 grids) and faster.
+const ZSTD_LEVEL: u32 = 1;
+
 /// An MCAP file written through the Foxglove SDK into a [`Context`] of its own: its channels
 /// reach this file (and any other sink of the context, such as a live server) only.
 pub(crate) struct SdkFile<W: Write + Seek + Send + 'static> {
@@ -355,6 +360,7 @@ impl<W: Write + Seek + Send + 'static> SdkFile<W> {
     pub(crate) fn start(context: Arc<Context>, sink: W, label: String) -> Result<Self> {
         let options = McapWriteOptions::new()
             .compression(Some(McapCompression::Zstd))
+            .compression_level(ZSTD_LEVEL)
             .compression_threads(0)
             .profile("");
         let handle = context
@@ -405,11 +411,6 @@ impl<W: Write + Seek + Send + 'static> SdkFile<W> {
             })
     }
 
-    /// A typed channel on this file's context.
-    pub(crate) fn channel<T: foxglove::Encode>(&self, topic: &str) -> Channel<T> {
-        self.context.channel_builder(topic).build()
-    }
-
     /// Finishes the file (summary, footer) and hands back the sink, or the first error any
     /// write met.
     pub(crate) fn close(self) -> Result<W> {
@@ -427,7 +428,7 @@ impl<W: Write + Seek + Send + 'static> SdkFile<W> {
 }
 
 /// The channels of a trial file.
-struct TrialChannels {
+pub(crate) struct TrialChannels {
     terrain: Channel<Grid>,
     posterior: Channel<Grid>,
     tf: Channel<FrameTransforms>,
@@ -441,12 +442,49 @@ struct TrialChannels {
     metrics: Channel<Metrics>,
 }
 
+impl TrialChannels {
+    /// The channels of [`TOPICS`] on `context`, in that order.
+    pub(crate) fn new(context: &Arc<Context>) -> Self {
+        let [
+            terrain,
+            posterior,
+            tf,
+            robot_true,
+            robot_estimate,
+            uncertainty,
+            path_true,
+            path_estimate,
+            observations,
+            target,
+            metrics,
+        ] = TOPICS;
+        fn channel<T: foxglove::Encode>(context: &Arc<Context>, topic: &str) -> Channel<T> {
+            context.channel_builder(topic).build()
+        }
+        TrialChannels {
+            terrain: channel(context, terrain),
+            posterior: channel(context, posterior),
+            tf: channel(context, tf),
+            robot_true: channel(context, robot_true),
+            robot_estimate: channel(context, robot_estimate),
+            uncertainty: channel(context, uncertainty),
+            path_true: channel(context, path_true),
+            path_estimate: channel(context, path_estimate),
+            observations: channel(context, observations),
+            target: channel(context, target),
+            metrics: channel(context, metrics),
+        }
+    }
+}
+
 /// An MCAP file being written for one trial (see the [module docs](self)), into any
 /// `Write + Seek` sink: an [`AtomicFile`] (what [`TrialMcap::create`] opens) or an in-memory
 /// buffer.
 pub struct TrialMcap<W: Write + Seek + Send + 'static = AtomicFile> {
     file: SdkFile<W>,
     channels: TrialChannels,
+    /// The live view this trial is streamed to, if any (its channels are `channels`).
+    live: Option<LiveLink>,
     messages: u64,
     grid: MapGrid,
     /// What `/gp/posterior` holds and when, its fields in [`PosteriorField::ALL`]'s order.
@@ -521,6 +559,60 @@ impl<W: Write + Seek + Send + 'static> TrialMcap<W> {
         mcap: &McapConfig,
         last: usize,
     ) -> Result<Self> {
+        let (grid, map) = Self::check(terrain, domain, mcap)?;
+        let context = Context::new();
+        let channels = TrialChannels::new(&context);
+        Self::start_on(
+            (context, channels, None),
+            sink,
+            label,
+            meta,
+            terrain,
+            grid,
+            map,
+            mcap,
+            last,
+        )
+    }
+
+    /// As [`start`](Self::start), and every message also goes to the live view of `stream`
+    /// (on the same channels, so the file is the one [`start`](Self::start) writes); the
+    /// trial is paced as the stream asks, and the server's time follows the messages.
+    #[allow(clippy::too_many_arguments)]
+    pub fn start_streamed(
+        sink: W,
+        label: String,
+        meta: &RunMeta<'_>,
+        terrain: &dyn Terrain,
+        domain: &Domain,
+        mcap: &McapConfig,
+        last: usize,
+        stream: LiveStream,
+    ) -> Result<Self> {
+        let (grid, map) = Self::check(terrain, domain, mcap)?;
+        let LiveStream {
+            context,
+            channels,
+            link,
+        } = stream;
+        Self::start_on(
+            (context, channels, Some(link)),
+            sink,
+            label,
+            meta,
+            terrain,
+            grid,
+            map,
+            mcap,
+            last,
+        )
+    }
+
+    fn check(
+        terrain: &dyn Terrain,
+        domain: &Domain,
+        mcap: &McapConfig,
+    ) -> Result<(MapGrid, MapCache)> {
         let grid = MapGrid::new(domain, mcap.grid)?;
         let map = MapCache::new(&grid.points).context("the MCAP map's cell centres")?;
         if mcap.every == 0 {
@@ -532,7 +624,22 @@ impl<W: Write + Seek + Send + 'static> TrialMcap<W> {
                 terrain.dim()
             )));
         }
-        let file = SdkFile::start(Context::new(), sink, label)?;
+        Ok((grid, map))
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn start_on(
+        (context, channels, live): (Arc<Context>, TrialChannels, Option<LiveLink>),
+        sink: W,
+        label: String,
+        meta: &RunMeta<'_>,
+        terrain: &dyn Terrain,
+        grid: MapGrid,
+        map: MapCache,
+        mcap: &McapConfig,
+        last: usize,
+    ) -> Result<Self> {
+        let file = SdkFile::start(context, sink, label)?;
         file.metadata(
             "uibo.run",
             &[
@@ -547,35 +654,10 @@ impl<W: Write + Seek + Send + 'static> TrialMcap<W> {
             "application/toml",
             meta.config_toml.as_bytes(),
         )?;
-        let [
-            terrain_topic,
-            posterior,
-            tf,
-            robot_true,
-            robot_estimate,
-            uncertainty,
-            path_true,
-            path_estimate,
-            observations,
-            target,
-            metrics,
-        ] = TOPICS;
-        let channels = TrialChannels {
-            terrain: file.channel(terrain_topic),
-            posterior: file.channel(posterior),
-            tf: file.channel(tf),
-            robot_true: file.channel(robot_true),
-            robot_estimate: file.channel(robot_estimate),
-            uncertainty: file.channel(uncertainty),
-            path_true: file.channel(path_true),
-            path_estimate: file.channel(path_estimate),
-            observations: file.channel(observations),
-            target: file.channel(target),
-            metrics: file.channel(metrics),
-        };
         let mut out = TrialMcap {
             file,
             channels,
+            live,
             messages: 0,
             grid,
             mcap: McapConfig {
@@ -595,6 +677,9 @@ impl<W: Write + Seek + Send + 'static> TrialMcap<W> {
             .map(|k| terrain.value(&[out.grid.points[(k, 0)], out.grid.points[(k, 1)]]))
             .collect();
         let message = out.grid.message(0, WORLD, &[("vibration", &truth)])?;
+        if let Some(live) = &mut out.live {
+            live.advance(0);
+        }
         out.channels.terrain.log_with_time(&message, 0);
         out.messages += 1;
         Ok(out)
@@ -622,6 +707,9 @@ impl<W: Write + Seek + Send + 'static> TrialMcap<W> {
             .collect::<Result<Vec<_>>>()?;
         let scale = self.grid.scale();
         let ts = Some(timestamp(stamp));
+        if let Some(live) = &mut self.live {
+            live.advance(stamp);
+        }
 
         if view.planner.posterior().is_some() && self.mcap.posterior_at(record.iteration, self.last)
         {

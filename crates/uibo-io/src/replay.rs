@@ -28,6 +28,7 @@
 use std::collections::BTreeMap;
 use std::fs;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 use crate::error::{Context as _, Error, Result, ResultExt as _, csv_error};
@@ -42,10 +43,12 @@ use uibo_sim::metrics::{rmse, wrmse};
 use uibo_sim::vibration::{VibrationEstimator, VibrationSettings};
 
 use crate::atomic::{AtomicFile, write_text};
+use crate::live::MapStream;
 use crate::mcap_out::{self, MAP, MapGrid, SdkFile};
 use crate::results::num;
 use crate::ros2::bag::{BagMessage, MessageKind, OnBadMessage, read_bag};
 use crate::ros2::cdr::{PoseWithCovariance, Time};
+use foxglove::Channel;
 use foxglove::messages::{Grid, PointCloud, PosesInFrame};
 
 /// One localisation estimate: time (s), mean and x-y covariance `[xx, xy, yy]`.
@@ -767,6 +770,27 @@ pub fn replay(args: &ReplayOptions, log: &mut dyn FnMut(&str)) -> Result<ReplayR
 /// Steps 1–3 of the [module docs](self) and the maps and validation metrics of step 4, without
 /// writing anything (`args.out` is not read); progress lines go to `log`.
 pub fn analyse(args: &ReplayOptions, log: &mut dyn FnMut(&str)) -> Result<ReplayReport> {
+    analyse_streamed(args, log, None)
+}
+
+/// As [`replay`], streaming to the live view of `live` (`/observations` and `/path` growing
+/// as the bag's time passes once the bag is read, then `/map` when the models are fitted; the
+/// channels of `map.mcap`); the files are those [`replay`] writes.
+pub fn replay_streamed(
+    args: &ReplayOptions,
+    log: &mut dyn FnMut(&str),
+    live: MapStream,
+) -> Result<ReplayReport> {
+    let report = analyse_streamed(args, log, Some(live))?;
+    write_outputs(&report, &args.out)?;
+    Ok(report)
+}
+
+fn analyse_streamed(
+    args: &ReplayOptions,
+    log: &mut dyn FnMut(&str),
+    mut live: Option<MapStream>,
+) -> Result<ReplayReport> {
     // Settings and the validation file are checked first: a bad one is an error before
     // minutes of reading and fitting.
     if args.learn_max < 2 {
@@ -811,6 +835,9 @@ pub fn analyse(args: &ReplayOptions, log: &mut dyn FnMut(&str)) -> Result<Replay
         data.observations.len(),
         data.unpaired
     ));
+    if let Some(live) = &mut live {
+        stream_observations(&data, live);
+    }
     let fit_start = Instant::now();
     let models = fit_models(
         &data.observations,
@@ -846,6 +873,10 @@ pub fn analyse(args: &ReplayOptions, log: &mut dyn FnMut(&str)) -> Result<Replay
     log(&format!("learning and fitting: {fit_seconds:.1} s"));
     let grid = map_grid(&data.observations, args.grid)?;
     let map = predict_map(&models, grid)?;
+    if let Some(live) = &mut live {
+        live.link.advance(last_stamp(&data));
+        live.channels.log_map(&map, &data)?;
+    }
     let validation = match validation_set {
         Some((points, truth)) => Some(validate(&models, &points, &truth)?),
         None => None,
@@ -959,42 +990,34 @@ fn write_map_csv(path: &Path, map: &FieldMap) -> Result<()> {
     write_text(path, &s)
 }
 
-/// `map.mcap`, written through the Foxglove SDK, everything in frame `map`: `/map`
-/// (foxglove.Grid, FLOAT32 fields `uncertain_mean`, `uncertain_std`, `standard_mean`,
-/// `standard_std`), `/observations` (foxglove.PointCloud: `x`, `y`, `z` = 0, `vibration` at the
-/// pose means), `/path` (foxglove.PosesInFrame: the pose estimates, at most 10 000 at an even
-/// stride, heading along the path), all at the last observation's time.
-fn write_map_mcap(path: &Path, map: &FieldMap, data: &FieldData) -> Result<()> {
-    let grid = &map.grid;
-    let stamp = data
-        .observations
-        .last()
-        .map(|o| (o.t.max(0.0) * 1e9) as u64)
-        .unwrap_or(0);
-    let result = (|| -> Result<()> {
-        let file = SdkFile::start(
-            foxglove::Context::new(),
-            AtomicFile::create(path)?,
-            path.display().to_string(),
-        )?;
-        let map_channel = file.channel::<Grid>("/map");
-        let cloud_channel = file.channel::<PointCloud>("/observations");
-        let path_channel = file.channel::<PosesInFrame>("/path");
+/// The channels of `map.mcap`, on one Foxglove context: a file's, or a live server's.
+pub(crate) struct MapChannels {
+    map: Channel<Grid>,
+    observations: Channel<PointCloud>,
+    path: Channel<PosesInFrame>,
+}
 
-        let fields: Vec<(&str, &[f64])> = map
-            .columns
-            .iter()
-            .map(|(n, v)| (n.as_str(), v.as_slice()))
-            .collect();
-        map_channel.log_with_time(&grid.message(stamp, MAP, &fields)?, stamp);
+impl MapChannels {
+    pub(crate) fn new(context: &Arc<foxglove::Context>) -> Self {
+        MapChannels {
+            map: context.channel_builder("/map").build(),
+            observations: context.channel_builder("/observations").build(),
+            path: context.channel_builder("/path").build(),
+        }
+    }
 
-        let points = data
-            .observations
+    /// `/observations` (the first `observations`) and `/path` (the pose estimates up to the
+    /// last of them, at most 10 000 at an even stride, heading along the path) at `stamp`.
+    fn log_track(&self, observations: &[FieldObservation], track: &PoseTrack, stamp: u64) {
+        let points = observations
             .iter()
             .map(|o| [o.pose.x, o.pose.y, 0.0, o.vibration]);
-        cloud_channel.log_with_time(&mcap_out::vibration_cloud(stamp, MAP, points), stamp);
-
-        let samples = data.track.samples();
+        self.observations
+            .log_with_time(&mcap_out::vibration_cloud(stamp, MAP, points), stamp);
+        let until = observations.last().map_or(f64::INFINITY, |o| o.t);
+        let samples = track.samples();
+        let upto = samples.partition_point(|p| p.t <= until);
+        let samples = &samples[..upto];
         let stride = samples.len().div_ceil(10_000).max(1);
         let mut poses = Vec::new();
         let mut previous: Option<&PoseSample> = None;
@@ -1008,15 +1031,75 @@ fn write_map_mcap(path: &Path, map: &FieldMap, data: &FieldData) -> Result<()> {
             poses.push(mcap_out::pose(p.x, p.y, 0.0, yaw));
             previous = Some(p);
         }
-        let path_message = PosesInFrame {
+        let path = PosesInFrame {
             timestamp: Some(mcap_out::timestamp(stamp)),
             frame_id: MAP.into(),
             poses,
         };
-        path_channel.log_with_time(&path_message, stamp);
+        self.path.log_with_time(&path, stamp);
+    }
+
+    /// The whole of `map.mcap`: `/map`, then every observation and the whole path, at the
+    /// last observation's time.
+    fn log_map(&self, map: &FieldMap, data: &FieldData) -> Result<()> {
+        let stamp = last_stamp(data);
+        let fields: Vec<(&str, &[f64])> = map
+            .columns
+            .iter()
+            .map(|(n, v)| (n.as_str(), v.as_slice()))
+            .collect();
+        self.map
+            .log_with_time(&map.grid.message(stamp, MAP, &fields)?, stamp);
+        self.log_track(&data.observations, &data.track, stamp);
+        Ok(())
+    }
+}
+
+/// The log time of the map: the last observation's time in ns (0 without observations).
+fn last_stamp(data: &FieldData) -> u64 {
+    data.observations.last().map(|o| stamp_of(o.t)).unwrap_or(0)
+}
+
+fn stamp_of(t: f64) -> u64 {
+    (t.max(0.0) * 1e9) as u64
+}
+
+/// `map.mcap`, written through the Foxglove SDK, everything in frame `map`: `/map`
+/// (foxglove.Grid, FLOAT32 fields `uncertain_mean`, `uncertain_std`, `standard_mean`,
+/// `standard_std`), `/observations` (foxglove.PointCloud: `x`, `y`, `z` = 0, `vibration` at the
+/// pose means), `/path` (foxglove.PosesInFrame: the pose estimates, at most 10 000 at an even
+/// stride, heading along the path), all at the last observation's time.
+fn write_map_mcap(path: &Path, map: &FieldMap, data: &FieldData) -> Result<()> {
+    let result = (|| -> Result<()> {
+        let file = SdkFile::start(
+            foxglove::Context::new(),
+            AtomicFile::create(path)?,
+            path.display().to_string(),
+        )?;
+        MapChannels::new(&file.context).log_map(map, data)?;
         file.close()?.commit()
     })();
     result.with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// At most this many `/observations` updates while a replay streams its observations live.
+const LIVE_UPDATES: usize = 500;
+
+/// Streams the observations of `data` to `live` as the bag's time passes (at most
+/// [`LIVE_UPDATES`] updates, paced as the stream asks).
+fn stream_observations(data: &FieldData, live: &mut MapStream) {
+    let n = data.observations.len();
+    let step = n.div_ceil(LIVE_UPDATES).max(1);
+    let mut ends: Vec<usize> = (step..=n).step_by(step).collect();
+    if ends.last() != Some(&n) && n > 0 {
+        ends.push(n);
+    }
+    for end in ends {
+        let stamp = stamp_of(data.observations[end - 1].t);
+        live.link.advance(stamp);
+        live.channels
+            .log_track(&data.observations[..end], &data.track, stamp);
+    }
 }
 
 #[cfg(test)]

@@ -27,6 +27,7 @@ use uibo_sim::{Experiment, TrialResult};
 
 use crate::atomic::{link_or_copy, write_atomic, write_atomic_io, write_text};
 use crate::config;
+use crate::live::LiveStream;
 use crate::mcap_out::{RunMeta, TrialMcap};
 use crate::results::{Format, SUMMARY_HEADER, iterations_header, num};
 
@@ -154,17 +155,44 @@ pub fn execute(
     job: &Job,
     mcap: Option<&Path>,
 ) -> Result<TrialPart> {
-    match mcap.filter(|_| !job.hidden) {
-        Some(path) => {
+    execute_streamed(experiment, config_toml, job, mcap, None)
+}
+
+/// As [`execute`], also streaming the trial to the live view of `stream` when given (the MCAP
+/// file, if any, is the one [`execute`] writes; without one the messages only go live).
+pub fn execute_streamed(
+    experiment: &Experiment,
+    config_toml: &str,
+    job: &Job,
+    mcap: Option<&Path>,
+    stream: Option<LiveStream>,
+) -> Result<TrialPart> {
+    match (mcap.filter(|_| !job.hidden), stream) {
+        (Some(path), stream) => {
             let file = crate::atomic::AtomicFile::create(path)?;
             let label = path.display().to_string();
-            let (part, file) = execute_into(experiment, config_toml, job, Some((file, label)))?;
+            let (part, file) =
+                execute_inner(experiment, config_toml, job, Some((file, label)), stream)?;
             if let Some(file) = file {
                 file.commit()?;
             }
             Ok(part)
         }
-        None => Ok(execute_into::<std::io::Cursor<Vec<u8>>>(experiment, config_toml, job, None)?.0),
+        (None, Some(stream)) => {
+            let sink = (
+                std::io::Cursor::new(Vec::new()),
+                "the live view".to_string(),
+            );
+            Ok(execute_inner(experiment, config_toml, job, Some(sink), Some(stream))?.0)
+        }
+        (None, None) => Ok(execute_inner::<std::io::Cursor<Vec<u8>>>(
+            experiment,
+            config_toml,
+            job,
+            None,
+            None,
+        )?
+        .0),
     }
 }
 
@@ -176,6 +204,16 @@ pub fn execute_into<W: Write + Seek + Send + 'static>(
     config_toml: &str,
     job: &Job,
     sink: Option<(W, String)>,
+) -> Result<(TrialPart, Option<W>)> {
+    execute_inner(experiment, config_toml, job, sink, None)
+}
+
+fn execute_inner<W: Write + Seek + Send + 'static>(
+    experiment: &Experiment,
+    config_toml: &str,
+    job: &Job,
+    sink: Option<(W, String)>,
+    stream: Option<LiveStream>,
 ) -> Result<(TrialPart, Option<W>)> {
     let config = experiment.config();
     let name = job.spec.name();
@@ -192,15 +230,27 @@ pub fn execute_into<W: Write + Seek + Send + 'static>(
                 seed: config.seed,
                 config_toml,
             };
-            let mut writer = TrialMcap::start(
-                sink,
-                label,
-                &meta,
-                &terrain,
-                domain,
-                &config.mcap,
-                config.iterations,
-            )?;
+            let mut writer = match stream {
+                None => TrialMcap::start(
+                    sink,
+                    label,
+                    &meta,
+                    &terrain,
+                    domain,
+                    &config.mcap,
+                    config.iterations,
+                )?,
+                Some(stream) => TrialMcap::start_streamed(
+                    sink,
+                    label,
+                    &meta,
+                    &terrain,
+                    domain,
+                    &config.mcap,
+                    config.iterations,
+                    stream,
+                )?,
+            };
             // The writer's error is kept whole here; the simulation only learns that its
             // observer failed.
             let mut failure: Option<Error> = None;
@@ -374,8 +424,19 @@ impl RunFolder {
 
     /// Runs `job` (writing its MCAP file) and stores its part.
     pub fn run_job(&self, job: &Job) -> Result<()> {
+        self.run_job_streamed(job, None)
+    }
+
+    /// As [`run_job`](Self::run_job), also streaming the trial to `stream` when given.
+    pub fn run_job_streamed(&self, job: &Job, stream: Option<LiveStream>) -> Result<()> {
         let mcap = self.mcap_file(job);
-        let part = execute(&self.experiment, &self.config_toml, job, mcap.as_deref())?;
+        let part = execute_streamed(
+            &self.experiment,
+            &self.config_toml,
+            job,
+            mcap.as_deref(),
+            stream,
+        )?;
         self.store(job, &part, None)
     }
 
@@ -514,6 +575,40 @@ pub fn run(
     options: &RunOptions,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<RunReport> {
+    run_with(experiment, options, None, progress)
+}
+
+/// The (method, trial) of a run that is streamed to a live view, and its stream.
+#[derive(Debug)]
+pub struct LiveRun {
+    method: String,
+    trial: usize,
+    stream: Mutex<Option<LiveStream>>,
+}
+
+impl LiveRun {
+    /// Streams `method`'s trial `trial` to `stream`.
+    pub fn new(method: impl Into<String>, trial: usize, stream: LiveStream) -> Self {
+        LiveRun {
+            method: method.into(),
+            trial,
+            stream: Mutex::new(Some(stream)),
+        }
+    }
+}
+
+/// As [`run`], streaming the (method, trial) of `live` to its live view: that job runs first
+/// (it is paced if the stream asks; the others never are) and writes the files it writes
+/// without a live view. A resumed run whose streamed job is already done streams nothing.
+///
+/// Errors before any work if `live` names a method the configuration does not run or a trial
+/// outside its trials (or its shard).
+pub fn run_with(
+    experiment: Experiment,
+    options: &RunOptions,
+    live: Option<&LiveRun>,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<RunReport> {
     let started = Instant::now();
     let folder = RunFolder::prepare(
         &options.out,
@@ -522,11 +617,42 @@ pub fn run(
         options.resume,
         options.shard,
     )?;
-    let todo: Vec<&Job> = folder
+    let mut todo: Vec<&Job> = folder
         .jobs()
         .iter()
         .filter(|job| !(options.resume && folder.is_done(job)))
         .collect();
+    let is_live = |job: &Job| {
+        live.is_some_and(|l| !job.hidden && job.trial == l.trial && job.spec.name() == l.method)
+    };
+    if let Some(l) = live {
+        if !folder.jobs().iter().any(|job| is_live(job)) {
+            let methods: Vec<String> = folder
+                .jobs()
+                .iter()
+                .filter(|j| !j.hidden)
+                .map(|j| j.spec.name())
+                .collect::<std::collections::BTreeSet<_>>()
+                .into_iter()
+                .collect();
+            let trials: Vec<usize> = folder.jobs().iter().map(|j| j.trial).collect();
+            let (low, high) = (
+                trials.iter().min().copied().unwrap_or(0),
+                trials.iter().max().copied().unwrap_or(0),
+            );
+            return Err(Error::option(
+                "--live-trial",
+                format!(
+                    "no run of {} trial {} to stream: this run has the methods {} and trials {low} to {high}",
+                    l.method,
+                    l.trial,
+                    methods.join(", ")
+                ),
+            ));
+        }
+        // The streamed job first, so the viewer sees it from the start.
+        todo.sort_by_key(|job| !is_live(job));
+    }
     let total = folder.jobs().len();
     let done = std::sync::atomic::AtomicUsize::new(total - todo.len());
     progress(total - todo.len(), total);
@@ -548,7 +674,10 @@ pub fn run(
             if first_error.lock().map(|e| e.is_some()).unwrap_or(true) {
                 return;
             }
-            let result = folder.run_job(job);
+            let stream = live
+                .filter(|_| is_live(job))
+                .and_then(|l| l.stream.lock().ok().and_then(|mut s| s.take()));
+            let result = folder.run_job_streamed(job, stream);
             progress(
                 done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1,
                 total,
