@@ -337,30 +337,9 @@ fn dot_and_norm(v: &[f64], b: &[f64]) -> (f64, f64) {
     (sum(dot), sum(sq))
 }
 
-/// `Σ_k a_k b_k` in 8 interleaved partial sums (vectorised; the rounding differs from the
-/// sequential sum's).
-fn dot_lanes(a: &[f64], b: &[f64]) -> f64 {
-    let mut dot = [0.0; 8];
-    let (ac, bc) = (a.chunks_exact(8), b.chunks_exact(8));
-    let (ar, br) = (ac.remainder(), bc.remainder());
-    for (a8, b8) in ac.zip(bc) {
-        for k in 0..8 {
-            dot[k] += a8[k] * b8[k];
-        }
-    }
-    for (k, (x, y)) in ar.iter().zip(br).enumerate() {
-        dot[k] += x * y;
-    }
-    ((dot[0] + dot[1]) + (dot[2] + dot[3])) + ((dot[4] + dot[5]) + (dot[6] + dot[7]))
-}
-
-/// `Σ_k a_k b_k` in index order, or [`dot_lanes`] when `lanes` is set.
-fn dot(a: &[f64], b: &[f64], lanes: bool) -> f64 {
-    if lanes {
-        dot_lanes(a, b)
-    } else {
-        a.iter().zip(b).map(|(x, y)| x * y).sum()
-    }
+/// `Σ_k a_k b_k` in index order (the planner's decisions depend on these exact bits).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 impl<K: ExpectedKernelGradient> FittedGp<K> {
@@ -798,7 +777,7 @@ pub struct QueryCache {
     jitter: f64,
     diagonal: Vec<f64>,
     inputs: Inputs,
-    /// Dot products in vectorised partial sums ([`QueryCache::with_lane_sums`]).
+    /// Dot products as faer matrix-vector products ([`QueryCache::with_lane_sums`]).
     lanes: bool,
 }
 
@@ -808,9 +787,10 @@ impl QueryCache {
         Self::build(queries, false)
     }
 
-    /// As [`QueryCache::new`], with the dot products of new rows and of the mean in vectorised
-    /// partial sums: several times faster, and equal to [`QueryCache::new`]'s moments up to
-    /// rounding (not to the bit). For maps that are drawn, not for the planner's decisions.
+    /// As [`QueryCache::new`], with the dot products of new rows and of the mean as
+    /// matrix-vector products (faer, SIMD): faster, and equal to [`QueryCache::new`]'s moments
+    /// up to rounding (not to the bit). For maps that are drawn, not for the planner's
+    /// decisions.
     pub fn with_lane_sums(queries: Inputs) -> Self {
         Self::build(queries, true)
     }
@@ -904,12 +884,48 @@ impl QueryCache {
             .zip(self.colnorm.par_chunks_mut(PREDICT_BLOCK))
             .enumerate()
             .for_each(|(b, (cols, norms))| {
+                if lanes {
+                    // Row by row over the whole block: s = V[..i, block]ᵀ l_i in one
+                    // matrix-vector product (SIMD through faer), then the new row.
+                    let width = norms.len();
+                    let mut s = vec![0.0; width];
+                    for (k, row) in new_rows.iter().enumerate() {
+                        let i = done + k;
+                        if i > 0 {
+                            let v = faer::MatRef::from_column_major_slice_with_stride(
+                                &cols[..(width - 1) * cap + i],
+                                i,
+                                width,
+                                cap,
+                            );
+                            let l = faer::MatRef::from_column_major_slice(&row[..i], i, 1);
+                            let out = faer::MatMut::from_column_major_slice_mut(&mut s, width, 1);
+                            faer::linalg::matmul::matmul(
+                                out,
+                                faer::Accum::Replace,
+                                v.transpose(),
+                                l,
+                                1.0,
+                                faer::Par::Seq,
+                            );
+                        }
+                        for (jj, norm) in norms.iter_mut().enumerate() {
+                            let qj = queries.get(b * PREDICT_BLOCK + jj);
+                            let kij = kernel.expected(qj, inputs.get(i));
+                            let sj = if i > 0 { s[jj] } else { 0.0 };
+                            let vij = (kij - sj) / row[i];
+                            cols[jj * cap + i] = vij;
+                            *norm += vij * vij;
+                        }
+                    }
+                    return;
+                }
                 for (jj, (col, norm)) in cols.chunks_mut(cap).zip(norms.iter_mut()).enumerate() {
                     let qj = queries.get(b * PREDICT_BLOCK + jj);
                     for (k, row) in new_rows.iter().enumerate() {
                         let i = done + k;
                         let kij = kernel.expected(qj, inputs.get(i));
-                        let s = dot(&row[..i], &col[..i], lanes);
+                        let s = dot(&row[..i], &col[..i]);
                         let vij = (kij - s) / row[i];
                         col[i] = vij;
                         *norm += vij * vij;
@@ -941,11 +957,37 @@ impl QueryCache {
         let beta_vector = post.beta();
         let beta = beta_vector.as_slice();
         let n = self.rows;
-        let mut mean = Vec::with_capacity(self.queries.len());
-        let mut var = Vec::with_capacity(self.queries.len());
-        for j in 0..self.queries.len() {
+        let q = self.queries.len();
+        let mut mean = Vec::with_capacity(q);
+        let mut var = Vec::with_capacity(q);
+        // With lane sums, Vᵀ β in one matrix-vector product (SIMD through faer).
+        let mut products = vec![0.0; if self.lanes { q } else { 0 }];
+        if self.lanes && n > 0 && q > 0 {
+            let v = faer::MatRef::from_column_major_slice_with_stride(
+                &self.v[..(q - 1) * self.cap + n],
+                n,
+                q,
+                self.cap,
+            );
+            let b = faer::MatRef::from_column_major_slice(&beta[..n], n, 1);
+            let out = faer::MatMut::from_column_major_slice_mut(&mut products, q, 1);
+            faer::linalg::matmul::matmul(
+                out,
+                faer::Accum::Replace,
+                v.transpose(),
+                b,
+                1.0,
+                faer::Par::Seq,
+            );
+        }
+        for j in 0..q {
             let col = &self.v[j * self.cap..j * self.cap + n];
-            let mu = post.mean + dot(col, beta, self.lanes);
+            let mu = post.mean
+                + if self.lanes {
+                    products[j]
+                } else {
+                    dot(col, beta)
+                };
             let prior = self.prior[j];
             let v = (prior - self.colnorm[j]).clamp(0.0, prior);
             if !mu.is_finite() || !v.is_finite() {

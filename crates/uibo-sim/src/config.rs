@@ -311,7 +311,9 @@ pub struct McapConfig {
 impl Default for McapConfig {
     fn default() -> Self {
         McapConfig {
-            grid: 50,
+            // 25 × 25 cells keep the default run's MCAP files near 100 MB and its wall time
+            // within 1.5× of CSV-only (README, "Performance"); every iteration is drawn.
+            grid: 25,
             posterior: PosteriorField::ALL.to_vec(),
             every: 1,
         }

@@ -4,6 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use uibo_sim::ablation::ablation;
+use uibo_sim::config::McapConfig;
 use uibo_sim::{ExperimentConfig, MethodSpec, run_experiment, run_trial};
 
 fn row<'a>(r: &'a uibo_sim::ExperimentResult, m: &str) -> &'a uibo_sim::SummaryRow {
@@ -195,7 +196,7 @@ fn bad_mcap_settings_name_the_key() {
     assert!(key.contains("every_k"), "{key}");
     let ok: ExperimentConfig = toml::from_str("[mcap]\nposterior = []\nevery = 5").unwrap();
     assert!(ok.validate().is_ok());
-    assert!(ok.mcap.posterior.is_empty() && ok.mcap.grid == 50);
+    assert!(ok.mcap.posterior.is_empty() && ok.mcap.grid == McapConfig::default().grid);
 }
 
 #[test]
