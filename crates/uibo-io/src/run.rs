@@ -626,7 +626,7 @@ pub fn run_with(
         live.is_some_and(|l| !job.hidden && job.trial == l.trial && job.spec.name() == l.method)
     };
     if let Some(l) = live {
-        if !folder.jobs().iter().any(|job| is_live(job)) {
+        if !folder.jobs().iter().any(&is_live) {
             let methods: Vec<String> = folder
                 .jobs()
                 .iter()
