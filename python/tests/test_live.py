@@ -70,14 +70,18 @@ class FoxgloveClient:
         self.messages: list[tuple[str, int, bytes]] = []  # (topic, log time, payload)
         self.times: list[int] = []
 
-    def recv(self) -> bool:
-        """Handles one frame; False once the server has closed the connection."""
+    def recv(self, timeout: float | None = None) -> bool:
+        """Handles one frame (or none within `timeout` s); False once the server has closed the
+        connection."""
         from websockets.exceptions import ConnectionClosed
 
+        wait = max(0.1, self.deadline - time.monotonic()) if timeout is None else timeout
         try:
-            frame = self.ws.recv(timeout=max(0.1, self.deadline - time.monotonic()))
+            frame = self.ws.recv(timeout=wait)
         except ConnectionClosed:
             return False
+        except TimeoutError:
+            return True
         if isinstance(frame, str):
             msg = json.loads(frame)
             if msg["op"] == "serverInfo":
@@ -253,3 +257,54 @@ def test_a_live_replay_streams_the_growing_track_then_the_map_of_map_mcap(tmp_pa
     assert clouds[-1].SerializeToString() == in_file["/observations"][0][1].SerializeToString()
     paths = client.decode("/path")
     assert paths[-1].SerializeToString() == in_file["/path"][0][1].SerializeToString()
+
+
+def test_live_speed_paces_the_streamed_trial_at_simulated_seconds_per_second(tmp_path,
+                                                                            reference):
+    times = [t for ts in file_messages(reference).values() for t, _ in ts]
+    span = (max(times) - min(times)) / 1e9  # simulated seconds of the trial
+    speed = span / 2.0  # so the stream should take about 2 s of wall clock
+    port = free_port()
+    proc = start("run", *RUN, "--out", str(tmp_path / "paced"), "--live", f"127.0.0.1:{port}",
+                 "--live-wait", "--live-speed", repr(speed))
+    arrivals: list[tuple[float, int]] = []
+    try:
+        client = FoxgloveClient(port, time.monotonic() + TIMEOUT)
+        while client.recv():
+            while len(arrivals) < len(client.messages):
+                arrivals.append((time.monotonic(), client.messages[len(arrivals)][1]))
+        _, stderr = proc.communicate(timeout=TIMEOUT)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, stderr.decode()
+    (w0, t0), (w1, t1) = arrivals[0], arrivals[-1]
+    # wall time between the first and the last message ≥ their simulated time apart / speed
+    assert w1 - w0 >= 0.9 * (t1 - t0) / 1e9 / speed, (w1 - w0, (t1 - t0) / 1e9 / speed)
+    assert w1 - w0 >= 1.5
+
+
+def test_live_hold_keeps_serving_after_the_run_until_interrupted(tmp_path):
+    import signal
+
+    port = free_port()
+    out = tmp_path / "held"
+    proc = start("run", *RUN, "--out", str(out), "--live", f"127.0.0.1:{port}", "--live-wait",
+                 "--live-hold")
+    try:
+        client = FoxgloveClient(port, time.monotonic() + TIMEOUT)
+        deadline = time.monotonic() + TIMEOUT
+        while not (out / "summary.csv").exists():
+            assert time.monotonic() < deadline and proc.poll() is None
+            assert client.recv(timeout=0.1)
+        settle = time.monotonic() + 1.0
+        while time.monotonic() < settle:
+            assert client.recv(timeout=0.1), "the server closed the connection"
+        assert proc.poll() is None, "ended although --live-hold"
+        assert client.ws.ping().wait(timeout=10), "the connection is no longer served"
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=60)
+        client.stack.close()
+    finally:
+        proc.kill()
+    assert proc.returncode != 0  # ended by the interrupt
+    assert (out / "mcap" / "uibo-ducb" / "trial-0.mcap").is_file()

@@ -16,6 +16,9 @@ const SMALL: &[&str] = &[
     "6",
     "--methods",
     "bo-ducb,uibo-ducb",
+    // 64 × 64 maps: every MCAP file is well above the 64 KiB "disk" below.
+    "--set",
+    "mcap.grid=64",
     "--quiet",
 ];
 
