@@ -285,8 +285,12 @@ mod tests {
         assert!(server.stream(Some(0.0)).is_err());
         assert!(server.stream(Some(f64::NAN)).is_err());
         server.stop();
-        // stopped: the port is free again
-        std::net::TcpListener::bind(address).unwrap();
+        // stopped: the port is free again (the listener closes on the server's runtime)
+        let free = (0..100).any(|_| {
+            std::thread::sleep(Duration::from_millis(20));
+            std::net::TcpListener::bind(address).is_ok()
+        });
+        assert!(free, "{address} still taken after stop");
     }
 
     #[test]
