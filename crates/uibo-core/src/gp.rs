@@ -337,6 +337,31 @@ fn dot_and_norm(v: &[f64], b: &[f64]) -> (f64, f64) {
     (sum(dot), sum(sq))
 }
 
+/// `out_j = Σ_{r < rows} v[j·stride + r] x_r` for the `out.len()` columns of the column-major
+/// `v`: one matrix-vector product `V[..rows, ..]ᵀ x` through faer (SIMD, one thread).
+fn columns_dot(v: &[f64], rows: usize, stride: usize, x: &[f64], out: &mut [f64]) {
+    let width = out.len();
+    if width == 0 {
+        return;
+    }
+    let v = faer::MatRef::from_column_major_slice_with_stride(
+        &v[..(width - 1) * stride + rows],
+        rows,
+        width,
+        stride,
+    );
+    let x = faer::MatRef::from_column_major_slice(x, rows, 1);
+    let out = faer::MatMut::from_column_major_slice_mut(out, width, 1);
+    faer::linalg::matmul::matmul(
+        out,
+        faer::Accum::Replace,
+        v.transpose(),
+        x,
+        1.0,
+        faer::Par::Seq,
+    );
+}
+
 /// `Σ_k a_k b_k` in index order (the planner's decisions depend on these exact bits).
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
@@ -892,22 +917,7 @@ impl QueryCache {
                     for (k, row) in new_rows.iter().enumerate() {
                         let i = done + k;
                         if i > 0 {
-                            let v = faer::MatRef::from_column_major_slice_with_stride(
-                                &cols[..(width - 1) * cap + i],
-                                i,
-                                width,
-                                cap,
-                            );
-                            let l = faer::MatRef::from_column_major_slice(&row[..i], i, 1);
-                            let out = faer::MatMut::from_column_major_slice_mut(&mut s, width, 1);
-                            faer::linalg::matmul::matmul(
-                                out,
-                                faer::Accum::Replace,
-                                v.transpose(),
-                                l,
-                                1.0,
-                                faer::Par::Seq,
-                            );
+                            columns_dot(cols, i, cap, &row[..i], &mut s);
                         }
                         for (jj, norm) in norms.iter_mut().enumerate() {
                             let qj = queries.get(b * PREDICT_BLOCK + jj);
@@ -963,22 +973,7 @@ impl QueryCache {
         // With lane sums, Vᵀ β in one matrix-vector product (SIMD through faer).
         let mut products = vec![0.0; if self.lanes { q } else { 0 }];
         if self.lanes && n > 0 && q > 0 {
-            let v = faer::MatRef::from_column_major_slice_with_stride(
-                &self.v[..(q - 1) * self.cap + n],
-                n,
-                q,
-                self.cap,
-            );
-            let b = faer::MatRef::from_column_major_slice(&beta[..n], n, 1);
-            let out = faer::MatMut::from_column_major_slice_mut(&mut products, q, 1);
-            faer::linalg::matmul::matmul(
-                out,
-                faer::Accum::Replace,
-                v.transpose(),
-                b,
-                1.0,
-                faer::Par::Seq,
-            );
+            columns_dot(&self.v, n, self.cap, &beta[..n], &mut products);
         }
         for j in 0..q {
             let col = &self.v[j * self.cap..j * self.cap + n];

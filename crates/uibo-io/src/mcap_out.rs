@@ -559,25 +559,12 @@ impl<W: Write + Seek + Send + 'static> TrialMcap<W> {
         mcap: &McapConfig,
         last: usize,
     ) -> Result<Self> {
-        let (grid, map) = Self::check(terrain, domain, mcap)?;
-        let context = Context::new();
-        let channels = TrialChannels::new(&context);
-        Self::start_on(
-            (context, channels, None),
-            sink,
-            label,
-            meta,
-            terrain,
-            grid,
-            map,
-            mcap,
-            last,
-        )
+        Self::start_streamed(sink, label, meta, terrain, domain, mcap, last, None)
     }
 
-    /// As [`start`](Self::start), and every message also goes to the live view of `stream`
-    /// (on the same channels, so the file is the one [`start`](Self::start) writes); the
-    /// trial is paced as the stream asks, and the server's time follows the messages.
+    /// As [`start`](Self::start); with `stream`, every message also goes to its live view (on
+    /// the same channels, so the file is the one [`start`](Self::start) writes), the trial is
+    /// paced as the stream asks, and the server's time follows the messages.
     #[allow(clippy::too_many_arguments)]
     pub fn start_streamed(
         sink: W,
@@ -587,16 +574,23 @@ impl<W: Write + Seek + Send + 'static> TrialMcap<W> {
         domain: &Domain,
         mcap: &McapConfig,
         last: usize,
-        stream: LiveStream,
+        stream: Option<LiveStream>,
     ) -> Result<Self> {
         let (grid, map) = Self::check(terrain, domain, mcap)?;
-        let LiveStream {
-            context,
-            channels,
-            link,
-        } = stream;
+        let (context, channels, link) = match stream {
+            Some(LiveStream {
+                context,
+                channels,
+                link,
+            }) => (context, channels, Some(link)),
+            None => {
+                let context = Context::new();
+                let channels = TrialChannels::new(&context);
+                (context, channels, None)
+            }
+        };
         Self::start_on(
-            (context, channels, Some(link)),
+            (context, channels, link),
             sink,
             label,
             meta,

@@ -230,27 +230,16 @@ fn execute_inner<W: Write + Seek + Send + 'static>(
                 seed: config.seed,
                 config_toml,
             };
-            let mut writer = match stream {
-                None => TrialMcap::start(
-                    sink,
-                    label,
-                    &meta,
-                    &terrain,
-                    domain,
-                    &config.mcap,
-                    config.iterations,
-                )?,
-                Some(stream) => TrialMcap::start_streamed(
-                    sink,
-                    label,
-                    &meta,
-                    &terrain,
-                    domain,
-                    &config.mcap,
-                    config.iterations,
-                    stream,
-                )?,
-            };
+            let mut writer = TrialMcap::start_streamed(
+                sink,
+                label,
+                &meta,
+                &terrain,
+                domain,
+                &config.mcap,
+                config.iterations,
+                stream,
+            )?;
             // The writer's error is kept whole here; the simulation only learns that its
             // observer failed.
             let mut failure: Option<Error> = None;
