@@ -39,8 +39,9 @@ use uibo_core::sparse::{DEFAULT_SPACING, InducingGrid, SparseGp};
 use uibo_core::surrogate::{Model, Surrogate};
 use uibo_core::{GpParams, Inputs, LearnOptions, Learner, SquaredExponential};
 use uibo_sim::Domain;
+use uibo_sim::field::FieldPipeline;
 use uibo_sim::metrics::{rmse, wrmse};
-use uibo_sim::vibration::{VibrationEstimator, VibrationSettings};
+use uibo_sim::vibration::VibrationSettings;
 
 use crate::atomic::{AtomicFile, write_text};
 use crate::live::MapStream;
@@ -51,89 +52,18 @@ use crate::ros2::cdr::{PoseWithCovariance, Time};
 use foxglove::Channel;
 use foxglove::messages::{Grid, PointCloud, PosesInFrame};
 
-/// One localisation estimate: time (s), mean and x-y covariance `[xx, xy, yy]`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PoseSample {
-    /// Header time (s).
-    pub t: f64,
-    /// Mean x.
-    pub x: f64,
-    /// Mean y.
-    pub y: f64,
-    /// `[cov_xx, cov_xy, cov_yy]`.
-    pub cov: [f64; 3],
-}
+pub use uibo_sim::field::{FieldObservation, PoseSample, PoseTrack};
 
-impl PoseSample {
-    fn from_ros(t: f64, p: &PoseWithCovariance) -> Self {
-        let c = &p.covariance;
-        PoseSample {
-            t,
-            x: p.pose.position.x,
-            y: p.pose.position.y,
-            cov: [c[0], 0.5 * (c[1] + c[6]), c[7]],
-        }
+/// The pose sample of a ROS pose with covariance at `t`: the mean's x, y and the x-y block of
+/// the 6×6 covariance (symmetrised).
+fn pose_sample(t: f64, p: &PoseWithCovariance) -> PoseSample {
+    let c = &p.covariance;
+    PoseSample {
+        t,
+        x: p.pose.position.x,
+        y: p.pose.position.y,
+        cov: [c[0], 0.5 * (c[1] + c[6]), c[7]],
     }
-}
-
-/// The pose estimates of a bag in time order, interpolated linearly in mean and covariance.
-#[derive(Debug, Clone, Default)]
-pub struct PoseTrack {
-    samples: Vec<PoseSample>,
-}
-
-impl PoseTrack {
-    /// A track from samples in any order (sorted by time, stably).
-    pub fn new(mut samples: Vec<PoseSample>) -> Self {
-        samples.sort_by(|a, b| a.t.total_cmp(&b.t));
-        PoseTrack { samples }
-    }
-
-    /// The samples in time order.
-    pub fn samples(&self) -> &[PoseSample] {
-        &self.samples
-    }
-
-    /// The estimate at `t`: `(1 − s)·a + s·b` between the bracketing samples `a`, `b` with
-    /// `s = (t − t_a)/(t_b − t_a)`; `None` outside the track's time range.
-    pub fn at(&self, t: f64) -> Option<PoseSample> {
-        let first = self.samples.first()?;
-        let last = self.samples.last()?;
-        if !(t >= first.t && t <= last.t) {
-            return None;
-        }
-        let k = self.samples.partition_point(|p| p.t <= t);
-        let b = self.samples.get(k).copied().unwrap_or(*last);
-        let a = self.samples[k.saturating_sub(1)];
-        let dt = b.t - a.t;
-        let s = if dt > 0.0 {
-            ((t - a.t) / dt).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        let lerp = |u: f64, v: f64| u + s * (v - u);
-        Some(PoseSample {
-            t,
-            x: lerp(a.x, b.x),
-            y: lerp(a.y, b.y),
-            cov: [
-                lerp(a.cov[0], b.cov[0]),
-                lerp(a.cov[1], b.cov[1]),
-                lerp(a.cov[2], b.cov[2]),
-            ],
-        })
-    }
-}
-
-/// A vibration estimate paired with the localisation estimate at its time.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FieldObservation {
-    /// Time (s, IMU header stamp).
-    pub t: f64,
-    /// The localisation estimate at `t`.
-    pub pose: PoseSample,
-    /// The RMS vibration estimate (m/s²).
-    pub vibration: f64,
 }
 
 /// What reading a bag produced.
@@ -266,8 +196,10 @@ pub fn read_field_data(args: &ReplayOptions) -> Result<FieldData> {
         max_speed: args.max_speed,
         gravity: args.gravity,
     };
-    let mut estimator =
-        VibrationEstimator::new(settings).context("invalid vibration-estimator settings")?;
+    // Pairing waits for the end of the bag: every estimate meets the whole track, whatever
+    // order the poses were recorded in.
+    let mut pipeline = FieldPipeline::new(settings, f64::INFINITY)
+        .context("invalid vibration-estimator settings")?;
     let pose_kind = match args.pose_type {
         PoseType::Odometry => MessageKind::Odometry,
         PoseType::PoseWithCovariance => MessageKind::PoseWithCovarianceStamped,
@@ -289,49 +221,28 @@ pub fn read_field_data(args: &ReplayOptions) -> Result<FieldData> {
     } else {
         OnBadMessage::Error
     };
-    let mut poses: Vec<PoseSample> = Vec::new();
-    let mut estimates: Vec<(f64, f64)> = Vec::new();
-    let mut speed = f64::NAN;
     let mut imu_messages = 0u64;
     let stats = read_bag(&args.bag, &topics, on_bad, |event| {
         match event.message {
             BagMessage::Imu(m) => {
                 imu_messages += 1;
                 let t = stamp_seconds(m.header.stamp, event.log_time);
-                if let Some(v) = estimator.push(t, m.linear_acceleration.z, speed) {
-                    estimates.push((t, v));
-                }
+                pipeline.push_imu(t, m.linear_acceleration.z);
             }
             BagMessage::Odometry(m) => {
                 let t = stamp_seconds(m.header.stamp, event.log_time);
-                let sample = PoseSample::from_ros(t, &m.pose);
                 let l = m.twist.twist.linear;
                 let twist = (l.x * l.x + l.y * l.y + l.z * l.z).sqrt();
-                speed = if twist > 0.0 {
-                    twist
-                } else {
-                    pose_speed(poses.last(), &sample).unwrap_or(speed)
-                };
-                poses.push(sample);
+                pipeline.push_pose(pose_sample(t, &m.pose), Some(twist));
             }
             BagMessage::PoseWithCovarianceStamped(m) => {
                 let t = stamp_seconds(m.header.stamp, event.log_time);
-                let sample = PoseSample::from_ros(t, &m.pose);
-                speed = pose_speed(poses.last(), &sample).unwrap_or(speed);
-                poses.push(sample);
+                pipeline.push_pose(pose_sample(t, &m.pose), None);
             }
         }
         Ok(())
     })?;
-    let track = PoseTrack::new(poses);
-    let mut observations = Vec::with_capacity(estimates.len());
-    let mut unpaired = 0;
-    for (t, vibration) in estimates {
-        match track.at(t) {
-            Some(pose) => observations.push(FieldObservation { t, pose, vibration }),
-            None => unpaired += 1,
-        }
-    }
+    let (observations, track, unpaired) = pipeline.finish();
     Ok(FieldData {
         observations,
         track,
@@ -348,13 +259,6 @@ fn stamp_seconds(stamp: Time, log_time_ns: u64) -> f64 {
     } else {
         stamp.seconds()
     }
-}
-
-/// `|u_b − u_a| / (t_b − t_a)` for consecutive poses (`None` without a positive time step).
-fn pose_speed(previous: Option<&PoseSample>, current: &PoseSample) -> Option<f64> {
-    let p = previous?;
-    let dt = current.t - p.t;
-    (dt > 0.0).then(|| (current.x - p.x).hypot(current.y - p.y) / dt)
 }
 
 /// The default of [`ReplayOptions::sparse_above`]: above 10,000 observations the exact GP's

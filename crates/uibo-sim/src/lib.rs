@@ -21,6 +21,7 @@ pub mod config;
 pub mod domain;
 pub mod error;
 pub mod experiment;
+pub mod field;
 pub mod field_robot;
 pub mod localisation;
 pub mod method;
