@@ -43,10 +43,13 @@ impl ServerListener for Subscriptions {
     }
 }
 
+/// The server, shared with the streams that broadcast its time; `None` once stopped.
+type SharedHandle = Arc<Mutex<Option<WebSocketServerHandle>>>;
+
 /// A running Foxglove WebSocket server with a context of its own.
 pub struct LiveServer {
     context: Arc<Context>,
-    handle: Arc<WebSocketServerHandle>,
+    handle: SharedHandle,
     address: SocketAddr,
     subscriptions: Arc<Subscriptions>,
 }
@@ -92,7 +95,7 @@ impl LiveServer {
         let address = SocketAddr::new(requested.ip(), handle.port());
         Ok(LiveServer {
             context,
-            handle: Arc::new(handle),
+            handle: Arc::new(Mutex::new(Some(handle))),
             address,
             subscriptions,
         })
@@ -105,7 +108,11 @@ impl LiveServer {
 
     /// Clients connected now.
     pub fn clients(&self) -> usize {
-        self.handle.client_count()
+        self.handle
+            .lock()
+            .ok()
+            .and_then(|h| h.as_ref().map(WebSocketServerHandle::client_count))
+            .unwrap_or(0)
     }
 
     /// Blocks until some client has subscribed to a channel (Foxglove subscribes as soon as it
@@ -176,10 +183,11 @@ impl LiveServer {
         })
     }
 
-    /// Stops the server (clients see the connection close) and waits until it has.
+    /// Stops the server (clients see the connection close) and waits until it has; streams
+    /// still alive stop broadcasting.
     pub fn stop(self) {
-        drop(self.context);
-        if let Ok(handle) = Arc::try_unwrap(self.handle) {
+        let handle = self.handle.lock().ok().and_then(|mut h| h.take());
+        if let Some(handle) = handle {
             handle.stop().wait_blocking();
         }
     }
@@ -219,7 +227,7 @@ impl std::fmt::Debug for MapStream {
 /// What a streamed trial needs of its server besides the channels: the time broadcast and the
 /// pacing.
 pub(crate) struct LiveLink {
-    server: Arc<WebSocketServerHandle>,
+    server: SharedHandle,
     pacer: Pacer,
 }
 
@@ -228,7 +236,11 @@ impl LiveLink {
     /// time is `stamp`.
     pub(crate) fn advance(&mut self, stamp: u64) {
         self.pacer.wait_until(stamp);
-        self.server.broadcast_time(stamp);
+        if let Ok(server) = self.server.lock()
+            && let Some(server) = server.as_ref()
+        {
+            server.broadcast_time(stamp);
+        }
     }
 }
 
@@ -284,7 +296,10 @@ mod tests {
         assert_eq!(server.clients(), 0);
         assert!(server.stream(Some(0.0)).is_err());
         assert!(server.stream(Some(f64::NAN)).is_err());
+        // a stream still alive does not keep the server running, and no longer broadcasts
+        let mut alive = server.stream(None).unwrap();
         server.stop();
+        alive.link.advance(1);
         // stopped: the port is free again (the listener closes on the server's runtime)
         let free = (0..100).any(|_| {
             std::thread::sleep(Duration::from_millis(20));
