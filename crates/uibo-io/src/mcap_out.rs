@@ -589,50 +589,6 @@ impl<W: Write + Seek + Send + 'static> TrialMcap<W> {
                 (context, channels, None)
             }
         };
-        Self::start_on(
-            (context, channels, link),
-            sink,
-            label,
-            meta,
-            terrain,
-            grid,
-            map,
-            mcap,
-            last,
-        )
-    }
-
-    fn check(
-        terrain: &dyn Terrain,
-        domain: &Domain,
-        mcap: &McapConfig,
-    ) -> Result<(MapGrid, MapCache)> {
-        let grid = MapGrid::new(domain, mcap.grid)?;
-        let map = MapCache::new(&grid.points).context("the MCAP map's cell centres")?;
-        if mcap.every == 0 {
-            return Err(Error::invalid("mcap.every must be at least 1"));
-        }
-        if terrain.dim() != 2 {
-            return Err(Error::invalid(format!(
-                "MCAP output draws 2-D maps, but the terrain has {} dimensions",
-                terrain.dim()
-            )));
-        }
-        Ok((grid, map))
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn start_on(
-        (context, channels, live): (Arc<Context>, TrialChannels, Option<LiveLink>),
-        sink: W,
-        label: String,
-        meta: &RunMeta<'_>,
-        terrain: &dyn Terrain,
-        grid: MapGrid,
-        map: MapCache,
-        mcap: &McapConfig,
-        last: usize,
-    ) -> Result<Self> {
         let file = SdkFile::start(context, sink, label)?;
         file.metadata(
             "uibo.run",
@@ -651,7 +607,7 @@ impl<W: Write + Seek + Send + 'static> TrialMcap<W> {
         let mut out = TrialMcap {
             file,
             channels,
-            live,
+            live: link,
             messages: 0,
             grid,
             mcap: McapConfig {
@@ -677,6 +633,26 @@ impl<W: Write + Seek + Send + 'static> TrialMcap<W> {
         out.channels.terrain.log_with_time(&message, 0);
         out.messages += 1;
         Ok(out)
+    }
+
+    /// The map grid and its caches, after checking the settings and the terrain.
+    fn check(
+        terrain: &dyn Terrain,
+        domain: &Domain,
+        mcap: &McapConfig,
+    ) -> Result<(MapGrid, MapCache)> {
+        let grid = MapGrid::new(domain, mcap.grid)?;
+        let map = MapCache::new(&grid.points).context("the MCAP map's cell centres")?;
+        if mcap.every == 0 {
+            return Err(Error::invalid("mcap.every must be at least 1"));
+        }
+        if terrain.dim() != 2 {
+            return Err(Error::invalid(format!(
+                "MCAP output draws 2-D maps, but the terrain has {} dimensions",
+                terrain.dim()
+            )));
+        }
+        Ok((grid, map))
     }
 
     /// Logs one finished iteration (call it from the observer of
@@ -1052,6 +1028,21 @@ mod tests {
             .collect()
     }
 
+    /// Metadata for files written by hand in these tests.
+    const BARE_META: RunMeta<'static> = RunMeta {
+        version: "0",
+        method: "m",
+        trial: 0,
+        seed: 0,
+        config_toml: "",
+    };
+
+    /// Trial 0's terrain of the default experiment.
+    fn default_terrain() -> uibo_sim::terrain::RkhsTerrain {
+        let config = ExperimentConfig::default().check().unwrap();
+        trial::terrain(&config, 0).unwrap()
+    }
+
     fn decode<T: foxglove::Decode>(data: &[u8]) -> T {
         T::decode(data).unwrap()
     }
@@ -1227,14 +1218,14 @@ mod tests {
         let f = |k: u64| floats.get(&k).copied().unwrap_or(0.0);
         Metrics {
             timestamp: stamp,
-            iteration: ints.get(&2).copied().unwrap_or(0),
+            iteration: ints_or_zero(&ints, 2),
             time: f(3),
             distance: f(4),
             vibration: f(5),
             observation: f(6),
             estimate_variance: f(7),
             localisation_error: f(8),
-            observations: ints.get(&9).copied().unwrap_or(0),
+            observations: ints_or_zero(&ints, 9),
             target_x: f(10),
             target_y: f(11),
             true_x: f(12),
@@ -1317,15 +1308,8 @@ mod tests {
     #[test]
     fn log_time_falls_back_to_one_second_per_iteration_without_simulated_time() {
         let dir = tempfile::tempdir().unwrap();
-        let config = ExperimentConfig::default().check().unwrap();
-        let terrain = trial::terrain(&config, 0).unwrap();
-        let meta = RunMeta {
-            version: "0",
-            method: "m",
-            trial: 0,
-            seed: 0,
-            config_toml: "",
-        };
+        let terrain = default_terrain();
+        let meta = BARE_META;
         let path = dir.path().join("t.mcap");
         let mcap = McapConfig {
             grid: 3,
@@ -1432,15 +1416,8 @@ mod tests {
     /// run never commits a damaged file).
     #[test]
     fn a_write_that_fails_mid_file_is_reported_when_the_file_finishes() {
-        let config = ExperimentConfig::default().check().unwrap();
-        let terrain = trial::terrain(&config, 0).unwrap();
-        let meta = RunMeta {
-            version: "0",
-            method: "m",
-            trial: 0,
-            seed: 0,
-            config_toml: "",
-        };
+        let terrain = default_terrain();
+        let meta = BARE_META;
         let mcap = McapConfig {
             grid: 64,
             ..McapConfig::default()
