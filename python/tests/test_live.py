@@ -43,6 +43,21 @@ def start(*args: str) -> subprocess.Popen:
                             stderr=subprocess.PIPE)
 
 
+def streamed(args: list[str], act=None) -> "FoxgloveClient":
+    """Runs `uibo *args --live 127.0.0.1:PORT --live-wait`, connects a client, lets `act(client)`
+    talk to it (default: read until the server closes), and checks the process ended well."""
+    port = free_port()
+    proc = start(*args, "--live", f"127.0.0.1:{port}", "--live-wait")
+    try:
+        client = FoxgloveClient(port, time.monotonic() + TIMEOUT)
+        (act or FoxgloveClient.read_until_closed)(client)
+        _, stderr = proc.communicate(timeout=TIMEOUT)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, stderr.decode()
+    return client
+
+
 class FoxgloveClient:
     """A minimal Foxglove WebSocket protocol client: connect, subscribe to everything, read."""
 
@@ -149,16 +164,8 @@ def reference(tmp_path_factory) -> Path:
 def test_a_live_run_streams_every_message_of_its_file_and_the_file_is_unchanged(
     tmp_path, reference
 ):
-    port = free_port()
     out = tmp_path / "live"
-    proc = start("run", *RUN, "--out", str(out), "--live", f"127.0.0.1:{port}", "--live-wait")
-    try:
-        client = FoxgloveClient(port, time.monotonic() + TIMEOUT)
-        client.read_until_closed()
-        _, stderr = proc.communicate(timeout=TIMEOUT)
-    finally:
-        proc.kill()
-    assert proc.returncode == 0, stderr.decode()
+    client = streamed(["run", *RUN, "--out", str(out)])
     assert "time" in client.server_info["capabilities"]
     written = out / "mcap" / "uibo-ducb" / "trial-0.mcap"
     assert written.read_bytes() == reference.read_bytes(), "--live changed the file"
@@ -182,18 +189,13 @@ def test_a_live_run_streams_every_message_of_its_file_and_the_file_is_unchanged(
 
 
 def test_a_client_that_leaves_mid_run_does_not_stop_or_change_the_run(tmp_path, reference):
-    port = free_port()
-    out = tmp_path / "leaves"
-    proc = start("run", *RUN, "--out", str(out), "--live", f"127.0.0.1:{port}", "--live-wait")
-    try:
-        client = FoxgloveClient(port, time.monotonic() + TIMEOUT)
+    def leave(client: FoxgloveClient) -> None:
         while len(client.messages) < 3:
             assert client.recv()
         client.stack.close()
-        _, stderr = proc.communicate(timeout=TIMEOUT)
-    finally:
-        proc.kill()
-    assert proc.returncode == 0, stderr.decode()
+
+    out = tmp_path / "leaves"
+    streamed(["run", *RUN, "--out", str(out)], leave)
     written = out / "mcap" / "uibo-ducb" / "trial-0.mcap"
     assert written.read_bytes() == reference.read_bytes()
 
@@ -235,18 +237,9 @@ def test_a_live_replay_streams_the_growing_track_then_the_map_of_map_mcap(tmp_pa
     subprocess.run([*cli_command(), "simulate-bag", "--out", str(bag), "--lanes", "1",
                     "--single-pass"], cwd=REPO, check=True, capture_output=True,
                    timeout=TIMEOUT)
-    port = free_port()
     out = tmp_path / "replay"
-    proc = start("replay", str(bag), "--imu-topic", "/imu/data", "--pose-topic",
-                 "/odometry/filtered", "--grid", "20", "--out", str(out), "--quiet",
-                 "--live", f"127.0.0.1:{port}", "--live-wait")
-    try:
-        client = FoxgloveClient(port, time.monotonic() + TIMEOUT)
-        client.read_until_closed()
-        _, stderr = proc.communicate(timeout=TIMEOUT)
-    finally:
-        proc.kill()
-    assert proc.returncode == 0, stderr.decode()
+    client = streamed(["replay", str(bag), "--imu-topic", "/imu/data", "--pose-topic",
+                       "/odometry/filtered", "--grid", "20", "--out", str(out), "--quiet"])
     in_file = file_messages(out / "map.mcap")
     (live_map,) = client.decode("/map")
     (file_map,) = [m for _, m in in_file["/map"]]
@@ -264,19 +257,15 @@ def test_live_speed_paces_the_streamed_trial_at_simulated_seconds_per_second(tmp
     times = [t for ts in file_messages(reference).values() for t, _ in ts]
     span = (max(times) - min(times)) / 1e9  # simulated seconds of the trial
     speed = span / 2.0  # so the stream should take about 2 s of wall clock
-    port = free_port()
-    proc = start("run", *RUN, "--out", str(tmp_path / "paced"), "--live", f"127.0.0.1:{port}",
-                 "--live-wait", "--live-speed", repr(speed))
     arrivals: list[tuple[float, int]] = []
-    try:
-        client = FoxgloveClient(port, time.monotonic() + TIMEOUT)
+
+    def clock(client: FoxgloveClient) -> None:
         while client.recv():
             while len(arrivals) < len(client.messages):
                 arrivals.append((time.monotonic(), client.messages[len(arrivals)][1]))
-        _, stderr = proc.communicate(timeout=TIMEOUT)
-    finally:
-        proc.kill()
-    assert proc.returncode == 0, stderr.decode()
+
+    streamed(["run", *RUN, "--out", str(tmp_path / "paced"), "--live-speed", repr(speed)],
+             clock)
     (w0, t0), (w1, t1) = arrivals[0], arrivals[-1]
     # wall time between the first and the last message ≥ their simulated time apart / speed
     assert w1 - w0 >= 0.9 * (t1 - t0) / 1e9 / speed, (w1 - w0, (t1 - t0) / 1e9 / speed)
