@@ -53,6 +53,15 @@ impl PoseTrack {
         self.samples.insert(at, sample);
     }
 
+    /// Drops the samples before `t` except the last one at or before it (which still brackets
+    /// `t`).
+    pub fn forget_before(&mut self, t: f64) {
+        let k = self.samples.partition_point(|p| p.t <= t);
+        if k > 1 {
+            self.samples.drain(..k - 1);
+        }
+    }
+
     /// The estimate at `t`: `(1 − s)·a + s·b` between the bracketing samples `a`, `b` with
     /// `s = (t − t_a)/(t_b − t_a)`; `None` outside the track's time range.
     pub fn at(&self, t: f64) -> Option<PoseSample> {
@@ -168,6 +177,18 @@ impl FieldPipeline {
                 None => self.unpaired += 1,
             }
         }
+    }
+
+    /// Forgets the poses before `t`, keeping the last one at or before it (so an estimate at
+    /// `t` or later still finds its bracket): a live pipeline calls this with a horizon behind
+    /// the latest stamp to keep its memory flat.
+    pub fn forget_before(&mut self, t: f64) {
+        self.track.forget_before(t);
+    }
+
+    /// The latest pose stamp so far (`-∞` before the first pose).
+    pub fn latest(&self) -> f64 {
+        self.latest
     }
 
     /// Estimates outside the poses' time range so far.
@@ -297,6 +318,31 @@ mod tests {
         assert!(!a.is_empty());
         assert_eq!(a, b);
         assert_eq!(ua, ub);
+    }
+
+    /// Forgetting poses behind a horizon keeps the bracket of every later time: the track
+    /// interpolates there exactly as the whole track does, and holds no sample it does not need.
+    #[test]
+    fn forgetting_old_poses_keeps_later_interpolation() {
+        let poses: Vec<PoseSample> = (0..100)
+            .map(|k| pose(0.1 * k as f64, 0.3 * k as f64))
+            .collect();
+        let whole = PoseTrack::new(poses.clone());
+        let mut kept = PoseTrack::new(poses);
+        kept.forget_before(5.05);
+        assert_eq!(kept.samples().len(), 50, "samples from t = 5.0 on");
+        assert_eq!(kept.samples()[0].t, whole.samples()[50].t);
+        for k in 0..=490 {
+            let t = 5.05 + 0.01 * k as f64;
+            assert_eq!(kept.at(t), whole.at(t), "t = {t}");
+        }
+        assert_eq!(kept.at(4.9), None);
+        kept.forget_before(-1.0);
+        assert_eq!(
+            kept.samples().len(),
+            50,
+            "nothing before the first sample to drop"
+        );
     }
 
     #[test]

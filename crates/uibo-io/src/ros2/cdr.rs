@@ -505,6 +505,30 @@ impl CdrWriter {
         self.buf.push(0);
     }
 
+    /// A `float32`.
+    pub fn f32(&mut self, v: f32) {
+        self.align(4);
+        match self.endianness {
+            Endianness::Big => self.buf.extend_from_slice(&v.to_be_bytes()),
+            Endianness::Little => self.buf.extend_from_slice(&v.to_le_bytes()),
+        }
+    }
+
+    /// A `uint8` (also `int8`, `bool`, `byte`).
+    pub fn u8(&mut self, v: u8) {
+        self.buf.push(v);
+    }
+
+    /// A `sequence<uint8>` (or `int8`): the `uint32` length, then the bytes. Longer than
+    /// `u32::MAX` bytes is truncated.
+    pub fn bytes(&mut self, bytes: &[u8]) {
+        let bytes = bytes
+            .get(..bytes.len().min(u32::MAX as usize))
+            .unwrap_or(bytes);
+        self.u32(bytes.len() as u32);
+        self.buf.extend_from_slice(bytes);
+    }
+
     fn f64s(&mut self, values: &[f64]) {
         for v in values {
             self.f64(*v);
@@ -566,6 +590,90 @@ pub fn encode_pose_with_covariance_stamped(
     w.header(&m.header);
     w.pose_with_covariance(&m.pose);
     w.into_bytes()
+}
+
+/// `geometry_msgs/msg/PoseStamped`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PoseStamped {
+    /// Header.
+    pub header: Header,
+    /// Pose.
+    pub pose: Pose,
+}
+
+/// `nav_msgs/msg/MapMetaData`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct MapMetaData {
+    /// When the map was loaded.
+    pub map_load_time: Time,
+    /// Cell size (m).
+    pub resolution: f32,
+    /// Cells along x.
+    pub width: u32,
+    /// Cells along y.
+    pub height: u32,
+    /// The pose of cell (0, 0)'s corner in the frame.
+    pub origin: Pose,
+}
+
+/// `nav_msgs/msg/OccupancyGrid`: row-major cells (x fastest), `-1` unknown, else `0..=100`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct OccupancyGrid {
+    /// Header.
+    pub header: Header,
+    /// Geometry.
+    pub info: MapMetaData,
+    /// The cells.
+    pub data: Vec<i8>,
+}
+
+/// Encodes a `geometry_msgs/msg/PoseStamped`.
+pub fn encode_pose_stamped(m: &PoseStamped, endianness: Endianness) -> Vec<u8> {
+    let mut w = CdrWriter::new(endianness);
+    w.header(&m.header);
+    w.vector3(&m.pose.position);
+    w.quaternion(&m.pose.orientation);
+    w.into_bytes()
+}
+
+/// Decodes a `geometry_msgs/msg/PoseStamped`.
+pub fn decode_pose_stamped(message: &[u8]) -> Result<PoseStamped, CdrError> {
+    let mut r = CdrReader::new(message)?;
+    Ok(PoseStamped {
+        header: r.header()?,
+        pose: Pose {
+            position: r.vector3("pose.position")?,
+            orientation: r.quaternion("pose.orientation")?,
+        },
+    })
+}
+
+/// Encodes a `nav_msgs/msg/OccupancyGrid`.
+pub fn encode_occupancy_grid(m: &OccupancyGrid, endianness: Endianness) -> Vec<u8> {
+    let mut w = CdrWriter::new(endianness);
+    w.header(&m.header);
+    w.i32(m.info.map_load_time.sec);
+    w.u32(m.info.map_load_time.nanosec);
+    w.f32(m.info.resolution);
+    w.u32(m.info.width);
+    w.u32(m.info.height);
+    w.vector3(&m.info.origin.position);
+    w.quaternion(&m.info.origin.orientation);
+    let data: Vec<u8> = m.data.iter().map(|&v| v as u8).collect();
+    w.bytes(&data);
+    w.into_bytes()
+}
+
+/// Encodes a `std_msgs/msg/String`.
+pub fn encode_string(data: &str, endianness: Endianness) -> Vec<u8> {
+    let mut w = CdrWriter::new(endianness);
+    w.string(data);
+    w.into_bytes()
+}
+
+/// Decodes a `std_msgs/msg/String`.
+pub fn decode_string(message: &[u8]) -> Result<String, CdrError> {
+    CdrReader::new(message)?.string("data")
 }
 
 #[cfg(test)]

@@ -1,0 +1,342 @@
+//! The GP and the planner, on a thread of their own so that neither an observation update nor a
+//! plan nor a map ever holds up IMU ingestion: the control loop sends [`Request`]s and reads
+//! [`Reply`]s. Pending requests are served plan first, then observations in order, and of
+//! several pending map requests only the latest.
+
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use nalgebra::DMatrix;
+use uibo_core::planner::MapCache;
+use uibo_core::{Planner, SquaredExponential};
+use uibo_sim::field::FieldObservation;
+
+use crate::config::NodeConfig;
+use crate::error::{NodeError, Result};
+use crate::mission::{PlanRequest, first_goal};
+
+/// What the control loop asks.
+#[derive(Debug, Clone)]
+pub enum Request {
+    /// Add these observations to the GP.
+    Observe(Vec<FieldObservation>),
+    /// Plan the next goal (asked at the instant given, for the latency).
+    Plan(PlanRequest, Instant),
+    /// Compute the maps at message time `t`.
+    Map(f64),
+}
+
+/// How a planned goal was chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Choice {
+    /// `mission.first_goal` (or the box's centre): there is no observation yet.
+    First,
+    /// The acquisition's maximiser.
+    Acquisition,
+    /// The acquisition chose the robot's own position (within the goal tolerance); the cell of
+    /// the largest posterior std was taken instead.
+    MostUncertain,
+}
+
+/// What the brain answers.
+#[derive(Debug, Clone)]
+pub enum Reply {
+    /// The next goal.
+    Planned {
+        /// The request.
+        request: PlanRequest,
+        /// Where (map frame).
+        target: [f64; 2],
+        /// How it was chosen.
+        choice: Choice,
+        /// When it was asked.
+        asked: Instant,
+    },
+    /// Planning failed (the next pose asks again).
+    PlanFailed(String),
+    /// Observations the GP refused (counted, the rest kept).
+    Refused {
+        /// How many.
+        count: usize,
+        /// The first error.
+        message: String,
+    },
+    /// The maps.
+    Map(MapSnapshot),
+}
+
+/// The posterior on the map's cells.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapSnapshot {
+    /// Message time the map was asked at (s).
+    pub t: f64,
+    /// Observations in the GP.
+    pub observations: usize,
+    /// Cells along x and y.
+    pub shape: (usize, usize),
+    /// Posterior mean per cell, row-major (x fastest).
+    pub mean: Vec<f64>,
+    /// Posterior (latent) std per cell.
+    pub std: Vec<f64>,
+}
+
+/// The GP, the planner and the map's cache.
+pub struct Brain {
+    config: NodeConfig,
+    planner: Planner<SquaredExponential>,
+    cells: DMatrix<f64>,
+    map: MapCache,
+}
+
+impl std::fmt::Debug for Brain {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Brain")
+            .field("observations", &self.planner.len())
+            .finish_non_exhaustive()
+    }
+}
+
+/// The centres of the map's cells (row-major, x fastest).
+pub fn cell_centres(config: &NodeConfig) -> DMatrix<f64> {
+    let (w, h) = config.grid_shape();
+    let r = config.map.resolution;
+    let [bx, by] = config.planner.bounds;
+    DMatrix::from_fn(w * h, 2, |k, c| {
+        if c == 0 {
+            bx[0] + ((k % w) as f64 + 0.5) * r
+        } else {
+            by[0] + ((k / w) as f64 + 0.5) * r
+        }
+    })
+}
+
+impl Brain {
+    /// A brain with no observations.
+    pub fn new(config: NodeConfig) -> Result<Self> {
+        let planner = config.planner.planner()?;
+        let cells = cell_centres(&config);
+        let map = MapCache::new(&cells)?;
+        Ok(Brain {
+            config,
+            planner,
+            cells,
+            map,
+        })
+    }
+
+    /// The planner.
+    pub fn planner(&self) -> &Planner<SquaredExponential> {
+        &self.planner
+    }
+
+    /// Adds `observations`; returns how many the GP refused and the first reason.
+    pub fn observe(&mut self, observations: &[FieldObservation]) -> (usize, Option<String>) {
+        let mut refused = (0, None);
+        for o in observations {
+            let c = o.pose.cov;
+            let cov = DMatrix::from_row_slice(2, 2, &[c[0], c[1], c[1], c[2]]);
+            if let Err(e) =
+                self.planner
+                    .observe_with_covariance(&[o.pose.x, o.pose.y], &cov, o.vibration)
+            {
+                refused.0 += 1;
+                refused.1.get_or_insert_with(|| e.to_string());
+            }
+        }
+        refused
+    }
+
+    /// The next goal from `request.from`.
+    pub fn plan(&mut self, request: &PlanRequest) -> Result<([f64; 2], Choice)> {
+        let from = request.from;
+        if self.planner.is_empty() {
+            return Ok((
+                first_goal(&self.config.mission, &self.config.planner),
+                Choice::First,
+            ));
+        }
+        let c = from.cov;
+        let cov = DMatrix::from_row_slice(2, 2, &[c[0], c[1], c[1], c[2]]);
+        let s = self
+            .planner
+            .suggest_with_covariance(&[from.x, from.y], &cov)?;
+        let target = [s.target[0], s.target[1]];
+        if (target[0] - from.x).hypot(target[1] - from.y) > self.config.mission.goal_tolerance {
+            return Ok((target, Choice::Acquisition));
+        }
+        let snapshot = self.map(from.t)?;
+        let best = (0..snapshot.std.len())
+            .max_by(|&a, &b| snapshot.std[a].total_cmp(&snapshot.std[b]))
+            .unwrap_or(0);
+        Ok((
+            [self.cells[(best, 0)], self.cells[(best, 1)]],
+            Choice::MostUncertain,
+        ))
+    }
+
+    /// The posterior mean and std on the map's cells.
+    pub fn map(&mut self, t: f64) -> Result<MapSnapshot> {
+        let here = [self.cells[(0, 0)], self.cells[(0, 1)]];
+        let v = self.planner.map_values(&here, &mut self.map, true, false)?;
+        Ok(MapSnapshot {
+            t,
+            observations: self.planner.len(),
+            shape: self.config.grid_shape(),
+            mean: v.mean,
+            std: v.variance.iter().map(|v| v.max(0.0).sqrt()).collect(),
+        })
+    }
+
+    /// Runs the brain on its own thread until the request channel closes.
+    pub fn spawn(mut self) -> Result<(Sender<Request>, Receiver<Reply>, JoinHandle<()>)> {
+        let (req_tx, req_rx) = mpsc::channel::<Request>();
+        let (rep_tx, rep_rx) = mpsc::channel::<Reply>();
+        let handle = std::thread::Builder::new()
+            .name("uibo-brain".into())
+            .spawn(move || self.serve(&req_rx, &rep_tx))
+            .map_err(|e| NodeError::Thread(e.to_string()))?;
+        Ok((req_tx, rep_rx, handle))
+    }
+
+    fn serve(&mut self, requests: &Receiver<Request>, replies: &Sender<Reply>) {
+        loop {
+            let first = match requests.recv_timeout(Duration::from_millis(200)) {
+                Ok(r) => r,
+                Err(RecvTimeoutError::Timeout) => continue,
+                Err(RecvTimeoutError::Disconnected) => return,
+            };
+            let mut pending = vec![first];
+            pending.extend(requests.try_iter());
+            let mut map = None;
+            let mut plans = Vec::new();
+            let mut observations = Vec::new();
+            for r in pending {
+                match r {
+                    Request::Observe(o) => observations.extend(o),
+                    Request::Plan(p, at) => plans.push((p, at)),
+                    Request::Map(t) => map = Some(t),
+                }
+            }
+            // Observations made before the plan was asked are in this batch: the plan sees
+            // them (the loop sends them first).
+            let (refused, message) = self.observe(&observations);
+            if refused > 0 {
+                let _ = replies.send(Reply::Refused {
+                    count: refused,
+                    message: message.unwrap_or_default(),
+                });
+            }
+            for (request, asked) in plans {
+                let reply = match self.plan(&request) {
+                    Ok((target, choice)) => Reply::Planned {
+                        request,
+                        target,
+                        choice,
+                        asked,
+                    },
+                    Err(e) => Reply::PlanFailed(e.to_string()),
+                };
+                if replies.send(reply).is_err() {
+                    return;
+                }
+            }
+            if let Some(t) = map {
+                let reply = match self.map(t) {
+                    Ok(m) => Reply::Map(m),
+                    Err(e) => Reply::PlanFailed(format!("map: {e}")),
+                };
+                if replies.send(reply).is_err() {
+                    return;
+                }
+            }
+        }
+    }
+}
+
+/// A value scaled into an occupancy cell: `round(100 (v − lo)/(hi − lo))` clamped to
+/// `0..=100`; NaN is unknown (`-1`).
+pub fn occupancy(v: f64, [lo, hi]: [f64; 2]) -> i8 {
+    if v.is_nan() {
+        return -1;
+    }
+    (100.0 * (v - lo) / (hi - lo)).round().clamp(0.0, 100.0) as i8
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mission::PlanReason;
+    use uibo_sim::field::PoseSample;
+
+    #[test]
+    fn occupancy_scales_and_clamps() {
+        assert_eq!(occupancy(0.0, [0.0, 1.0]), 0);
+        assert_eq!(occupancy(0.504, [0.0, 1.0]), 50);
+        assert_eq!(occupancy(0.506, [0.0, 1.0]), 51);
+        assert_eq!(occupancy(2.0, [0.0, 1.0]), 100);
+        assert_eq!(occupancy(-2.0, [0.0, 1.0]), 0);
+        assert_eq!(occupancy(f64::NAN, [0.0, 1.0]), -1);
+        assert_eq!(occupancy(1.5, [1.0, 2.0]), 50);
+    }
+
+    #[test]
+    fn cells_cover_the_box_row_major() {
+        let config = NodeConfig::parse(
+            "[planner]\nbounds = [[-1, 2], [0, 1]]\n[map]\nresolution = 0.5\n",
+            "t",
+        )
+        .unwrap();
+        assert_eq!(config.grid_shape(), (6, 2));
+        let c = cell_centres(&config);
+        assert_eq!(c.nrows(), 12);
+        assert_eq!((c[(0, 0)], c[(0, 1)]), (-0.75, 0.25));
+        assert_eq!((c[(5, 0)], c[(5, 1)]), (1.75, 0.25));
+        assert_eq!((c[(6, 0)], c[(6, 1)]), (-0.75, 0.75));
+    }
+
+    /// The map is the planner's posterior: at an observed cell the mean is near the value and
+    /// the std small; far away the prior.
+    #[test]
+    fn the_map_is_the_posterior_and_plans_stay_in_the_box() {
+        let config = NodeConfig::default();
+        let mut brain = Brain::new(config.clone()).unwrap();
+        let from = PoseSample {
+            t: 0.0,
+            x: 1.0,
+            y: 1.0,
+            cov: [0.01, 0.0, 0.01],
+        };
+        let request = PlanRequest {
+            from,
+            reason: PlanReason::Start,
+        };
+        let (first, choice) = brain.plan(&request).unwrap();
+        assert_eq!((first, choice), ([10.0, 10.0], Choice::First));
+        let obs: Vec<FieldObservation> = (0..40)
+            .map(|k| FieldObservation {
+                t: k as f64,
+                pose: PoseSample {
+                    t: k as f64,
+                    x: 1.25 + 0.01 * k as f64,
+                    y: 1.25,
+                    cov: [0.01, 0.0, 0.01],
+                },
+                vibration: 0.9,
+            })
+            .collect();
+        assert_eq!(brain.observe(&obs).0, 0);
+        let m = brain.map(5.0).unwrap();
+        let w = m.shape.0;
+        let near = 2 * w + 2; // the cell centred at (1.25, 1.25)
+        assert!((m.mean[near] - 0.9).abs() < 0.05, "{}", m.mean[near]);
+        assert!(m.std[near] < 0.1, "{}", m.std[near]);
+        let far = m.mean.len() - 1;
+        assert!((m.mean[far] - config.planner.mean).abs() < 1e-3);
+        assert!((m.std[far] - config.planner.signal_std).abs() < 1e-3);
+        for _ in 0..3 {
+            let (g, _) = brain.plan(&request).unwrap();
+            assert!(config.planner.contains(g), "{g:?}");
+        }
+    }
+}

@@ -1,0 +1,451 @@
+//! `node.toml`: what the node subscribes to, how it estimates vibration, plans and maps. Every
+//! section and key has a default ([`NodeConfig::default`], written out in
+//! `crates/uibo-node/node.toml`); unknown keys are errors naming the key and line.
+
+use std::path::Path;
+
+use serde::Deserialize;
+use uibo_core::{Gp, GpParams, Planner, PlannerConfig, SquaredExponential};
+use uibo_sim::vibration::VibrationSettings;
+
+use crate::dds::{Network, Qos};
+use crate::error::{NodeError, Result};
+
+/// The embedded default configuration (`crates/uibo-node/node.toml`).
+pub const DEFAULT_CONFIG: &str = include_str!("../node.toml");
+
+/// The whole configuration.
+#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NodeConfig {
+    /// DDS domain, network and node name.
+    pub ros: RosSection,
+    /// Topic names and QoS.
+    pub topics: TopicsSection,
+    /// Frame ids of what the node publishes.
+    pub frames: FramesSection,
+    /// The vibration estimator and the pairing with poses.
+    pub vibration: VibrationSection,
+    /// The GP and the planner.
+    pub planner: PlannerSection,
+    /// Goals: when one is reached, how long it may take.
+    pub mission: MissionSection,
+    /// The published roughness map.
+    pub map: MapSection,
+}
+
+/// `[ros]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RosSection {
+    /// DDS domain id (`ROS_DOMAIN_ID`).
+    pub domain: u16,
+    /// `"all"` interfaces, or `"loopback"` only (127.0.0.1, no multicast).
+    pub network: Network,
+    /// The node's name in the ROS graph.
+    pub node_name: String,
+}
+
+impl Default for RosSection {
+    fn default() -> Self {
+        RosSection {
+            domain: 0,
+            network: Network::All,
+            node_name: "uibo".into(),
+        }
+    }
+}
+
+/// The pose message type.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PoseKind {
+    /// `geometry_msgs/msg/PoseWithCovarianceStamped` (AMCL's `/amcl_pose`).
+    PoseWithCovariance,
+    /// `nav_msgs/msg/Odometry` (speed from its twist).
+    Odometry,
+}
+
+impl PoseKind {
+    /// The ROS 2 message type.
+    pub fn ros_type(self) -> &'static str {
+        match self {
+            PoseKind::PoseWithCovariance => "geometry_msgs/msg/PoseWithCovarianceStamped",
+            PoseKind::Odometry => "nav_msgs/msg/Odometry",
+        }
+    }
+}
+
+/// A subscribed or published topic.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TopicSpec {
+    /// The ROS 2 topic name.
+    pub name: String,
+    /// Its QoS.
+    pub qos: Qos,
+}
+
+/// `[topics]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TopicsSection {
+    /// `sensor_msgs/msg/Imu` (sensor-data QoS; the depth is what the reader holds while the
+    /// node is busy).
+    pub imu: TopicSpec,
+    /// The pose estimates.
+    pub pose: TopicSpec,
+    /// Their message type.
+    pub pose_type: PoseKind,
+    /// `geometry_msgs/msg/PoseStamped` goals (Nav2's `/goal_pose`).
+    pub goal: TopicSpec,
+    /// `nav_msgs/msg/OccupancyGrid` of the posterior mean, scaled into 0..100.
+    pub map_mean: TopicSpec,
+    /// `nav_msgs/msg/OccupancyGrid` of the posterior std, scaled into 0..100.
+    pub map_std: TopicSpec,
+    /// `std_msgs/msg/String`: the node's state as JSON.
+    pub state: TopicSpec,
+    /// `std_msgs/msg/String` commands: `pause`, `resume`, `shutdown`.
+    pub control: TopicSpec,
+}
+
+impl Default for TopicsSection {
+    fn default() -> Self {
+        let spec = |name: &str, qos| TopicSpec {
+            name: name.into(),
+            qos,
+        };
+        TopicsSection {
+            imu: spec("/imu", Qos::sensor_data(2000)),
+            pose: spec("/amcl_pose", Qos::latched(10)),
+            pose_type: PoseKind::PoseWithCovariance,
+            goal: spec("/goal_pose", Qos::reliable(10)),
+            map_mean: spec("/uibo/roughness", Qos::latched(1)),
+            map_std: spec("/uibo/roughness_std", Qos::latched(1)),
+            state: spec("/uibo/state", Qos::latched(1)),
+            control: spec("/uibo/control", Qos::reliable(10)),
+        }
+    }
+}
+
+/// `[frames]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FramesSection {
+    /// The frame of the goals and maps.
+    pub map: String,
+}
+
+impl Default for FramesSection {
+    fn default() -> Self {
+        FramesSection { map: "map".into() }
+    }
+}
+
+/// `[vibration]`: the paper's estimator (§5.2) and the pose pairing.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VibrationSection {
+    /// IMU samples in the RMS window.
+    pub window: usize,
+    /// Posting rate (Hz).
+    pub rate_hz: f64,
+    /// Lowest speed at which estimates are posted (m/s).
+    pub min_speed: f64,
+    /// Highest speed at which estimates are posted (m/s).
+    pub max_speed: f64,
+    /// Gravity subtracted from the vertical acceleration (m/s²).
+    pub gravity: f64,
+    /// An estimate is paired once a pose this much later (s) has arrived.
+    pub reorder_window: f64,
+    /// A stamp this much earlier than the latest (s) is a jump back: the pipeline resets.
+    pub jump_back: f64,
+    /// A pose stamp this much later than the latest IMU stamp (s) is from the future: skipped.
+    pub future: f64,
+}
+
+impl Default for VibrationSection {
+    fn default() -> Self {
+        let v = VibrationSettings::default();
+        VibrationSection {
+            window: v.window,
+            rate_hz: v.rate_hz,
+            min_speed: v.min_speed,
+            max_speed: v.max_speed,
+            gravity: v.gravity,
+            reorder_window: 0.5,
+            jump_back: 2.0,
+            future: 5.0,
+        }
+    }
+}
+
+impl VibrationSection {
+    /// The estimator's settings.
+    pub fn settings(&self) -> VibrationSettings {
+        VibrationSettings {
+            window: self.window,
+            rate_hz: self.rate_hz,
+            min_speed: self.min_speed,
+            max_speed: self.max_speed,
+            gravity: self.gravity,
+        }
+    }
+}
+
+/// `[planner]`: the paper's planner (docs/method.md) over a box.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlannerSection {
+    /// The box goals are chosen in, `[[x_min, x_max], [y_min, y_max]]` (map frame, m).
+    pub bounds: [[f64; 2]; 2],
+    /// `uibo`, `ubo` or `bo`.
+    pub method: String,
+    /// `ducb`, `ucb`, `ei` or `pi`.
+    pub acquisition: String,
+    /// UCB exploration weight κ.
+    pub kappa: f64,
+    /// DUCB distance weight γ.
+    pub gamma: f64,
+    /// Standard deviation of the query distribution (m): where the robot ends up around a goal.
+    pub query_std: f64,
+    /// Kernel lengthscale (m).
+    pub lengthscale: f64,
+    /// Kernel signal std.
+    pub signal_std: f64,
+    /// Observation noise std.
+    pub noise_std: f64,
+    /// Prior mean of the roughness.
+    pub mean: f64,
+    /// Seed of the acquisition optimiser's starts.
+    pub seed: u64,
+}
+
+impl Default for PlannerSection {
+    fn default() -> Self {
+        PlannerSection {
+            bounds: [[0.0, 20.0], [0.0, 20.0]],
+            method: "uibo".into(),
+            acquisition: "ducb".into(),
+            kappa: 2.0,
+            gamma: 0.05,
+            query_std: 0.5,
+            lengthscale: 3.0,
+            signal_std: 0.5,
+            noise_std: 0.05,
+            mean: 0.5,
+            seed: 0,
+        }
+    }
+}
+
+impl PlannerSection {
+    /// The GP prior.
+    pub fn gp(&self) -> Result<Gp<SquaredExponential>> {
+        let kernel = SquaredExponential::isotropic(2, self.lengthscale, self.signal_std)?;
+        Ok(GpParams::new(kernel, self.noise_std)
+            .with_mean(self.mean)
+            .check()?)
+    }
+
+    /// The planner with no observations.
+    pub fn planner(&self) -> Result<Planner<SquaredExponential>> {
+        let bounds = vec![
+            (self.bounds[0][0], self.bounds[0][1]),
+            (self.bounds[1][0], self.bounds[1][1]),
+        ];
+        let mut pc = PlannerConfig::new(self.gp()?, bounds)
+            .with_method_name(&self.method)?
+            .with_acquisition_name(&self.acquisition)?
+            .with_query_std(self.query_std)?
+            .with_seed(self.seed);
+        pc.kappa = self.kappa;
+        pc.gamma = self.gamma;
+        Ok(Planner::new(pc)?)
+    }
+
+    /// Whether `p` lies in the box.
+    pub fn contains(&self, p: [f64; 2]) -> bool {
+        (0..2).all(|k| p[k] >= self.bounds[k][0] && p[k] <= self.bounds[k][1])
+    }
+}
+
+/// `[mission]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MissionSection {
+    /// A goal is reached within this distance (m) of the pose estimate.
+    pub goal_tolerance: f64,
+    /// A goal not reached after this long (s of message time) is abandoned and recorded.
+    pub goal_timeout: f64,
+    /// The first goal, before there is any observation; the centre of the box by default.
+    pub first_goal: Option<[f64; 2]>,
+    /// Stop sending goals after this many (0: no limit).
+    pub max_goals: usize,
+}
+
+impl Default for MissionSection {
+    fn default() -> Self {
+        MissionSection {
+            goal_tolerance: 0.5,
+            goal_timeout: 120.0,
+            first_goal: None,
+            max_goals: 0,
+        }
+    }
+}
+
+/// `[map]`: the published grids.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MapSection {
+    /// Cell size (m).
+    pub resolution: f64,
+    /// Time between map publications (s of message time).
+    pub period: f64,
+    /// Roughness mapped to 0 and 100 in the mean grid (clamped outside).
+    pub mean_range: [f64; 2],
+    /// Std mapped to 0 and 100 in the std grid (clamped outside).
+    pub std_range: [f64; 2],
+}
+
+impl Default for MapSection {
+    fn default() -> Self {
+        MapSection {
+            resolution: 0.5,
+            period: 2.0,
+            mean_range: [0.0, 1.0],
+            std_range: [0.0, 0.5],
+        }
+    }
+}
+
+impl NodeConfig {
+    /// Parses `text` (from `origin`, for messages) and checks the values.
+    pub fn parse(text: &str, origin: &str) -> Result<Self> {
+        let config: NodeConfig = toml::from_str(text).map_err(|e| NodeError::Config {
+            path: origin.into(),
+            message: e.to_string(),
+        })?;
+        config.check(origin)?;
+        Ok(config)
+    }
+
+    /// Reads and checks `path`.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| NodeError::Config {
+            path: path.display().to_string(),
+            message: format!("cannot read: {e}"),
+        })?;
+        Self::parse(&text, &path.display().to_string())
+    }
+
+    fn check(&self, origin: &str) -> Result<()> {
+        let bad = |key: &str, why: &str| {
+            Err(NodeError::Config {
+                path: origin.into(),
+                message: format!("{key}: {why}"),
+            })
+        };
+        for (k, axis) in ["x", "y"].iter().enumerate() {
+            let [lo, hi] = self.planner.bounds[k];
+            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                return bad(
+                    "planner.bounds",
+                    &format!("the {axis} interval [{lo}, {hi}] is not finite and increasing"),
+                );
+            }
+        }
+        let positive = [
+            ("map.resolution", self.map.resolution),
+            ("map.period", self.map.period),
+            ("mission.goal_tolerance", self.mission.goal_tolerance),
+            ("mission.goal_timeout", self.mission.goal_timeout),
+            ("vibration.rate_hz", self.vibration.rate_hz),
+            ("vibration.jump_back", self.vibration.jump_back),
+            ("vibration.future", self.vibration.future),
+        ];
+        for (key, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(key, &format!("must be positive and finite, got {v}"));
+            }
+        }
+        if !(self.vibration.reorder_window.is_finite() && self.vibration.reorder_window >= 0.0) {
+            return bad("vibration.reorder_window", "must be finite and >= 0");
+        }
+        for (key, [lo, hi]) in [
+            ("map.mean_range", self.map.mean_range),
+            ("map.std_range", self.map.std_range),
+        ] {
+            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                return bad(key, &format!("[{lo}, {hi}] is not finite and increasing"));
+            }
+        }
+        if let Some(g) = self.mission.first_goal
+            && !self.planner.contains(g)
+        {
+            return bad("mission.first_goal", "lies outside planner.bounds");
+        }
+        let cells = self.grid_shape();
+        if cells.0 * cells.1 > 4_000_000 {
+            return bad(
+                "map.resolution",
+                &format!("{} x {} cells is too many", cells.0, cells.1),
+            );
+        }
+        // The planner's own checks (method, acquisition, kernel values).
+        self.planner.planner().map_err(|e| NodeError::Config {
+            path: origin.into(),
+            message: format!("planner: {e}"),
+        })?;
+        uibo_sim::field::FieldPipeline::new(self.vibration.settings(), 0.0).map_err(|e| {
+            NodeError::Config {
+                path: origin.into(),
+                message: format!("vibration: {e}"),
+            }
+        })?;
+        Ok(())
+    }
+
+    /// Map cells along x and y: the box divided by the resolution, rounded up.
+    pub fn grid_shape(&self) -> (usize, usize) {
+        let b = self.planner.bounds;
+        let n = |k: usize| ((b[k][1] - b[k][0]) / self.map.resolution).ceil().max(1.0) as usize;
+        (n(0), n(1))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_embedded_file_is_the_default() {
+        let parsed = NodeConfig::parse(DEFAULT_CONFIG, "node.toml").unwrap();
+        assert_eq!(parsed, NodeConfig::default());
+    }
+
+    #[test]
+    fn unknown_keys_are_named() {
+        let e = NodeConfig::parse("[mission]\ngoal_tolerence = 1.0\n", "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("goal_tolerence") && e.contains("t.toml"), "{e}");
+    }
+
+    #[test]
+    fn bad_values_are_named() {
+        let e = NodeConfig::parse("[planner]\nbounds = [[0, 1], [3, 2]]\n", "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("planner.bounds") && e.contains("y"), "{e}");
+        let e = NodeConfig::parse("[planner]\nmethod = \"nope\"\n", "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("planner") && e.contains("nope"), "{e}");
+        let e = NodeConfig::parse("[map]\nresolution = -1\n", "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("map.resolution"), "{e}");
+    }
+}

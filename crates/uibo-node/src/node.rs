@@ -1,0 +1,565 @@
+//! The live node: topics in, [`Ingest`] and [`Mission`] on the control loop, the [`Brain`] on its
+//! own thread, goals, maps and state out (docs/node.md).
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::Sender;
+use std::time::{Duration, Instant};
+
+use ros2_client::rosout::RosoutRaw;
+use ros2_client::{NodeName, NodeOptions};
+use rustdds::mio1::{Events, Interest, Poll, Token};
+use serde::Serialize;
+use uibo_io::ros2::cdr::{
+    self, Endianness, Header, MapMetaData, OccupancyGrid, Pose, PoseStamped, Quaternion, Time,
+    Vector3,
+};
+use uibo_sim::field::PoseSample;
+
+use crate::brain::{Brain, Choice, MapSnapshot, Reply, Request, occupancy};
+use crate::config::{NodeConfig, PoseKind};
+use crate::dds::{self, Endpoints, RawCdr, RawReader, RawWriter};
+use crate::error::{NodeError, Result};
+use crate::mission::{Ingest, Mission, Outcome, Reset, Skip};
+
+/// How many messages of one skip reason are logged one by one before the node logs only every
+/// hundredth (the counters count them all).
+pub const LOG_FIRST: u64 = 10;
+
+/// What the node counted (published as JSON on the state topic, returned at the end).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Counters {
+    /// IMU messages accepted.
+    pub imu: u64,
+    /// Pose messages accepted.
+    pub poses: u64,
+    /// Observations made.
+    pub observations: u64,
+    /// Observations the GP refused.
+    pub refused: u64,
+    /// Estimates that found no pose to pair with.
+    pub unpaired: u64,
+    /// Messages skipped, by reason.
+    pub skipped: BTreeMap<String, u64>,
+    /// Stamp jumps (pipeline restarts).
+    pub resets: u64,
+    /// Goals sent.
+    pub goals_sent: u64,
+    /// Goals reached.
+    pub goals_reached: u64,
+    /// Goals abandoned after the timeout.
+    pub goals_timed_out: u64,
+    /// Plans that failed.
+    pub plans_failed: u64,
+    /// Maps published.
+    pub maps: u64,
+    /// Wall time from the pose that ended a goal to the next goal's publication (ms): last.
+    pub goal_latency_ms: f64,
+    /// … and the largest.
+    pub goal_latency_ms_max: f64,
+    /// The most IMU messages taken from the reader in one pass (a backlog indicator: with
+    /// the node keeping up it stays near the number arriving between two passes).
+    pub imu_batch_max: u64,
+}
+
+/// The state topic's JSON.
+#[derive(Debug, Clone, Serialize)]
+struct State<'a> {
+    node: &'a str,
+    /// The message time of the latest accepted stamp (s).
+    clock: f64,
+    paused: bool,
+    finished: bool,
+    goal: Option<[f64; 2]>,
+    goal_id: Option<u64>,
+    gp_observations: usize,
+    map_frame: &'a str,
+    mean_range: [f64; 2],
+    std_range: [f64; 2],
+    counters: &'a Counters,
+}
+
+/// The node's topics.
+struct Io {
+    imu: RawReader,
+    pose: RawReader,
+    control: RawReader,
+    goal: RawWriter,
+    map_mean: RawWriter,
+    map_std: RawWriter,
+    state: RawWriter,
+}
+
+const IMU: Token = Token(1);
+const POSE: Token = Token(2);
+const CONTROL: Token = Token(3);
+
+fn stamp_of(t: f64) -> Time {
+    Time::from_nanoseconds((t.max(0.0) * 1e9).round() as u64)
+}
+
+fn write(writer: &RawWriter, message: Vec<u8>, what: &str) -> Result<()> {
+    writer
+        .write(RawCdr(message), None)
+        .map_err(|e| NodeError::Dds {
+            context: format!("publishing {what}"),
+            message: e.to_string(),
+        })
+}
+
+/// The running node.
+struct Live {
+    config: NodeConfig,
+    io: Io,
+    ros: ros2_client::Node,
+    ingest: Ingest,
+    mission: Mission,
+    brain: Sender<Request>,
+    counters: Counters,
+    last_map: f64,
+    last_pose: Option<PoseSample>,
+    arrived_at: Option<Instant>,
+    gp_observations: usize,
+}
+
+impl Live {
+    fn log(&self, level: ros2_client::log::LogLevel, message: &str) {
+        let t = self.ingest.clock();
+        let stamp = if t.is_finite() {
+            ros2_client::builtin_interfaces::Time::from_nanos((t.max(0.0) * 1e9) as i64)
+        } else {
+            ros2_client::builtin_interfaces::Time::ZERO
+        };
+        self.ros.rosout_raw(
+            stamp,
+            level,
+            &self.config.ros.node_name,
+            message,
+            file!(),
+            "uibo_node",
+            line!(),
+        );
+        eprintln!("[uibo-node] {message}");
+    }
+
+    fn skip(&mut self, skip: &Skip) {
+        let n = self
+            .counters
+            .skipped
+            .entry(skip.reason().to_string())
+            .or_insert(0);
+        *n += 1;
+        let n = *n;
+        if n <= LOG_FIRST || n.is_multiple_of(100) {
+            let message = format!("skipped ({} #{n}): {skip}", skip.reason());
+            self.log(ros2_client::log::LogLevel::Warn, &message);
+        }
+    }
+
+    fn reset(&mut self, reset: &Reset) {
+        self.counters.resets += 1;
+        self.log(ros2_client::log::LogLevel::Warn, &reset.to_string());
+    }
+
+    fn on_imu(&mut self, raw: &RawCdr) {
+        let topic = self.config.topics.imu.name.clone();
+        let m = match cdr::decode_imu(&raw.0) {
+            Ok(m) => m,
+            Err(e) => {
+                return self.skip(&Skip::Decode {
+                    topic,
+                    message: e.to_string(),
+                });
+            }
+        };
+        match self
+            .ingest
+            .imu(&topic, m.header.stamp.seconds(), m.linear_acceleration.z)
+        {
+            Ok(reset) => {
+                self.counters.imu += 1;
+                if let Some(r) = reset {
+                    self.reset(&r);
+                }
+            }
+            Err(s) => self.skip(&s),
+        }
+    }
+
+    fn on_pose(&mut self, raw: &RawCdr) {
+        let topic = self.config.topics.pose.name.clone();
+        let decoded = match self.config.topics.pose_type {
+            PoseKind::PoseWithCovariance => {
+                cdr::decode_pose_with_covariance_stamped(&raw.0).map(|m| (m.header, m.pose, None))
+            }
+            PoseKind::Odometry => cdr::decode_odometry(&raw.0).map(|m| {
+                let v = m.twist.twist.linear;
+                (m.header, m.pose, Some(v.x.hypot(v.y)))
+            }),
+        };
+        let (header, pose, twist) = match decoded {
+            Ok(d) => d,
+            Err(e) => {
+                return self.skip(&Skip::Decode {
+                    topic,
+                    message: e.to_string(),
+                });
+            }
+        };
+        let c = &pose.covariance;
+        let sample = PoseSample {
+            t: header.stamp.seconds(),
+            x: pose.pose.position.x,
+            y: pose.pose.position.y,
+            cov: [c[0], 0.5 * (c[1] + c[6]), c[7]],
+        };
+        match self.ingest.pose(&topic, sample, twist) {
+            Ok((observations, reset)) => {
+                self.counters.poses += 1;
+                if let Some(r) = reset {
+                    self.reset(&r);
+                }
+                if !observations.is_empty() {
+                    self.counters.observations += observations.len() as u64;
+                    let _ = self.brain.send(Request::Observe(observations));
+                }
+                self.last_pose = Some(sample);
+                self.after_pose(&sample);
+            }
+            Err(s) => self.skip(&s),
+        }
+        self.counters.unpaired = self.ingest.unpaired();
+    }
+
+    fn after_pose(&mut self, sample: &PoseSample) {
+        let before = self.mission.outcomes().len();
+        let request = self.mission.on_pose(sample);
+        let ended: Vec<_> = self
+            .mission
+            .outcomes()
+            .iter()
+            .skip(before)
+            .copied()
+            .collect();
+        for (goal, outcome) in ended {
+            match outcome {
+                Outcome::Reached => self.counters.goals_reached += 1,
+                Outcome::TimedOut => {
+                    self.counters.goals_timed_out += 1;
+                    self.log(
+                        ros2_client::log::LogLevel::Warn,
+                        &format!(
+                            "goal {} at ({:.2}, {:.2}) not reached in {} s: abandoned",
+                            goal.id,
+                            goal.target[0],
+                            goal.target[1],
+                            self.config.mission.goal_timeout
+                        ),
+                    );
+                }
+            }
+        }
+        if let Some(r) = request {
+            self.arrived_at = Some(Instant::now());
+            let _ = self.brain.send(Request::Plan(r, Instant::now()));
+        }
+        if sample.t - self.last_map >= self.config.map.period || self.last_map.is_infinite() {
+            self.last_map = sample.t;
+            let _ = self.brain.send(Request::Map(sample.t));
+        }
+    }
+
+    fn on_control(&mut self, raw: &RawCdr) -> bool {
+        let topic = self.config.topics.control.name.clone();
+        let command = match cdr::decode_string(&raw.0) {
+            Ok(c) => c,
+            Err(e) => {
+                self.skip(&Skip::Decode {
+                    topic,
+                    message: e.to_string(),
+                });
+                return false;
+            }
+        };
+        match command.trim() {
+            "pause" => self.mission.set_paused(true),
+            "resume" => {
+                self.mission.set_paused(false);
+                if let Some(p) = self.last_pose {
+                    self.after_pose(&p);
+                }
+            }
+            "shutdown" => return true,
+            other => {
+                self.counters
+                    .skipped
+                    .entry("unknown-command".into())
+                    .and_modify(|n| *n += 1)
+                    .or_insert(1);
+                self.log(
+                    ros2_client::log::LogLevel::Warn,
+                    &format!("{topic}: unknown command {other:?} (pause, resume, shutdown)"),
+                );
+                return false;
+            }
+        }
+        self.log(
+            ros2_client::log::LogLevel::Info,
+            &format!("command {:?}", command.trim()),
+        );
+        self.publish_state();
+        false
+    }
+
+    fn on_reply(&mut self, reply: Reply) -> Result<()> {
+        match reply {
+            Reply::Planned {
+                request,
+                target,
+                choice,
+                asked: _,
+            } => {
+                let from = request.from;
+                let t = self.ingest.clock().max(from.t);
+                let goal = self.mission.sent_goal(target, t);
+                let yaw = (target[1] - from.y).atan2(target[0] - from.x);
+                let message = PoseStamped {
+                    header: Header {
+                        stamp: stamp_of(t),
+                        frame_id: self.config.frames.map.clone(),
+                    },
+                    pose: Pose {
+                        position: Vector3 {
+                            x: target[0],
+                            y: target[1],
+                            z: 0.0,
+                        },
+                        orientation: Quaternion {
+                            x: 0.0,
+                            y: 0.0,
+                            z: (0.5 * yaw).sin(),
+                            w: (0.5 * yaw).cos(),
+                        },
+                    },
+                };
+                write(
+                    &self.io.goal,
+                    cdr::encode_pose_stamped(&message, Endianness::Little),
+                    "the goal",
+                )?;
+                self.counters.goals_sent += 1;
+                if let Some(at) = self.arrived_at.take() {
+                    let ms = at.elapsed().as_secs_f64() * 1e3;
+                    self.counters.goal_latency_ms = ms;
+                    self.counters.goal_latency_ms_max = self.counters.goal_latency_ms_max.max(ms);
+                }
+                let how = match choice {
+                    Choice::First => "first goal",
+                    Choice::Acquisition => "acquisition maximiser",
+                    Choice::MostUncertain => "most uncertain cell",
+                };
+                self.log(
+                    ros2_client::log::LogLevel::Info,
+                    &format!(
+                        "goal {} ({how}) at ({:.2}, {:.2})",
+                        goal.id, target[0], target[1]
+                    ),
+                );
+                self.publish_state();
+            }
+            Reply::PlanFailed(message) => {
+                self.counters.plans_failed += 1;
+                self.mission.plan_failed();
+                self.log(
+                    ros2_client::log::LogLevel::Error,
+                    &format!("planning failed: {message}"),
+                );
+            }
+            Reply::Refused { count, message } => {
+                self.counters.refused += count as u64;
+                self.log(
+                    ros2_client::log::LogLevel::Warn,
+                    &format!("the GP refused {count} observation(s): {message}"),
+                );
+            }
+            Reply::Map(m) => {
+                self.gp_observations = m.observations;
+                self.publish_map(&m)?;
+                self.counters.maps += 1;
+                self.publish_state();
+            }
+        }
+        Ok(())
+    }
+
+    fn grid(&self, m: &MapSnapshot, values: &[f64], range: [f64; 2]) -> OccupancyGrid {
+        let b = self.config.planner.bounds;
+        OccupancyGrid {
+            header: Header {
+                stamp: stamp_of(m.t),
+                frame_id: self.config.frames.map.clone(),
+            },
+            info: MapMetaData {
+                map_load_time: stamp_of(m.t),
+                resolution: self.config.map.resolution as f32,
+                width: m.shape.0 as u32,
+                height: m.shape.1 as u32,
+                origin: Pose {
+                    position: Vector3 {
+                        x: b[0][0],
+                        y: b[1][0],
+                        z: 0.0,
+                    },
+                    orientation: Quaternion::default(),
+                },
+            },
+            data: values.iter().map(|&v| occupancy(v, range)).collect(),
+        }
+    }
+
+    fn publish_map(&self, m: &MapSnapshot) -> Result<()> {
+        let mean = self.grid(m, &m.mean, self.config.map.mean_range);
+        let std = self.grid(m, &m.std, self.config.map.std_range);
+        write(
+            &self.io.map_mean,
+            cdr::encode_occupancy_grid(&mean, Endianness::Little),
+            "the mean map",
+        )?;
+        write(
+            &self.io.map_std,
+            cdr::encode_occupancy_grid(&std, Endianness::Little),
+            "the std map",
+        )
+    }
+
+    fn publish_state(&self) {
+        let goal = self.mission.current();
+        let state = State {
+            node: &self.config.ros.node_name,
+            clock: self.ingest.clock(),
+            paused: self.mission.paused(),
+            finished: self.mission.finished(),
+            goal: goal.map(|g| g.target),
+            goal_id: goal.map(|g| g.id),
+            gp_observations: self.gp_observations,
+            map_frame: &self.config.frames.map,
+            mean_range: self.config.map.mean_range,
+            std_range: self.config.map.std_range,
+            counters: &self.counters,
+        };
+        let json = serde_json::to_string(&state).unwrap_or_default();
+        let _ = write(
+            &self.io.state,
+            cdr::encode_string(&json, Endianness::Little),
+            "the state",
+        );
+    }
+}
+
+/// Runs the node until `stop` is set or a `shutdown` command arrives; returns the counters.
+pub fn run(config: NodeConfig, stop: Arc<AtomicBool>) -> Result<Counters> {
+    let participant = dds::participant(config.ros.domain, config.ros.network)?;
+    let ros_error = |context: &str| {
+        let context = context.to_string();
+        move |e: String| NodeError::Dds {
+            context: context.clone(),
+            message: e,
+        }
+    };
+    let context = ros2_client::Context::from_domain_participant(participant.clone())
+        .map_err(|e| ros_error("creating the ROS 2 context")(e.to_string()))?;
+    let name = NodeName::new("/", &config.ros.node_name)
+        .map_err(|e| ros_error("the node name")(format!("{e:?}")))?;
+    let ros = context
+        .new_node(name, NodeOptions::new().enable_rosout(true))
+        .map_err(|e| ros_error("creating the ROS 2 node")(format!("{e:?}")))?;
+    let ep = Endpoints::new(participant)?;
+    let t = &config.topics;
+    let mut io = Io {
+        imu: ep.reader(&t.imu.name, "sensor_msgs/msg/Imu", t.imu.qos)?,
+        pose: ep.reader(&t.pose.name, t.pose_type.ros_type(), t.pose.qos)?,
+        control: ep.reader(&t.control.name, "std_msgs/msg/String", t.control.qos)?,
+        goal: ep.writer(&t.goal.name, "geometry_msgs/msg/PoseStamped", t.goal.qos)?,
+        map_mean: ep.writer(
+            &t.map_mean.name,
+            "nav_msgs/msg/OccupancyGrid",
+            t.map_mean.qos,
+        )?,
+        map_std: ep.writer(&t.map_std.name, "nav_msgs/msg/OccupancyGrid", t.map_std.qos)?,
+        state: ep.writer(&t.state.name, "std_msgs/msg/String", t.state.qos)?,
+    };
+    let mut poll = Poll::new().map_err(|e| ros_error("creating the poll")(e.to_string()))?;
+    for (reader, token) in [
+        (&mut io.imu, IMU),
+        (&mut io.pose, POSE),
+        (&mut io.control, CONTROL),
+    ] {
+        poll.registry()
+            .register(reader, token, Interest::READABLE)
+            .map_err(|e| ros_error("registering a reader")(e.to_string()))?;
+    }
+    let brain = Brain::new(config.clone())?;
+    let (requests, replies, handle) = brain.spawn()?;
+    let mut live = Live {
+        ingest: Ingest::new(config.vibration.clone())?,
+        mission: Mission::new(config.mission.clone()),
+        config,
+        io,
+        ros,
+        brain: requests,
+        counters: Counters::default(),
+        last_map: f64::NEG_INFINITY,
+        last_pose: None,
+        arrived_at: None,
+        gp_observations: 0,
+    };
+    live.log(
+        ros2_client::log::LogLevel::Info,
+        &format!(
+            "listening: IMU {}, pose {} ({}); goals on {}",
+            live.config.topics.imu.name,
+            live.config.topics.pose.name,
+            live.config.topics.pose_type.ros_type(),
+            live.config.topics.goal.name
+        ),
+    );
+    live.publish_state();
+    let mut events = Events::with_capacity(16);
+    let mut result = Ok(());
+    'outer: while !stop.load(Ordering::Relaxed) {
+        if let Err(e) = poll.poll(&mut events, Some(Duration::from_millis(20)))
+            && e.kind() != std::io::ErrorKind::Interrupted
+        {
+            result = Err(ros_error("polling")(e.to_string()));
+            break;
+        }
+        // IMU first: poses pair estimates already made.
+        let mut batch = 0u64;
+        while let Ok(Some(s)) = live.io.imu.try_take_one() {
+            batch += 1;
+            live.on_imu(&s.into_value());
+        }
+        live.counters.imu_batch_max = live.counters.imu_batch_max.max(batch);
+        while let Ok(Some(s)) = live.io.pose.try_take_one() {
+            live.on_pose(&s.into_value());
+        }
+        while let Ok(Some(s)) = live.io.control.try_take_one() {
+            if live.on_control(&s.into_value()) {
+                live.log(ros2_client::log::LogLevel::Info, "shutdown requested");
+                break 'outer;
+            }
+        }
+        while let Ok(reply) = replies.try_recv() {
+            if let Err(e) = live.on_reply(reply) {
+                result = Err(e);
+                break 'outer;
+            }
+        }
+    }
+    live.publish_state();
+    let counters = live.counters.clone();
+    drop(live);
+    let _ = handle.join();
+    result.map(|()| counters)
+}
