@@ -1,5 +1,5 @@
-"""The Rust programs the Python tests compare against: this checkout's `uibo` binary and the
-`uibo-io` examples (`write_sample_mcap`, `plan_json`).
+"""The Rust programs the Python tests compare against: this checkout's `uibo` and `uibo-node`
+binaries and the `uibo-io` examples (`write_sample_mcap`, `plan_json`).
 
 They come from `cargo test --workspace --no-run`, the build `make test` has already done by the
 time the Python tests run (so it is a no-op there): it links the `uibo` binary and the examples
@@ -43,6 +43,11 @@ def uibo_command() -> list[str]:
             pytest.fail(f"UIBO_BIN={given} is not an executable file")
         return [given]
     return [str(_debug_dir() / "uibo")]
+
+
+def node_command() -> list[str]:
+    """This checkout's `uibo-node` binary (crates/uibo-node), built as above."""
+    return [str(_debug_dir() / "uibo-node")]
 
 
 def examples_dir() -> Path:

@@ -188,18 +188,31 @@ impl Brain {
         })
     }
 
-    /// Runs the brain on its own thread until the request channel closes.
-    pub fn spawn(mut self) -> Result<(Sender<Request>, Receiver<Reply>, JoinHandle<()>)> {
+    /// Runs the brain on its own thread until the request channel closes; `wake` (if any) is
+    /// called after each reply is sent, so that a control loop blocked in a poll reads it at
+    /// once.
+    pub fn spawn(
+        mut self,
+        wake: Option<Box<dyn Fn() + Send>>,
+    ) -> Result<(Sender<Request>, Receiver<Reply>, JoinHandle<()>)> {
         let (req_tx, req_rx) = mpsc::channel::<Request>();
         let (rep_tx, rep_rx) = mpsc::channel::<Reply>();
         let handle = std::thread::Builder::new()
             .name("uibo-brain".into())
-            .spawn(move || self.serve(&req_rx, &rep_tx))
+            .spawn(move || {
+                let wake = wake.unwrap_or_else(|| Box::new(|| {}));
+                self.serve(&req_rx, &rep_tx, wake.as_ref())
+            })
             .map_err(|e| NodeError::Thread(e.to_string()))?;
         Ok((req_tx, rep_rx, handle))
     }
 
-    fn serve(&mut self, requests: &Receiver<Request>, replies: &Sender<Reply>) {
+    fn serve(&mut self, requests: &Receiver<Request>, replies: &Sender<Reply>, wake: &dyn Fn()) {
+        let send = |reply: Reply| {
+            let ok = replies.send(reply).is_ok();
+            wake();
+            ok
+        };
         loop {
             let first = match requests.recv_timeout(Duration::from_millis(200)) {
                 Ok(r) => r,
@@ -222,7 +235,7 @@ impl Brain {
             // them (the loop sends them first).
             let (refused, message) = self.observe(&observations);
             if refused > 0 {
-                let _ = replies.send(Reply::Refused {
+                send(Reply::Refused {
                     count: refused,
                     message: message.unwrap_or_default(),
                 });
@@ -237,7 +250,7 @@ impl Brain {
                     },
                     Err(e) => Reply::PlanFailed(e.to_string()),
                 };
-                if replies.send(reply).is_err() {
+                if !send(reply) {
                     return;
                 }
             }
@@ -246,7 +259,7 @@ impl Brain {
                     Ok(m) => Reply::Map(m),
                     Err(e) => Reply::PlanFailed(format!("map: {e}")),
                 };
-                if replies.send(reply).is_err() {
+                if !send(reply) {
                     return;
                 }
             }

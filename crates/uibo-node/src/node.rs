@@ -94,6 +94,11 @@ struct Io {
 const IMU: Token = Token(1);
 const POSE: Token = Token(2);
 const CONTROL: Token = Token(3);
+const BRAIN: Token = Token(4);
+
+/// How often (wall time) the node looks in discovery for writers of another type on its
+/// topics.
+const GRAPH_CHECK: Duration = Duration::from_millis(500);
 
 fn stamp_of(t: f64) -> Time {
     Time::from_nanoseconds((t.max(0.0) * 1e9).round() as u64)
@@ -433,6 +438,47 @@ impl Live {
         )
     }
 
+    /// Writers discovered on the node's subscribed topics with another type than the node
+    /// reads: DDS does not deliver their samples, so each is counted (`wrong-type`) and logged
+    /// once.
+    fn check_writers(&mut self, ep: &Endpoints, seen: &mut std::collections::BTreeSet<String>) {
+        let t = &self.config.topics;
+        let expected = [
+            (
+                dds::dds_topic_name(&t.imu.name),
+                dds::dds_type_name("sensor_msgs/msg/Imu"),
+            ),
+            (
+                dds::dds_topic_name(&t.pose.name),
+                dds::dds_type_name(t.pose_type.ros_type()),
+            ),
+            (
+                dds::dds_topic_name(&t.control.name),
+                dds::dds_type_name("std_msgs/msg/String"),
+            ),
+        ];
+        for w in ep.participant().discovered_writers() {
+            let p = &w.publication_topic_data;
+            let Some((topic, want)) = expected.iter().find(|(name, _)| *name == p.topic_name)
+            else {
+                continue;
+            };
+            if p.type_name == *want || !seen.insert(format!("{:?}", p.key)) {
+                continue;
+            }
+            self.counters
+                .skipped
+                .entry("wrong-type".into())
+                .and_modify(|n| *n += 1)
+                .or_insert(1);
+            let message = format!(
+                "a writer on {topic} publishes {} (the node reads {want}): its messages are not received",
+                p.type_name
+            );
+            self.log(ros2_client::log::LogLevel::Warn, &message);
+        }
+    }
+
     fn publish_state(&self) {
         let goal = self.mission.current();
         let state = State {
@@ -499,8 +545,12 @@ pub fn run(config: NodeConfig, stop: Arc<AtomicBool>) -> Result<Counters> {
             .register(reader, token, Interest::READABLE)
             .map_err(|e| ros_error("registering a reader")(e.to_string()))?;
     }
+    let waker = rustdds::mio1::Waker::new(poll.registry(), BRAIN)
+        .map_err(|e| ros_error("creating the poll's waker")(e.to_string()))?;
     let brain = Brain::new(config.clone())?;
-    let (requests, replies, handle) = brain.spawn()?;
+    let (requests, replies, handle) = brain.spawn(Some(Box::new(move || {
+        let _ = waker.wake();
+    })))?;
     let mut live = Live {
         ingest: Ingest::new(config.vibration.clone())?,
         mission: Mission::new(config.mission.clone()),
@@ -527,6 +577,8 @@ pub fn run(config: NodeConfig, stop: Arc<AtomicBool>) -> Result<Counters> {
     live.publish_state();
     let mut events = Events::with_capacity(16);
     let mut result = Ok(());
+    let mut graph_checked = Instant::now();
+    let mut wrong_writers = std::collections::BTreeSet::new();
     'outer: while !stop.load(Ordering::Relaxed) {
         if let Err(e) = poll.poll(&mut events, Some(Duration::from_millis(20)))
             && e.kind() != std::io::ErrorKind::Interrupted
@@ -555,6 +607,10 @@ pub fn run(config: NodeConfig, stop: Arc<AtomicBool>) -> Result<Counters> {
                 result = Err(e);
                 break 'outer;
             }
+        }
+        if graph_checked.elapsed() >= GRAPH_CHECK {
+            graph_checked = Instant::now();
+            live.check_writers(&ep, &mut wrong_writers);
         }
     }
     live.publish_state();

@@ -1,0 +1,137 @@
+"""ROS 2 message types as Eclipse Cyclone DDS (``cyclonedds`` from PyPI) IDL structs, with the DDS
+type names ROS 2's rmw gives them (``pkg::msg::dds_::Type_``), for the peer that plays the
+robot in ``test_node.py``. Written from the ``.msg`` definitions of ``builtin_interfaces``,
+``std_msgs``, ``geometry_msgs``, ``sensor_msgs``, ``nav_msgs`` and ``rcl_interfaces``.
+
+
+No ``from __future__ import annotations`` here: cyclonedds resolves the field annotations as
+objects.
+"""
+
+from dataclasses import dataclass, field
+
+import cyclonedds.idl as idl
+import cyclonedds.idl.types as t
+
+
+def _zeros(n: int):
+    return field(default_factory=lambda: [0.0] * n)
+
+
+@dataclass
+class Time(idl.IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
+    sec: t.int32 = 0
+    nanosec: t.uint32 = 0
+
+    @staticmethod
+    def of(seconds: float) -> "Time":  # noqa: D102
+        ns = int(round(seconds * 1e9))
+        return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+    def seconds(self) -> float:
+        return self.sec + 1e-9 * self.nanosec
+
+
+@dataclass
+class Header(idl.IdlStruct, typename="std_msgs::msg::dds_::Header_"):
+    stamp: Time = field(default_factory=Time)
+    frame_id: str = ""
+
+
+@dataclass
+class String(idl.IdlStruct, typename="std_msgs::msg::dds_::String_"):
+    data: str = ""
+
+
+@dataclass
+class Vector3(idl.IdlStruct, typename="geometry_msgs::msg::dds_::Vector3_"):
+    x: t.float64 = 0.0
+    y: t.float64 = 0.0
+    z: t.float64 = 0.0
+
+
+@dataclass
+class Point(idl.IdlStruct, typename="geometry_msgs::msg::dds_::Point_"):
+    x: t.float64 = 0.0
+    y: t.float64 = 0.0
+    z: t.float64 = 0.0
+
+
+@dataclass
+class Quaternion(idl.IdlStruct, typename="geometry_msgs::msg::dds_::Quaternion_"):
+    x: t.float64 = 0.0
+    y: t.float64 = 0.0
+    z: t.float64 = 0.0
+    w: t.float64 = 1.0
+
+
+@dataclass
+class Pose(idl.IdlStruct, typename="geometry_msgs::msg::dds_::Pose_"):
+    position: Point = field(default_factory=Point)
+    orientation: Quaternion = field(default_factory=Quaternion)
+
+
+@dataclass
+class PoseStamped(idl.IdlStruct, typename="geometry_msgs::msg::dds_::PoseStamped_"):
+    header: Header = field(default_factory=Header)
+    pose: Pose = field(default_factory=Pose)
+
+
+@dataclass
+class PoseWithCovariance(idl.IdlStruct, typename="geometry_msgs::msg::dds_::PoseWithCovariance_"):
+    pose: Pose = field(default_factory=Pose)
+    covariance: t.array[t.float64, 36] = _zeros(36)
+
+
+@dataclass
+class PoseWithCovarianceStamped(
+    idl.IdlStruct, typename="geometry_msgs::msg::dds_::PoseWithCovarianceStamped_"
+):
+    header: Header = field(default_factory=Header)
+    pose: PoseWithCovariance = field(default_factory=PoseWithCovariance)
+
+
+@dataclass
+class Imu(idl.IdlStruct, typename="sensor_msgs::msg::dds_::Imu_"):
+    header: Header = field(default_factory=Header)
+    orientation: Quaternion = field(default_factory=Quaternion)
+    orientation_covariance: t.array[t.float64, 9] = _zeros(9)
+    angular_velocity: Vector3 = field(default_factory=Vector3)
+    angular_velocity_covariance: t.array[t.float64, 9] = _zeros(9)
+    linear_acceleration: Vector3 = field(default_factory=Vector3)
+    linear_acceleration_covariance: t.array[t.float64, 9] = _zeros(9)
+
+
+@dataclass
+class TruncatedImu(idl.IdlStruct, typename="sensor_msgs::msg::dds_::Imu_"):
+    """Malformed CDR under the IMU's type name: a header and nothing after it (what a
+    publisher built against another definition would send)."""
+
+    header: Header = field(default_factory=Header)
+
+
+@dataclass
+class MapMetaData(idl.IdlStruct, typename="nav_msgs::msg::dds_::MapMetaData_"):
+    map_load_time: Time = field(default_factory=Time)
+    resolution: t.float32 = 0.0
+    width: t.uint32 = 0
+    height: t.uint32 = 0
+    origin: Pose = field(default_factory=Pose)
+
+
+@dataclass
+class OccupancyGrid(idl.IdlStruct, typename="nav_msgs::msg::dds_::OccupancyGrid_"):
+    header: Header = field(default_factory=Header)
+    info: MapMetaData = field(default_factory=MapMetaData)
+    data: t.sequence[t.int8] = field(default_factory=list)
+
+
+@dataclass
+class Log(idl.IdlStruct, typename="rcl_interfaces::msg::dds_::Log_"):
+    stamp: Time = field(default_factory=Time)
+    level: t.uint8 = 0
+    name: str = ""
+    msg: str = ""
+    file: str = ""
+    function: str = ""
+    line: t.uint32 = 0
