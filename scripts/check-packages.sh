@@ -7,11 +7,11 @@
 #
 # This is `cargo package`'s own verification made affordable: that one builds every package
 # separately with the default dev profile (8 minutes and 2 GB more of target/ here, each crate
-# resolving its own dependency features); one `cargo check` of all four with the workspace's
+# resolving its own dependency features); one `cargo check` of all five with the workspace's
 # profile reuses what `cargo clippy` compiled.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-crates=(uibo-core uibo-sim uibo-io uibo-cli)
+crates=(uibo-core uibo-sim uibo-io uibo-node uibo-cli)
 version="$(cargo metadata --format-version 1 --no-deps |
     python3 -c 'import json,sys; print(next(p["version"] for p in json.load(sys.stdin)["packages"] if p["name"]=="uibo-core"))')"
 cargo package --no-verify --allow-dirty --quiet "${crates[@]/#/--package=}"
