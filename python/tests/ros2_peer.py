@@ -156,11 +156,13 @@ def main() -> int:
     ap.add_argument("--rate", type=float, default=8.0, help="simulated seconds per wall second")
     ap.add_argument("--bounds", type=float, nargs=4, default=[0.0, 10.0, 0.0, 10.0])
     ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--node-arg", action="append", default=[],
+                    help="an argument passed on to the node (repeatable)")
     args = ap.parse_args()
 
     report: dict = {"interfaces": only_loopback()}
     rng = random.Random(args.seed)
-    node = subprocess.Popen([args.node, "--config", args.config],
+    node = subprocess.Popen([args.node, "--config", args.config, *args.node_arg],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         run(args, rng, report, node)

@@ -27,6 +27,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rust_builds import node_command
@@ -50,15 +51,16 @@ goal_tolerance = 0.6
 goal_timeout = 60.0
 [map]
 mean_range = [0.0, 1.0]
+[session]
+grid = 20
 """
 
 
-@pytest.fixture(scope="module")
-def report(tmp_path_factory) -> dict:
+def run_peer(tmp: Path, duration: float, *node_args: str) -> dict:
+    """Runs ros2_peer.py (and through it the node) in a new network namespace with only lo."""
     unshare = shutil.which("unshare")
     if unshare is None:
         pytest.fail("unshare (util-linux) is needed to run the node on a loopback-only network")
-    tmp = tmp_path_factory.mktemp("node")
     config = tmp / "node.toml"
     config.write_text(CONFIG)
     out = tmp / "report.json"
@@ -66,13 +68,31 @@ def report(tmp_path_factory) -> dict:
     script = 'ip link set lo up && exec "$0" "$@"'
     cmd = [unshare, "--net", "--", "sh", "-c", script, sys.executable, str(HERE / "ros2_peer.py"),
            "--node", node_command()[0], "--config", str(config), "--report", str(out),
-           "--duration", str(DURATION), "--rate", str(RATE),
+           "--duration", str(duration), "--rate", str(RATE),
            "--bounds", *map(str, BOUNDS)]
+    for a in node_args:
+        cmd.append(f"--node-arg={a}")
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0 and out.exists(), (done.stdout[-3000:], done.stderr[-3000:])
     r = json.loads(out.read_text())
     assert r["node_exit"] == 0, r["node_stderr"]
     assert r["node_counters"] is not None, r["node_stdout"]
+    return r
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory) -> dict:
+    tmp = tmp_path_factory.mktemp("node")
+    r = run_peer(tmp, DURATION, "--out", str(tmp / "session"))
+    r["session"] = str(tmp / "session")
+    return r
+
+
+@pytest.fixture(scope="module")
+def resumed(report, tmp_path_factory) -> dict:
+    tmp = tmp_path_factory.mktemp("resumed")
+    r = run_peer(tmp, 40.0, "--resume", report["session"], "--out", str(tmp / "session"))
+    r["session"] = str(tmp / "session")
     return r
 
 
@@ -163,3 +183,83 @@ def test_bad_input_is_counted_logged_and_survived(report):
     midway = 100.0 + DURATION / 2
     assert any(g["t"] > midway + 5 for g in report["goals"])
     assert report["node_counters"]["resets"] == 0, "one pose from the future is no jump"
+
+
+def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
+    lines = path.read_text().splitlines()
+    return lines[0].split(","), np.array([[float(v) for v in line.split(",")] for line in lines[1:]])
+
+
+def expected_se_posterior(obs: np.ndarray, points: np.ndarray, lengthscale: float,
+                          signal_std: float, noise_std: float, mean: float):
+    """The uncertain-input GP's latent posterior at deterministic points, from the formulas
+    (expected SE kernel between N(u_i, S_i), sf² on the same-input diagonal), in numpy."""
+    u = obs[:, 1:3]
+    S = np.stack([[[r[3], r[4]], [r[4], r[5]]] for r in obs])
+    z = obs[:, 6]
+    W = np.eye(2) * lengthscale ** 2
+    sf2 = signal_std ** 2
+    n = len(z)
+    K = np.empty((n, n))
+    for i in range(n):
+        C = S[i] + S
+        d = u[i] - u
+        A = W + C
+        quad = np.einsum("ni,nij,nj->n", d, np.linalg.inv(A), d)
+        det = np.linalg.det(np.eye(2) + np.linalg.solve(W, C.transpose(1, 2, 0)).transpose(2, 0, 1))
+        K[i] = sf2 * np.exp(-0.5 * quad) / np.sqrt(det)
+    K[np.diag_indices(n)] = sf2
+    Ky = K + noise_std ** 2 * np.eye(n)
+    kstar = np.empty((len(points), n))
+    Ainv = np.linalg.inv(W + S)
+    dets = np.sqrt(np.linalg.det(np.eye(2) + np.linalg.solve(W, S.transpose(1, 2, 0)).transpose(2, 0, 1)))
+    for j, x in enumerate(points):
+        d = x - u
+        kstar[j] = sf2 * np.exp(-0.5 * np.einsum("ni,nij,nj->n", d, Ainv, d)) / dets
+    alpha = np.linalg.solve(Ky, z - mean)
+    mu = mean + kstar @ alpha
+    var = sf2 - np.einsum("jn,nj->j", kstar, np.linalg.solve(Ky, kstar.T))
+    return mu, np.sqrt(np.maximum(var, 0.0))
+
+
+def test_the_session_is_written_on_shutdown_in_replays_formats(report):
+    session = Path(report["session"])
+    names, obs = read_csv(session / "observations.csv")
+    assert names == ["t", "x", "y", "cov_xx", "cov_xy", "cov_yy", "vibration"]
+    c = report["node_counters"]
+    assert len(obs) == c["observations"] - c["refused"]
+    assert np.all(np.diff(obs[:, 0]) > 0), "in time order"
+    names, grid = read_csv(session / "map.csv")
+    assert names == ["x", "y", "uncertain_mean", "uncertain_std"]
+    assert len(grid) == 20 * 20
+    # the map is the uncertain-input GP on exactly these observations (numpy, from the formulas)
+    mu, sd = expected_se_posterior(obs, grid[:, :2], 1.5, 0.2, 0.05, 0.45)
+    np.testing.assert_allclose(grid[:, 2], mu, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(grid[:, 3], sd, rtol=0, atol=1e-6)
+    # on the published grid's cells (the same 0.5 m cells over the same box) the last map
+    # published is the session's map up to the observations made after it
+    published = np.array(report["map"]["data"]) / 100.0
+    assert np.mean(np.abs(published - np.clip(grid[:, 2], 0, 1)) <= 0.02) > 0.9
+    # map.mcap is a valid MCAP file with the replay's three channels
+    from mcap.reader import make_reader
+
+    with open(session / "map.mcap", "rb") as f:
+        reader = make_reader(f)
+        topics = {ch.topic for ch in reader.get_summary().channels.values()}
+    assert topics == {"/map", "/observations", "/path"}
+
+
+def test_resume_starts_from_the_saved_session(report, resumed):
+    _, first = read_csv(Path(report["session"]) / "observations.csv")
+    _, second = read_csv(Path(resumed["session"]) / "observations.csv")
+    c = resumed["node_counters"]
+    assert c["resumed"] == len(first)
+    assert len(second) == len(first) + c["observations"] - c["refused"]
+    # the saved observations come first, bit for bit
+    assert (Path(resumed["session"]) / "observations.csv").read_text().startswith(
+        (Path(report["session"]) / "observations.csv").read_text())
+    np.testing.assert_array_equal(second[: len(first)], first)
+    # with observations in the GP from the start, the first goal is planned, not the centre
+    goals = resumed["goals"]
+    assert goals and (goals[0]["x"], goals[0]["y"]) != (5.0, 5.0)
+    assert any("resumed" in line for line in resumed["rosout"])

@@ -19,6 +19,7 @@ pub mod replay;
 pub mod results;
 pub mod ros2;
 pub mod run;
+pub mod session;
 pub mod simulate_bag;
 
 pub use error::{Error, Result};

@@ -812,7 +812,7 @@ pub fn write_outputs(report: &ReplayReport, out: &Path) -> Result<()> {
     Ok(())
 }
 
-fn write_observations(path: &Path, observations: &[FieldObservation]) -> Result<()> {
+pub(crate) fn write_observations(path: &Path, observations: &[FieldObservation]) -> Result<()> {
     let mut s = String::from("t,x,y,cov_xx,cov_xy,cov_yy,vibration\n");
     for o in observations {
         let p = o.pose;
@@ -855,6 +855,10 @@ pub struct FieldMap {
 }
 
 impl FieldMap {
+    pub(crate) fn new(grid: MapGrid, columns: Vec<(String, Vec<f64>)>) -> Self {
+        FieldMap { grid, columns }
+    }
+
     /// The cell centres `(grid², 2)`, x varying fastest.
     pub fn points(&self) -> &DMatrix<f64> {
         &self.grid.points
@@ -873,7 +877,7 @@ fn predict_map(models: &[FittedModel], grid: MapGrid) -> Result<FieldMap> {
     Ok(FieldMap { grid, columns })
 }
 
-fn write_map_csv(path: &Path, map: &FieldMap) -> Result<()> {
+pub(crate) fn write_map_csv(path: &Path, map: &FieldMap) -> Result<()> {
     let grid = &map.grid;
     let mut s = String::from("x,y");
     for (name, _) in &map.columns {
@@ -973,7 +977,7 @@ fn stamp_of(t: f64) -> u64 {
 /// `standard_std`), `/observations` (foxglove.PointCloud: `x`, `y`, `z` = 0, `vibration` at the
 /// pose means), `/path` (foxglove.PosesInFrame: the pose estimates, at most 10 000 at an even
 /// stride, heading along the path), all at the last observation's time.
-fn write_map_mcap(path: &Path, map: &FieldMap, data: &FieldData) -> Result<()> {
+pub(crate) fn write_map_mcap(path: &Path, map: &FieldMap, data: &FieldData) -> Result<()> {
     let result = (|| -> Result<()> {
         let file = SdkFile::start(
             foxglove::Context::new(),

@@ -64,6 +64,15 @@ pub enum Reply {
     },
     /// The maps.
     Map(MapSnapshot),
+    /// Hyperparameters relearnt off the control path and now in use.
+    Relearnt {
+        /// Observations they were learnt on.
+        observations: usize,
+        /// The new lengthscales, signal std and noise std.
+        params: String,
+    },
+    /// Relearning failed (the previous hyperparameters stay).
+    RelearnFailed(String),
 }
 
 /// The posterior on the map's cells.
@@ -81,12 +90,22 @@ pub struct MapSnapshot {
     pub std: Vec<f64>,
 }
 
+/// A relearn running on a copy of the planner.
+struct Learning {
+    handle: JoinHandle<std::result::Result<Planner<SquaredExponential>, String>>,
+    /// Observations the copy holds.
+    upto: usize,
+}
+
 /// The GP, the planner and the map's cache.
 pub struct Brain {
     config: NodeConfig,
     planner: Planner<SquaredExponential>,
     cells: DMatrix<f64>,
     map: MapCache,
+    observations: Vec<FieldObservation>,
+    learning: Option<Learning>,
+    learnt_at: usize,
 }
 
 impl std::fmt::Debug for Brain {
@@ -122,7 +141,96 @@ impl Brain {
             planner,
             cells,
             map,
+            observations: Vec::new(),
+            learning: None,
+            learnt_at: 0,
         })
+    }
+
+    /// Every observation the GP holds, in order.
+    pub fn observations(&self) -> &[FieldObservation] {
+        &self.observations
+    }
+
+    /// Starts a relearn on a copy of the planner when `planner.relearn_every` more
+    /// observations arrived since the last one (and none is running).
+    fn maybe_relearn(&mut self) {
+        let every = self.config.planner.relearn_every;
+        let n = self.observations.len();
+        if every == 0 || self.learning.is_some() || n < self.learnt_at + every {
+            return;
+        }
+        let mut copy = self.planner.clone();
+        let spawned =
+            std::thread::Builder::new()
+                .name("uibo-learn".into())
+                .spawn(move || match copy.relearn() {
+                    Ok(_) => Ok(copy),
+                    Err(e) => Err(e.to_string()),
+                });
+        if let Ok(handle) = spawned {
+            self.learning = Some(Learning { handle, upto: n });
+            self.learnt_at = n;
+        }
+    }
+
+    /// Takes a finished relearn: the copy gets the observations that arrived meanwhile and
+    /// replaces the planner.
+    fn take_relearnt(&mut self) -> Option<Reply> {
+        if !self.learning.as_ref()?.handle.is_finished() {
+            return None;
+        }
+        let learning = self.learning.take()?;
+        let result = learning
+            .handle
+            .join()
+            .unwrap_or_else(|_| Err("the learning thread panicked".into()));
+        let mut copy = match result {
+            Ok(copy) => copy,
+            Err(e) => return Some(Reply::RelearnFailed(e)),
+        };
+        for o in &self.observations[learning.upto..] {
+            let c = o.pose.cov;
+            let cov = DMatrix::from_row_slice(2, 2, &[c[0], c[1], c[1], c[2]]);
+            if let Err(e) = copy.observe_with_covariance(&[o.pose.x, o.pose.y], &cov, o.vibration) {
+                return Some(Reply::RelearnFailed(e.to_string()));
+            }
+        }
+        let gp = copy.gp();
+        let params = format!(
+            "lengthscales {:?}, signal std {:.4}, noise std {:.4}",
+            gp.kernel().lengthscales(),
+            gp.kernel().signal_std(),
+            gp.noise_std()
+        );
+        self.planner = copy;
+        Some(Reply::Relearnt {
+            observations: learning.upto,
+            params,
+        })
+    }
+
+    /// The posterior mean and std at `points` (rows), for the session's map.
+    pub fn predict(&mut self, points: &DMatrix<f64>) -> Result<(Vec<f64>, Vec<f64>)> {
+        let mut cache = MapCache::new(points)?;
+        let here = [points[(0, 0)], points[(0, 1)]];
+        let v = self.planner.map_values(&here, &mut cache, true, false)?;
+        Ok((
+            v.mean,
+            v.variance.iter().map(|v| v.max(0.0).sqrt()).collect(),
+        ))
+    }
+
+    /// Waits for a running relearn, so that a session is written with the final planner.
+    pub fn settle(&mut self) -> Option<Reply> {
+        while self
+            .learning
+            .as_ref()
+            .is_some_and(|l| !l.handle.is_finished())
+        {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        self.take_relearnt()
     }
 
     /// The planner.
@@ -136,14 +244,18 @@ impl Brain {
         for o in observations {
             let c = o.pose.cov;
             let cov = DMatrix::from_row_slice(2, 2, &[c[0], c[1], c[1], c[2]]);
-            if let Err(e) =
-                self.planner
-                    .observe_with_covariance(&[o.pose.x, o.pose.y], &cov, o.vibration)
+            match self
+                .planner
+                .observe_with_covariance(&[o.pose.x, o.pose.y], &cov, o.vibration)
             {
-                refused.0 += 1;
-                refused.1.get_or_insert_with(|| e.to_string());
+                Ok(()) => self.observations.push(*o),
+                Err(e) => {
+                    refused.0 += 1;
+                    refused.1.get_or_insert_with(|| e.to_string());
+                }
             }
         }
+        self.maybe_relearn();
         refused
     }
 
@@ -194,14 +306,15 @@ impl Brain {
     pub fn spawn(
         mut self,
         wake: Option<Box<dyn Fn() + Send>>,
-    ) -> Result<(Sender<Request>, Receiver<Reply>, JoinHandle<()>)> {
+    ) -> Result<(Sender<Request>, Receiver<Reply>, JoinHandle<Brain>)> {
         let (req_tx, req_rx) = mpsc::channel::<Request>();
         let (rep_tx, rep_rx) = mpsc::channel::<Reply>();
         let handle = std::thread::Builder::new()
             .name("uibo-brain".into())
             .spawn(move || {
                 let wake = wake.unwrap_or_else(|| Box::new(|| {}));
-                self.serve(&req_rx, &rep_tx, wake.as_ref())
+                self.serve(&req_rx, &rep_tx, wake.as_ref());
+                self
             })
             .map_err(|e| NodeError::Thread(e.to_string()))?;
         Ok((req_tx, rep_rx, handle))
@@ -214,7 +327,12 @@ impl Brain {
             ok
         };
         loop {
-            let first = match requests.recv_timeout(Duration::from_millis(200)) {
+            if let Some(reply) = self.take_relearnt()
+                && !send(reply)
+            {
+                return;
+            }
+            let first = match requests.recv_timeout(Duration::from_millis(100)) {
                 Ok(r) => r,
                 Err(RecvTimeoutError::Timeout) => continue,
                 Err(RecvTimeoutError::Disconnected) => return,

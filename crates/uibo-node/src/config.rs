@@ -5,7 +5,8 @@
 use std::path::Path;
 
 use serde::Deserialize;
-use uibo_core::{Gp, GpParams, Planner, PlannerConfig, SquaredExponential};
+use uibo_core::planner::{RelearnPolicy, SparseSwitch};
+use uibo_core::{Gp, GpParams, LearnOptions, Planner, PlannerConfig, SquaredExponential};
 use uibo_sim::vibration::VibrationSettings;
 
 use crate::dds::{Network, Qos};
@@ -32,6 +33,8 @@ pub struct NodeConfig {
     pub mission: MissionSection,
     /// The published roughness map.
     pub map: MapSection,
+    /// What is written when the node stops.
+    pub session: SessionSection,
 }
 
 /// `[ros]`.
@@ -219,6 +222,14 @@ pub struct PlannerSection {
     pub mean: f64,
     /// Seed of the acquisition optimiser's starts.
     pub seed: u64,
+    /// Above this many observations the planner switches to the sparse GP (docs/method.md
+    /// §10), memory `O(M²)` instead of `O(n²)`; 0: never.
+    pub sparse_above: usize,
+    /// The sparse GP's most inducing points `M`.
+    pub max_inducing: usize,
+    /// Relearn the hyperparameters (maximum marginal likelihood, COBYLA) every this many
+    /// observations, on a copy of the planner on a thread of its own; 0: fixed.
+    pub relearn_every: usize,
 }
 
 impl Default for PlannerSection {
@@ -235,6 +246,9 @@ impl Default for PlannerSection {
             noise_std: 0.05,
             mean: 0.5,
             seed: 0,
+            sparse_above: 3000,
+            max_inducing: 1024,
+            relearn_every: 0,
         }
     }
 }
@@ -254,13 +268,28 @@ impl PlannerSection {
             (self.bounds[0][0], self.bounds[0][1]),
             (self.bounds[1][0], self.bounds[1][1]),
         ];
-        let mut pc = PlannerConfig::new(self.gp()?, bounds)
+        let gp = self.gp()?;
+        let sparse = (self.sparse_above > 0).then(|| SparseSwitch {
+            above: self.sparse_above,
+            max_inducing: self.max_inducing,
+            ..SparseSwitch::default()
+        });
+        let mut pc = PlannerConfig::new(gp.clone(), bounds)
             .with_method_name(&self.method)?
             .with_acquisition_name(&self.acquisition)?
             .with_query_std(self.query_std)?
+            .with_sparse(sparse)
             .with_seed(self.seed);
         pc.kappa = self.kappa;
         pc.gamma = self.gamma;
+        if self.relearn_every > 0 {
+            // Never inline (RelearnPolicy::Never): the brain relearns a copy off the control
+            // path (crate::brain).
+            pc = pc.with_learning(
+                LearnOptions::for_gp(&gp).with_restarts(2, self.seed),
+                RelearnPolicy::Never,
+            );
+        }
         Ok(Planner::new(pc)?)
     }
 
@@ -320,6 +349,28 @@ impl Default for MapSection {
     }
 }
 
+/// `[session]`: written when the node stops (docs/node.md), read by `--resume`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SessionSection {
+    /// The folder (`observations.csv`, `map.csv`, `map.mcap`); `--out` overrides it.
+    pub out: std::path::PathBuf,
+    /// Cells per side of the session's map.
+    pub grid: usize,
+    /// The path in `map.mcap` keeps a pose every this many metres.
+    pub path_spacing: f64,
+}
+
+impl Default for SessionSection {
+    fn default() -> Self {
+        SessionSection {
+            out: "uibo-session".into(),
+            grid: 50,
+            path_spacing: 0.25,
+        }
+    }
+}
+
 impl NodeConfig {
     /// Parses `text` (from `origin`, for messages) and checks the values.
     pub fn parse(text: &str, origin: &str) -> Result<Self> {
@@ -364,6 +415,7 @@ impl NodeConfig {
             ("vibration.rate_hz", self.vibration.rate_hz),
             ("vibration.jump_back", self.vibration.jump_back),
             ("vibration.future", self.vibration.future),
+            ("session.path_spacing", self.session.path_spacing),
         ];
         for (key, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -385,6 +437,12 @@ impl NodeConfig {
             && !self.planner.contains(g)
         {
             return bad("mission.first_goal", "lies outside planner.bounds");
+        }
+        if !(1..=uibo_io::mcap_out::MAX_MAP_CELLS).contains(&self.session.grid) {
+            return bad(
+                "session.grid",
+                &format!("must be 1 to {}", uibo_io::mcap_out::MAX_MAP_CELLS),
+            );
         }
         let cells = self.grid_shape();
         if cells.0 * cells.1 > 4_000_000 {

@@ -20,6 +20,12 @@ struct Args {
     /// Print the default configuration and exit.
     #[arg(long)]
     print_config: bool,
+    /// Where the session is written when the node stops (default: `session.out`).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Start from a saved session folder (its observations.csv).
+    #[arg(long)]
+    resume: Option<PathBuf>,
 }
 
 fn main() -> ExitCode {
@@ -45,7 +51,12 @@ fn main() -> ExitCode {
         eprintln!("uibo-node: cannot install the signal handler: {e}");
         return ExitCode::FAILURE;
     }
-    match uibo_node::node::run(config, stop) {
+    let mut run = uibo_node::node::NodeRun::new(config);
+    if let Some(out) = args.out {
+        run.out = out;
+    }
+    run.resume = args.resume;
+    match uibo_node::node::run(run, stop) {
         Ok(counters) => {
             match serde_json::to_string(&counters) {
                 Ok(json) => println!("{json}"),

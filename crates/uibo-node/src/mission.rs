@@ -190,6 +190,14 @@ impl Ingest {
         reset
     }
 
+    /// Ends the stream (the node is stopping): pairs every estimate still waiting against the
+    /// poses so far, as `uibo replay` does at the end of a bag. Returns those observations and
+    /// the unpaired count.
+    pub fn finish(self) -> (Vec<FieldObservation>, u64) {
+        let (out, _, unpaired) = self.pipeline.finish();
+        (out, unpaired)
+    }
+
     /// One IMU sample (vertical acceleration `accel_z` at `t`). Returns the reset it caused.
     pub fn imu(
         &mut self,

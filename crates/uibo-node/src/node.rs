@@ -2,6 +2,7 @@
 //! own thread, goals, maps and state out (docs/node.md).
 
 use std::collections::BTreeMap;
+use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::Sender;
@@ -61,6 +62,32 @@ pub struct Counters {
     /// The most IMU messages taken from the reader in one pass (a backlog indicator: with
     /// the node keeping up it stays near the number arriving between two passes).
     pub imu_batch_max: u64,
+    /// Hyperparameter relearns taken into use.
+    pub relearns: u64,
+    /// Observations read from `--resume`'s session.
+    pub resumed: u64,
+}
+
+/// How to run the node.
+#[derive(Debug, Clone)]
+pub struct NodeRun {
+    /// The configuration.
+    pub config: NodeConfig,
+    /// Where the session is written when the node stops (`session.out` unless overridden).
+    pub out: std::path::PathBuf,
+    /// A session folder to start from: its `observations.csv` is given to the GP first.
+    pub resume: Option<std::path::PathBuf>,
+}
+
+impl NodeRun {
+    /// `config` writing to its `session.out`, not resuming.
+    pub fn new(config: NodeConfig) -> Self {
+        NodeRun {
+            out: config.session.out.clone(),
+            config,
+            resume: None,
+        }
+    }
 }
 
 /// The state topic's JSON.
@@ -126,6 +153,8 @@ struct Live {
     last_pose: Option<PoseSample>,
     arrived_at: Option<Instant>,
     gp_observations: usize,
+    /// The pose estimates every `session.path_spacing` metres, for the session's `/path`.
+    path: Vec<PoseSample>,
 }
 
 impl Live {
@@ -230,6 +259,12 @@ impl Live {
                     let _ = self.brain.send(Request::Observe(observations));
                 }
                 self.last_pose = Some(sample);
+                let far = self.path.last().is_none_or(|p| {
+                    (p.x - sample.x).hypot(p.y - sample.y) >= self.config.session.path_spacing
+                });
+                if far && self.path.last().is_none_or(|p| p.t < sample.t) {
+                    self.path.push(sample);
+                }
                 self.after_pose(&sample);
             }
             Err(s) => self.skip(&s),
@@ -388,6 +423,20 @@ impl Live {
                     &format!("the GP refused {count} observation(s): {message}"),
                 );
             }
+            Reply::Relearnt {
+                observations,
+                params,
+            } => {
+                self.counters.relearns += 1;
+                self.log(
+                    ros2_client::log::LogLevel::Info,
+                    &format!("hyperparameters relearnt on {observations} observations: {params}"),
+                );
+            }
+            Reply::RelearnFailed(message) => self.log(
+                ros2_client::log::LogLevel::Warn,
+                &format!("relearning failed, the hyperparameters stay: {message}"),
+            ),
             Reply::Map(m) => {
                 self.gp_observations = m.observations;
                 self.publish_map(&m)?;
@@ -503,8 +552,31 @@ impl Live {
     }
 }
 
-/// Runs the node until `stop` is set or a `shutdown` command arrives; returns the counters.
-pub fn run(config: NodeConfig, stop: Arc<AtomicBool>) -> Result<Counters> {
+/// Runs the node until `stop` is set or a `shutdown` command arrives, then writes the session
+/// (docs/node.md); returns the counters.
+pub fn run(run: NodeRun, stop: Arc<AtomicBool>) -> Result<Counters> {
+    let NodeRun {
+        config,
+        out,
+        resume,
+    } = run;
+    // The session to resume, read before anything goes on the network.
+    let mut brain = Brain::new(config.clone())?;
+    let mut resumed = 0;
+    if let Some(dir) = &resume {
+        let previous = uibo_io::session::read_observations(&dir.join("observations.csv"))?;
+        let (refused, message) = brain.observe(&previous);
+        if refused > 0 {
+            return Err(NodeError::Config {
+                path: dir.join("observations.csv").display().to_string(),
+                message: format!(
+                    "the GP refused {refused} of its observations: {}",
+                    message.unwrap_or_default()
+                ),
+            });
+        }
+        resumed = previous.len() as u64;
+    }
     let participant = dds::participant(config.ros.domain, config.ros.network)?;
     let ros_error = |context: &str| {
         let context = context.to_string();
@@ -547,7 +619,6 @@ pub fn run(config: NodeConfig, stop: Arc<AtomicBool>) -> Result<Counters> {
     }
     let waker = rustdds::mio1::Waker::new(poll.registry(), BRAIN)
         .map_err(|e| ros_error("creating the poll's waker")(e.to_string()))?;
-    let brain = Brain::new(config.clone())?;
     let (requests, replies, handle) = brain.spawn(Some(Box::new(move || {
         let _ = waker.wake();
     })))?;
@@ -558,12 +629,23 @@ pub fn run(config: NodeConfig, stop: Arc<AtomicBool>) -> Result<Counters> {
         io,
         ros,
         brain: requests,
-        counters: Counters::default(),
+        counters: Counters {
+            resumed,
+            ..Counters::default()
+        },
         last_map: f64::NEG_INFINITY,
         last_pose: None,
         arrived_at: None,
-        gp_observations: 0,
+        gp_observations: resumed as usize,
+        path: Vec::new(),
     };
+    if resumed > 0 {
+        let message = format!(
+            "resumed {resumed} observations from {}",
+            resume.as_deref().unwrap_or(Path::new("")).display()
+        );
+        live.log(ros2_client::log::LogLevel::Info, &message);
+    }
     live.log(
         ros2_client::log::LogLevel::Info,
         &format!(
@@ -614,8 +696,47 @@ pub fn run(config: NodeConfig, stop: Arc<AtomicBool>) -> Result<Counters> {
         }
     }
     live.publish_state();
-    let counters = live.counters.clone();
-    drop(live);
-    let _ = handle.join();
-    result.map(|()| counters)
+    result?;
+    // The end of the stream: the estimates still waiting are paired, the brain gets them, then
+    // the session is written from the brain's final state.
+    let Live {
+        ingest,
+        brain: requests,
+        mut counters,
+        path,
+        config,
+        ..
+    } = live;
+    let (tail, unpaired) = ingest.finish();
+    counters.observations += tail.len() as u64;
+    counters.unpaired = unpaired;
+    let _ = requests.send(Request::Observe(tail));
+    drop(requests);
+    let mut brain = handle
+        .join()
+        .map_err(|_| NodeError::Thread("the planner thread panicked".into()))?;
+    if let Some(Reply::Relearnt { .. }) = brain.settle() {
+        counters.relearns += 1;
+    }
+    let points = uibo_io::session::map_points(config.planner.bounds, config.session.grid)?;
+    let (mean, std) = brain.predict(&points)?;
+    let data = uibo_io::replay::FieldData {
+        observations: brain.observations().to_vec(),
+        track: uibo_sim::field::PoseTrack::new(path),
+        ..Default::default()
+    };
+    uibo_io::session::write_session(
+        &out,
+        &data,
+        config.planner.bounds,
+        config.session.grid,
+        mean,
+        std,
+    )?;
+    eprintln!(
+        "[uibo-node] session written to {} ({} observations)",
+        out.display(),
+        data.observations.len()
+    );
+    Ok(counters)
 }
