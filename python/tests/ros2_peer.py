@@ -44,10 +44,13 @@ from cyclonedds.topic import Topic  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ros2_types import (  # noqa: E402
+    CostmapFilterInfo,
+    DiagnosticArray,
     Header,
     Imu,
     Log,
     OccupancyGrid,
+    PointCloud2,
     PoseStamped,
     PoseWithCovarianceStamped,
     String,
@@ -202,6 +205,11 @@ def run(args, rng: random.Random, report: dict, node: subprocess.Popen) -> None:
     map_r = DataReader(dp, Topic(dp, "rt/uibo/roughness", OccupancyGrid), qos=latched)
     std_r = DataReader(dp, Topic(dp, "rt/uibo/roughness_std", OccupancyGrid), qos=latched)
     state_r = DataReader(dp, Topic(dp, "rt/uibo/state", String), qos=latched)
+    mask_r = DataReader(dp, Topic(dp, "rt/uibo/speed_mask", OccupancyGrid), qos=latched)
+    info_r = DataReader(dp, Topic(dp, "rt/uibo/costmap_filter_info", CostmapFilterInfo),
+                        qos=latched)
+    cloud_r = DataReader(dp, Topic(dp, "rt/uibo/observations", PointCloud2), qos=latched)
+    diag_r = DataReader(dp, Topic(dp, "rt/diagnostics", DiagnosticArray), qos=reliable)
     rosout_r = DataReader(dp, Topic(dp, "rt/rosout", Log),
                           qos=Qos(Policy.Reliability.Reliable(max_blocking_time=1_000_000_000),
                                   Policy.Durability.TransientLocal, Policy.History.KeepLast(1000)))
@@ -231,6 +239,9 @@ def run(args, rng: random.Random, report: dict, node: subprocess.Popen) -> None:
     states: list[dict] = []
     sent = {"imu": 0, "poses": 0, "bad_imu": 0, "nan_pose": 0, "future_pose": 0}
     last_map = None
+    published: list[list[float]] = []  # the pose estimates sent, latest last
+    last = {"mask": None, "info": None, "cloud": None}
+    diagnostics: list[dict] = []
 
     def est() -> tuple[float, float]:
         return robot.x + robot.err[0], robot.y + robot.err[1]
@@ -248,6 +259,18 @@ def run(args, rng: random.Random, report: dict, node: subprocess.Popen) -> None:
         for m in map_r.take(N=10):
             if isinstance(m, OccupancyGrid):
                 last_map = m
+        for name, reader, kind in (("mask", mask_r, OccupancyGrid),
+                                   ("info", info_r, CostmapFilterInfo),
+                                   ("cloud", cloud_r, PointCloud2)):
+            for m in reader.take(N=10):
+                if isinstance(m, kind):
+                    last[name] = m
+        for d in diag_r.take(N=100):
+            if isinstance(d, DiagnosticArray):
+                for st in d.status:
+                    diagnostics.append({"t": t, "level": st.level, "name": st.name,
+                                        "message": st.message,
+                                        "values": {kv.key: kv.value for kv in st.values}})
         for s in state_r.take(N=10):
             if isinstance(s, String):
                 states.append(json.loads(s.data))
@@ -259,6 +282,7 @@ def run(args, rng: random.Random, report: dict, node: subprocess.Popen) -> None:
     t = 100.0
     ex, ey = est()
     pose_w.write(pose_message(t, ex, ey, LOC_STD ** 2))
+    published.append([t, ex, ey])
     sent["poses"] += 1
     start = time.monotonic()
     steps = int(args.duration / IMU_DT)
@@ -275,6 +299,7 @@ def run(args, rng: random.Random, report: dict, node: subprocess.Popen) -> None:
             robot.moved = 0.0
             ex, ey = est()
             pose_w.write(pose_message(t, ex, ey, LOC_STD ** 2))
+            published.append([t, ex, ey])
             sent["poses"] += 1
         if k == steps // 2:
             # The bad input, midway: malformed CDR, a NaN covariance, a pose from the future.
@@ -307,12 +332,14 @@ def run(args, rng: random.Random, report: dict, node: subprocess.Popen) -> None:
         time.sleep(0.05)
     caught_up = time.monotonic() - (deadline - 15)
     # One more pose so that the node publishes a map and state at the very end.
-    pose_w.write(pose_message(final_t + IMU_DT, *est(), LOC_STD ** 2))
+    ex, ey = est()
+    pose_w.write(pose_message(final_t + IMU_DT, ex, ey, LOC_STD ** 2))
+    published.append([final_t + IMU_DT, ex, ey])
     time.sleep(1.0)
-    drain(final_t)
+    drain(final_t + IMU_DT)
     control_w.write(String(data="shutdown"))
     node.wait(timeout=20)
-    drain(final_t)
+    drain(final_t + IMU_DT)
 
     report.update({
         "sent": sent,
@@ -324,9 +351,29 @@ def run(args, rng: random.Random, report: dict, node: subprocess.Popen) -> None:
         "states": states[-3:],
         "rosout": rosout,
         "path": robot.path,
+        "published": published,
         "groups": joined_groups(),
         "bounds": args.bounds,
     })
+    report["diagnostics"] = diagnostics
+    if last["info"] is not None:
+        i = last["info"]
+        report["filter_info"] = {"type": i.type, "mask_topic": i.filter_mask_topic,
+                                 "base": i.base, "multiplier": i.multiplier,
+                                 "frame": i.header.frame_id}
+    if last["mask"] is not None:
+        report["mask"] = {"width": last["mask"].info.width, "height": last["mask"].info.height,
+                          "data": list(last["mask"].data)}
+    if last["cloud"] is not None:
+        c = last["cloud"]
+        raw = bytes(c.data)
+        n = c.width
+        import struct
+        points = [list(struct.unpack_from("<4f", raw, k * c.point_step)) for k in range(n)]
+        report["cloud"] = {"fields": [(f.name, f.offset, f.datatype, f.count) for f in c.fields],
+                           "point_step": c.point_step, "row_step": c.row_step,
+                           "height": c.height, "width": n, "bigendian": c.is_bigendian,
+                           "dense": c.is_dense, "frame": c.header.frame_id, "points": points}
     if last_map is not None:
         info = last_map.info
         report["map"] = {

@@ -135,3 +135,54 @@ class Log(idl.IdlStruct, typename="rcl_interfaces::msg::dds_::Log_"):
     file: str = ""
     function: str = ""
     line: t.uint32 = 0
+
+
+@dataclass
+class CostmapFilterInfo(idl.IdlStruct, typename="nav2_msgs::msg::dds_::CostmapFilterInfo_"):
+    header: Header = field(default_factory=Header)
+    type: t.uint8 = 0
+    filter_mask_topic: str = ""
+    base: t.float32 = 0.0
+    multiplier: t.float32 = 0.0
+
+
+@dataclass
+class PointField(idl.IdlStruct, typename="sensor_msgs::msg::dds_::PointField_"):
+    name: str = ""
+    offset: t.uint32 = 0
+    datatype: t.uint8 = 0
+    count: t.uint32 = 0
+
+
+@dataclass
+class PointCloud2(idl.IdlStruct, typename="sensor_msgs::msg::dds_::PointCloud2_"):
+    header: Header = field(default_factory=Header)
+    height: t.uint32 = 0
+    width: t.uint32 = 0
+    fields: t.sequence[PointField] = field(default_factory=list)
+    is_bigendian: bool = False
+    point_step: t.uint32 = 0
+    row_step: t.uint32 = 0
+    data: t.sequence[t.uint8] = field(default_factory=list)
+    is_dense: bool = False
+
+
+@dataclass
+class KeyValue(idl.IdlStruct, typename="diagnostic_msgs::msg::dds_::KeyValue_"):
+    key: str = ""
+    value: str = ""
+
+
+@dataclass
+class DiagnosticStatus(idl.IdlStruct, typename="diagnostic_msgs::msg::dds_::DiagnosticStatus_"):
+    level: t.uint8 = 0
+    name: str = ""
+    message: str = ""
+    hardware_id: str = ""
+    values: t.sequence[KeyValue] = field(default_factory=list)
+
+
+@dataclass
+class DiagnosticArray(idl.IdlStruct, typename="diagnostic_msgs::msg::dds_::DiagnosticArray_"):
+    header: Header = field(default_factory=Header)
+    status: t.sequence[DiagnosticStatus] = field(default_factory=list)

@@ -20,6 +20,7 @@ error) and below half the prior's RMSE says the map is the terrain, not the prio
 
 from __future__ import annotations
 
+import bisect
 import json
 import math
 import shutil
@@ -53,6 +54,11 @@ goal_timeout = 60.0
 mean_range = [0.0, 1.0]
 [session]
 grid = 20
+[costmap_filter]
+enabled = true
+smooth = 0.4
+rough = 0.8
+min_speed_percent = 30.0
 """
 
 
@@ -134,8 +140,16 @@ def test_goals_are_sent_on_arrival_inside_the_bounds(report):
         assert g["stamp"] <= g["t"] + 1e-6, g
     # the first goal is the box's centre (no observation yet)
     assert (goals[0]["x"], goals[0]["y"]) == (5.0, 5.0)
-    # goals after the first are planned from the robot's own position: they differ
-    assert len({(round(g["x"], 6), round(g["y"], 6)) for g in goals}) >= len(goals) - 1
+    # a goal is never where the robot already is (it would arrive at once and learn nothing):
+    # each lies beyond the tolerance (0.6 m) from the pose estimate it was planned from, the
+    # one whose stamp it carries
+    stamps = [p[0] for p in report["published"]]
+    for g in goals:
+        k = bisect.bisect_left(stamps, g["stamp"] - 1e-6)
+        assert abs(stamps[k] - g["stamp"]) < 1e-6, g
+        _, ex, ey = report["published"][k]
+        if g is not goals[0]:
+            assert math.hypot(g["x"] - ex, g["y"] - ey) > 0.6, (g, report["published"][k])
 
 
 def test_the_published_map_matches_the_peers_terrain(report):
@@ -263,3 +277,40 @@ def test_resume_starts_from_the_saved_session(report, resumed):
     goals = resumed["goals"]
     assert goals and (goals[0]["x"], goals[0]["y"]) != (5.0, 5.0)
     assert any("resumed" in line for line in resumed["rosout"])
+
+
+def test_the_speed_mask_follows_the_mean_map_for_nav2s_speed_filter(report):
+    info = report["filter_info"]
+    assert info == {"type": 1, "mask_topic": "/uibo/speed_mask", "base": 100.0,
+                    "multiplier": -1.0, "frame": "map"}
+    mask = report["mask"]
+    m = report["map"]
+    assert (mask["width"], mask["height"]) == (m["width"], m["height"])
+    # the mean cell is round(100 r): recompute the mask from it, within the rounding of both
+    for mean_cell, mask_cell in zip(m["data"], mask["data"]):
+        r = mean_cell / 100.0
+        expected = 70.0 * min(1.0, max(0.0, (r - 0.4) / 0.4))
+        assert abs(mask_cell - expected) <= 1.0 + 70.0 * 0.005 / 0.4, (mean_cell, mask_cell)
+        assert 0 <= mask_cell <= 70  # Nav2's limit 100 - value stays within [30 %, 100 %]
+    assert max(mask["data"]) > 0, "some ground is rough enough to slow down on"
+
+
+def test_observations_and_diagnostics_are_published(report):
+    cloud = report["cloud"]
+    assert cloud["fields"] == [["x", 0, 7, 1], ["y", 4, 7, 1], ["z", 8, 7, 1],
+                               ["vibration", 12, 7, 1]]
+    assert (cloud["height"], cloud["point_step"]) == (1, 16)
+    assert cloud["row_step"] == 16 * cloud["width"]
+    assert not cloud["bigendian"] and cloud["dense"] and cloud["frame"] == "map"
+    _, obs = read_csv(Path(report["session"]) / "observations.csv")
+    n = cloud["width"]
+    assert 0.8 * len(obs) <= n <= len(obs)
+    expected = np.column_stack([obs[:n, 1], obs[:n, 2], np.zeros(n), obs[:n, 6]])
+    np.testing.assert_array_equal(np.array(cloud["points"], dtype=np.float32),
+                                  expected.astype(np.float32))
+    diags = report["diagnostics"]
+    assert diags and all(d["name"] == "uibo: roughness mapping" for d in diags)
+    assert int(diags[-1]["values"]["imu"]) > 0.9 * report["sent"]["imu"]
+    midway = 100.0 + DURATION / 2
+    assert any(d["level"] == 1 and "skipped" in d["message"] for d in diags if d["t"] >= midway)
+    assert any(d["level"] == 0 for d in diags)

@@ -35,7 +35,7 @@ pub enum Choice {
     /// The acquisition's maximiser.
     Acquisition,
     /// The acquisition chose the robot's own position (within the goal tolerance); the cell of
-    /// the largest posterior std was taken instead.
+    /// the largest posterior std beyond the tolerance was taken instead.
     MostUncertain,
 }
 
@@ -278,7 +278,12 @@ impl Brain {
             return Ok((target, Choice::Acquisition));
         }
         let snapshot = self.map(from.t)?;
+        let tolerance = self.config.mission.goal_tolerance;
+        let far = |k: &usize| {
+            (self.cells[(*k, 0)] - from.x).hypot(self.cells[(*k, 1)] - from.y) > tolerance
+        };
         let best = (0..snapshot.std.len())
+            .filter(far)
             .max_by(|&a, &b| snapshot.std[a].total_cmp(&snapshot.std[b]))
             .unwrap_or(0);
         Ok((
@@ -469,5 +474,64 @@ mod tests {
             let (g, _) = brain.plan(&request).unwrap();
             assert!(config.planner.contains(g), "{g:?}");
         }
+    }
+
+    fn observation(k: usize) -> FieldObservation {
+        let x = 0.5 + 0.37 * (k % 23) as f64;
+        let y = 0.5 + 0.41 * (k % 19) as f64;
+        FieldObservation {
+            t: k as f64,
+            pose: PoseSample {
+                t: k as f64,
+                x,
+                y,
+                cov: [0.01, 0.0, 0.01],
+            },
+            vibration: 0.5 + 0.3 * (0.4 * x).sin() * (0.3 * y).cos(),
+        }
+    }
+
+    /// Relearning runs on a copy: the planner keeps taking observations meanwhile, and the
+    /// relearnt planner that replaces it holds all of them, with new hyperparameters.
+    #[test]
+    fn relearning_happens_on_a_copy_and_keeps_every_observation() {
+        let mut config = NodeConfig::default();
+        config.planner.relearn_every = 30;
+        config.planner.lengthscale = 0.3; // far from the data's
+        let mut brain = Brain::new(config.clone()).unwrap();
+        let before = brain.planner().gp().kernel().lengthscales().to_vec();
+        let obs: Vec<FieldObservation> = (0..45).map(observation).collect();
+        assert_eq!(brain.observe(&obs[..30]).0, 0);
+        assert!(brain.learning.is_some(), "started after 30");
+        // observations keep arriving while it learns
+        assert_eq!(brain.observe(&obs[30..]).0, 0);
+        assert_eq!(brain.planner().gp().kernel().lengthscales(), &before[..]);
+        match brain.settle() {
+            Some(Reply::Relearnt { observations, .. }) => assert_eq!(observations, 30),
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(
+            brain.planner().len(),
+            45,
+            "the 15 made meanwhile were added"
+        );
+        assert_eq!(brain.observations().len(), 45);
+        let after = brain.planner().gp().kernel().lengthscales().to_vec();
+        assert!(after[0] > 2.0 * before[0], "{before:?} -> {after:?}");
+        // the swapped planner's posterior is a fit of the new prior on all 45
+        let (inputs, targets) = brain.planner().observations();
+        let fitted = brain.planner().gp().fit(inputs, targets).unwrap();
+        let m = brain.map(0.0).unwrap();
+        let cells = uibo_core::Inputs::from_points(&brain.cells).unwrap();
+        let p = fitted.predict(&cells).unwrap();
+        for (a, b) in m.mean.iter().zip(p.mean.iter()) {
+            assert!((a - b).abs() < 1e-9, "{a} vs {b}");
+        }
+        // no second relearn before 30 more
+        assert!(brain.learning.is_none());
+        brain.observe(&(45..59).map(observation).collect::<Vec<_>>());
+        assert!(brain.learning.is_none(), "59 < 30 + 30");
+        brain.observe(&[observation(59)]);
+        assert!(brain.learning.is_some(), "60 = 30 + 30");
     }
 }

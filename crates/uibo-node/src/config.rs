@@ -35,6 +35,8 @@ pub struct NodeConfig {
     pub map: MapSection,
     /// What is written when the node stops.
     pub session: SessionSection,
+    /// The Nav2 speed-filter mask.
+    pub costmap_filter: CostmapFilterSection,
 }
 
 /// `[ros]`.
@@ -108,8 +110,12 @@ pub struct TopicsSection {
     pub map_std: TopicSpec,
     /// `std_msgs/msg/String`: the node's state as JSON.
     pub state: TopicSpec,
-    /// `std_msgs/msg/String` commands: `pause`, `resume`, `shutdown`.
+    /// `std_msgs/msg/String` commands: `start`, `pause`, `resume`, `shutdown`.
     pub control: TopicSpec,
+    /// `sensor_msgs/msg/PointCloud2` of every observation (FLOAT32 `x, y, z = 0, vibration`).
+    pub observations: TopicSpec,
+    /// `diagnostic_msgs/msg/DiagnosticArray`.
+    pub diagnostics: TopicSpec,
 }
 
 impl Default for TopicsSection {
@@ -127,6 +133,8 @@ impl Default for TopicsSection {
             map_std: spec("/uibo/roughness_std", Qos::latched(1)),
             state: spec("/uibo/state", Qos::latched(1)),
             control: spec("/uibo/control", Qos::reliable(10)),
+            observations: spec("/uibo/observations", Qos::latched(1)),
+            diagnostics: spec("/diagnostics", Qos::reliable(10)),
         }
     }
 }
@@ -311,6 +319,8 @@ pub struct MissionSection {
     pub first_goal: Option<[f64; 2]>,
     /// Stop sending goals after this many (0: no limit).
     pub max_goals: usize,
+    /// Wait for a `start` command before sending the first goal (the map is made meanwhile).
+    pub start_paused: bool,
 }
 
 impl Default for MissionSection {
@@ -320,6 +330,7 @@ impl Default for MissionSection {
             goal_timeout: 120.0,
             first_goal: None,
             max_goals: 0,
+            start_paused: false,
         }
     }
 }
@@ -346,6 +357,51 @@ impl Default for MapSection {
             mean_range: [0.0, 1.0],
             std_range: [0.0, 0.5],
         }
+    }
+}
+
+/// `[costmap_filter]`: the roughness as a Nav2 speed-filter mask (`nav2_msgs/msg/
+/// CostmapFilterInfo` type 1, speed limit in percent = `100 − mask value`), so that Nav2 slows
+/// down on rough ground: a cell whose posterior mean roughness `r` is at most `smooth` has
+/// value 0 (no limit), one at `rough` or more `100 − min_speed_percent`, linear in between.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CostmapFilterSection {
+    /// Publish the mask and its info.
+    pub enabled: bool,
+    /// The `CostmapFilterInfo` topic (Nav2's `filter_info_topic`; latched).
+    pub info_topic: String,
+    /// The mask's `OccupancyGrid` topic (latched).
+    pub mask_topic: String,
+    /// Roughness at or below which there is no limit.
+    pub smooth: f64,
+    /// Roughness at or above which the limit is `min_speed_percent`.
+    pub rough: f64,
+    /// The slowest speed, in percent of Nav2's maximum, in `(0, 100]`.
+    pub min_speed_percent: f64,
+}
+
+impl Default for CostmapFilterSection {
+    fn default() -> Self {
+        CostmapFilterSection {
+            enabled: false,
+            info_topic: "/uibo/costmap_filter_info".into(),
+            mask_topic: "/uibo/speed_mask".into(),
+            smooth: 0.4,
+            rough: 0.8,
+            min_speed_percent: 30.0,
+        }
+    }
+}
+
+impl CostmapFilterSection {
+    /// The mask value of roughness `r` (see the section's docs); NaN is unknown (`-1`).
+    pub fn mask_value(&self, r: f64) -> i8 {
+        if r.is_nan() {
+            return -1;
+        }
+        let u = ((r - self.smooth) / (self.rough - self.smooth)).clamp(0.0, 1.0);
+        ((100.0 - self.min_speed_percent) * u).round() as i8
     }
 }
 
@@ -438,6 +494,22 @@ impl NodeConfig {
         {
             return bad("mission.first_goal", "lies outside planner.bounds");
         }
+        let f = &self.costmap_filter;
+        if !(f.smooth.is_finite() && f.rough.is_finite() && f.smooth < f.rough) {
+            return bad(
+                "costmap_filter.smooth",
+                &format!(
+                    "smooth {} must be finite and below rough {}",
+                    f.smooth, f.rough
+                ),
+            );
+        }
+        if !(f.min_speed_percent > 0.0 && f.min_speed_percent <= 100.0) {
+            return bad(
+                "costmap_filter.min_speed_percent",
+                &format!("must be in (0, 100], got {}", f.min_speed_percent),
+            );
+        }
         if !(1..=uibo_io::mcap_out::MAX_MAP_CELLS).contains(&self.session.grid) {
             return bad(
                 "session.grid",
@@ -492,6 +564,17 @@ mod tests {
     }
 
     #[test]
+    fn the_speed_mask_is_linear_between_smooth_and_rough() {
+        let f = CostmapFilterSection::default();
+        assert_eq!(f.mask_value(0.1), 0);
+        assert_eq!(f.mask_value(0.4), 0);
+        assert_eq!(f.mask_value(0.6), 35);
+        assert_eq!(f.mask_value(0.8), 70);
+        assert_eq!(f.mask_value(3.0), 70);
+        assert_eq!(f.mask_value(f64::NAN), -1);
+    }
+
+    #[test]
     fn bad_values_are_named() {
         let e = NodeConfig::parse("[planner]\nbounds = [[0, 1], [3, 2]]\n", "t.toml")
             .unwrap_err()
@@ -505,5 +588,13 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("map.resolution"), "{e}");
+        let e = NodeConfig::parse("[costmap_filter]\nsmooth = 1.0\nrough = 0.5\n", "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("costmap_filter.smooth"), "{e}");
+        let e = NodeConfig::parse("[costmap_filter]\nmin_speed_percent = 0\n", "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("min_speed_percent"), "{e}");
     }
 }

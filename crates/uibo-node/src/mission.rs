@@ -532,6 +532,7 @@ mod tests {
             goal_timeout: 10.0,
             first_goal: None,
             max_goals: 3,
+            start_paused: false,
         };
         let mut m = Mission::new(settings);
         let req = m.on_pose(&pose(0.0, 0.0, 0.0)).expect("start");

@@ -116,6 +116,10 @@ struct Io {
     map_mean: RawWriter,
     map_std: RawWriter,
     state: RawWriter,
+    observations: RawWriter,
+    diagnostics: RawWriter,
+    /// The speed mask and its `CostmapFilterInfo`, when `costmap_filter.enabled`.
+    filter: Option<(RawWriter, RawWriter)>,
 }
 
 const IMU: Token = Token(1);
@@ -155,6 +159,12 @@ struct Live {
     gp_observations: usize,
     /// The pose estimates every `session.path_spacing` metres, for the session's `/path`.
     path: Vec<PoseSample>,
+    /// Every observation as FLOAT32 `x, y, 0, vibration` (the observations topic).
+    observed: Vec<f32>,
+    /// Wall time of the last IMU message (for the diagnostics only).
+    last_imu_wall: Option<Instant>,
+    /// Skips counted at the last diagnostics.
+    skipped_at_diagnostics: u64,
 }
 
 impl Live {
@@ -213,6 +223,7 @@ impl Live {
         {
             Ok(reset) => {
                 self.counters.imu += 1;
+                self.last_imu_wall = Some(Instant::now());
                 if let Some(r) = reset {
                     self.reset(&r);
                 }
@@ -256,6 +267,10 @@ impl Live {
                 }
                 if !observations.is_empty() {
                     self.counters.observations += observations.len() as u64;
+                    for o in &observations {
+                        let p = [o.pose.x, o.pose.y, 0.0, o.vibration];
+                        self.observed.extend(p.map(|v| v as f32));
+                    }
                     let _ = self.brain.send(Request::Observe(observations));
                 }
                 self.last_pose = Some(sample);
@@ -324,7 +339,7 @@ impl Live {
         };
         match command.trim() {
             "pause" => self.mission.set_paused(true),
-            "resume" => {
+            "start" | "resume" => {
                 self.mission.set_paused(false);
                 if let Some(p) = self.last_pose {
                     self.after_pose(&p);
@@ -339,7 +354,7 @@ impl Live {
                     .or_insert(1);
                 self.log(
                     ros2_client::log::LogLevel::Warn,
-                    &format!("{topic}: unknown command {other:?} (pause, resume, shutdown)"),
+                    &format!("{topic}: unknown command {other:?} (start, pause, resume, shutdown)"),
                 );
                 return false;
             }
@@ -360,9 +375,13 @@ impl Live {
                 choice,
                 asked: _,
             } => {
+                // Stamped with the pose it was planned from; its timeout counts from the
+                // node's clock now.
                 let from = request.from;
-                let t = self.ingest.clock().max(from.t);
-                let goal = self.mission.sent_goal(target, t);
+                let goal = self
+                    .mission
+                    .sent_goal(target, self.ingest.clock().max(from.t));
+                let t = from.t;
                 let yaw = (target[1] - from.y).atan2(target[0] - from.x);
                 let message = PoseStamped {
                     header: Header {
@@ -472,9 +491,34 @@ impl Live {
         }
     }
 
-    fn publish_map(&self, m: &MapSnapshot) -> Result<()> {
+    fn publish_map(&mut self, m: &MapSnapshot) -> Result<()> {
         let mean = self.grid(m, &m.mean, self.config.map.mean_range);
         let std = self.grid(m, &m.std, self.config.map.std_range);
+        if let Some((mask_writer, _)) = &self.io.filter {
+            let f = &self.config.costmap_filter;
+            let mut mask = mean.clone();
+            mask.data = m.mean.iter().map(|&r| f.mask_value(r)).collect();
+            write(
+                mask_writer,
+                cdr::encode_occupancy_grid(&mask, Endianness::Little),
+                "the speed mask",
+            )?;
+        }
+        let header = Header {
+            stamp: stamp_of(m.t),
+            frame_id: self.config.frames.map.clone(),
+        };
+        write(
+            &self.io.observations,
+            cdr::encode_float_cloud(
+                &header,
+                &["x", "y", "z", "vibration"],
+                &self.observed,
+                Endianness::Little,
+            ),
+            "the observations",
+        )?;
+        self.publish_diagnostics(&header)?;
         write(
             &self.io.map_mean,
             cdr::encode_occupancy_grid(&mean, Endianness::Little),
@@ -528,6 +572,58 @@ impl Live {
         }
     }
 
+    /// One `DiagnosticStatus`: OK, WARN when messages were skipped since the last one or no
+    /// IMU arrived for 2 s of wall time, the counters as values.
+    fn publish_diagnostics(&mut self, header: &Header) -> Result<()> {
+        let skipped: u64 = self.counters.skipped.values().sum();
+        let imu_silent = self
+            .last_imu_wall
+            .is_none_or(|t| t.elapsed() > Duration::from_secs(2));
+        let (level, message) = if imu_silent {
+            (1, "no IMU message for 2 s".to_string())
+        } else if skipped > self.skipped_at_diagnostics {
+            (
+                1,
+                format!(
+                    "{} message(s) skipped since the last report",
+                    skipped - self.skipped_at_diagnostics
+                ),
+            )
+        } else {
+            (0, "mapping".to_string())
+        };
+        self.skipped_at_diagnostics = skipped;
+        let c = &self.counters;
+        let mut values = vec![
+            ("imu".to_string(), c.imu.to_string()),
+            ("poses".into(), c.poses.to_string()),
+            ("observations".into(), c.observations.to_string()),
+            ("goals_sent".into(), c.goals_sent.to_string()),
+            ("goals_reached".into(), c.goals_reached.to_string()),
+            ("goals_timed_out".into(), c.goals_timed_out.to_string()),
+            ("resets".into(), c.resets.to_string()),
+            (
+                "goal_latency_ms_max".into(),
+                format!("{:.3}", c.goal_latency_ms_max),
+            ),
+        ];
+        for (reason, n) in &c.skipped {
+            values.push((format!("skipped_{reason}"), n.to_string()));
+        }
+        let status = cdr::DiagnosticStatus {
+            level,
+            name: format!("{}: roughness mapping", self.config.ros.node_name),
+            message,
+            hardware_id: self.config.ros.node_name.clone(),
+            values,
+        };
+        write(
+            &self.io.diagnostics,
+            cdr::encode_diagnostic_array(header, &[status], Endianness::Little),
+            "the diagnostics",
+        )
+    }
+
     fn publish_state(&self) {
         let goal = self.mission.current();
         let state = State {
@@ -563,6 +659,7 @@ pub fn run(run: NodeRun, stop: Arc<AtomicBool>) -> Result<Counters> {
     // The session to resume, read before anything goes on the network.
     let mut brain = Brain::new(config.clone())?;
     let mut resumed = 0;
+    let mut observed = Vec::new();
     if let Some(dir) = &resume {
         let previous = uibo_io::session::read_observations(&dir.join("observations.csv"))?;
         let (refused, message) = brain.observe(&previous);
@@ -576,6 +673,9 @@ pub fn run(run: NodeRun, stop: Arc<AtomicBool>) -> Result<Counters> {
             });
         }
         resumed = previous.len() as u64;
+        for o in &previous {
+            observed.extend([o.pose.x, o.pose.y, 0.0, o.vibration].map(|v| v as f32));
+        }
     }
     let participant = dds::participant(config.ros.domain, config.ros.network)?;
     let ros_error = |context: &str| {
@@ -606,7 +706,40 @@ pub fn run(run: NodeRun, stop: Arc<AtomicBool>) -> Result<Counters> {
         )?,
         map_std: ep.writer(&t.map_std.name, "nav_msgs/msg/OccupancyGrid", t.map_std.qos)?,
         state: ep.writer(&t.state.name, "std_msgs/msg/String", t.state.qos)?,
+        observations: ep.writer(
+            &t.observations.name,
+            "sensor_msgs/msg/PointCloud2",
+            t.observations.qos,
+        )?,
+        diagnostics: ep.writer(
+            &t.diagnostics.name,
+            "diagnostic_msgs/msg/DiagnosticArray",
+            t.diagnostics.qos,
+        )?,
+        filter: None,
     };
+    let f = &config.costmap_filter;
+    if f.enabled {
+        let latched = crate::dds::Qos::latched(1);
+        let mask = ep.writer(&f.mask_topic, "nav_msgs/msg/OccupancyGrid", latched)?;
+        let info = ep.writer(&f.info_topic, "nav2_msgs/msg/CostmapFilterInfo", latched)?;
+        let message = cdr::CostmapFilterInfo {
+            header: Header {
+                stamp: Time::default(),
+                frame_id: config.frames.map.clone(),
+            },
+            filter_type: 1,
+            filter_mask_topic: f.mask_topic.clone(),
+            base: 100.0,
+            multiplier: -1.0,
+        };
+        write(
+            &info,
+            cdr::encode_costmap_filter_info(&message, Endianness::Little),
+            "the costmap filter info",
+        )?;
+        io.filter = Some((mask, info));
+    }
     let mut poll = Poll::new().map_err(|e| ros_error("creating the poll")(e.to_string()))?;
     for (reader, token) in [
         (&mut io.imu, IMU),
@@ -638,7 +771,17 @@ pub fn run(run: NodeRun, stop: Arc<AtomicBool>) -> Result<Counters> {
         arrived_at: None,
         gp_observations: resumed as usize,
         path: Vec::new(),
+        observed,
+        last_imu_wall: None,
+        skipped_at_diagnostics: 0,
     };
+    if live.config.mission.start_paused {
+        live.mission.set_paused(true);
+        live.log(
+            ros2_client::log::LogLevel::Info,
+            "paused until \"start\" on the control topic",
+        );
+    }
     if resumed > 0 {
         let message = format!(
             "resumed {resumed} observations from {}",

@@ -664,6 +664,108 @@ pub fn encode_occupancy_grid(m: &OccupancyGrid, endianness: Endianness) -> Vec<u
     w.into_bytes()
 }
 
+/// `nav2_msgs/msg/CostmapFilterInfo`: which mask a Nav2 costmap filter reads and how
+/// (`type` 1 is the speed filter in percent: limit = `base + multiplier · mask value`).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct CostmapFilterInfo {
+    /// Header.
+    pub header: Header,
+    /// Filter type (0 keep-out, 1 speed limit in percent, 2 absolute speed limit, 3 binary).
+    pub filter_type: u8,
+    /// The mask's topic.
+    pub filter_mask_topic: String,
+    /// Base of the linear map from mask values.
+    pub base: f32,
+    /// Multiplier of the linear map from mask values.
+    pub multiplier: f32,
+}
+
+/// Encodes a `nav2_msgs/msg/CostmapFilterInfo`.
+pub fn encode_costmap_filter_info(m: &CostmapFilterInfo, endianness: Endianness) -> Vec<u8> {
+    let mut w = CdrWriter::new(endianness);
+    w.header(&m.header);
+    w.u8(m.filter_type);
+    w.string(&m.filter_mask_topic);
+    w.f32(m.base);
+    w.f32(m.multiplier);
+    w.into_bytes()
+}
+
+/// A `sensor_msgs/msg/PointCloud2` of one row whose points are FLOAT32 fields `names`, each
+/// point `values.len() / names.len()` consecutive values (little-endian, dense).
+pub fn encode_float_cloud(
+    header: &Header,
+    names: &[&str],
+    values: &[f32],
+    endianness: Endianness,
+) -> Vec<u8> {
+    let fields = names.len().max(1);
+    let points = values.len() / fields;
+    let mut w = CdrWriter::new(endianness);
+    w.header(header);
+    w.u32(1); // height
+    w.u32(points as u32);
+    w.u32(names.len() as u32);
+    for (k, name) in names.iter().enumerate() {
+        w.string(name);
+        w.u32(4 * k as u32); // offset
+        w.u8(7); // FLOAT32
+        w.u32(1); // count
+    }
+    w.u8(u8::from(endianness == Endianness::Big));
+    let step = 4 * names.len() as u32;
+    w.u32(step);
+    w.u32(step * points as u32);
+    let mut data = Vec::with_capacity(values.len() * 4);
+    for v in values.iter().take(points * fields) {
+        match endianness {
+            Endianness::Big => data.extend_from_slice(&v.to_be_bytes()),
+            Endianness::Little => data.extend_from_slice(&v.to_le_bytes()),
+        }
+    }
+    w.bytes(&data);
+    w.u8(1); // is_dense
+    w.into_bytes()
+}
+
+/// `diagnostic_msgs/msg/DiagnosticStatus`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct DiagnosticStatus {
+    /// 0 OK, 1 WARN, 2 ERROR, 3 STALE.
+    pub level: u8,
+    /// What is reported on.
+    pub name: String,
+    /// A summary.
+    pub message: String,
+    /// The hardware (or node) id.
+    pub hardware_id: String,
+    /// Key-value pairs.
+    pub values: Vec<(String, String)>,
+}
+
+/// Encodes a `diagnostic_msgs/msg/DiagnosticArray`.
+pub fn encode_diagnostic_array(
+    header: &Header,
+    status: &[DiagnosticStatus],
+    endianness: Endianness,
+) -> Vec<u8> {
+    let mut w = CdrWriter::new(endianness);
+    w.header(header);
+    w.u32(status.len() as u32);
+    for s in status {
+        w.u8(s.level);
+        w.string(&s.name);
+        w.string(&s.message);
+        w.string(&s.hardware_id);
+        w.u32(s.values.len() as u32);
+        for (k, v) in &s.values {
+            w.string(k);
+            w.string(v);
+        }
+    }
+    w.into_bytes()
+}
+
 /// Encodes a `std_msgs/msg/String`.
 pub fn encode_string(data: &str, endianness: Endianness) -> Vec<u8> {
     let mut w = CdrWriter::new(endianness);
