@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rust_builds import node_command
+from rust_builds import node_command, uibo_command
 
 HERE = Path(__file__).resolve().parent
 BOUNDS = [0.0, 10.0, 0.0, 10.0]
@@ -314,3 +314,68 @@ def test_observations_and_diagnostics_are_published(report):
     midway = 100.0 + DURATION / 2
     assert any(d["level"] == 1 and "skipped" in d["message"] for d in diags if d["t"] >= midway)
     assert any(d["level"] == 0 for d in diags)
+
+
+BAG_CONFIG = """
+[ros]
+network = "loopback"
+[topics]
+imu = { name = "/imu/data", qos = { reliable = true, transient_local = false, depth = 5000 } }
+pose = { name = "/odometry/filtered", qos = { reliable = true, transient_local = false, depth = 1000 } }
+pose_type = "odometry"
+[planner]
+bounds = [[0.0, 30.0], [0.0, 30.0]]
+lengthscale = 3.0
+signal_std = 0.5
+noise_std = 0.05
+mean = 0.5
+[mission]
+start_paused = true
+[session]
+grid = 15
+"""
+
+
+def test_a_bag_replayed_and_the_same_bag_published_to_the_node_make_the_same_observations(tmp_path):
+    """`uibo replay` on a simulated bag, and the same bag published over DDS by Cyclone to the
+    node at 10x real time with the stamps unchanged: the observations are the same to the bit
+    (observations.csv byte for byte), so the map is the same function of them (the session's
+    equals the numpy posterior on replay's observations)."""
+    bag = tmp_path / "sim.mcap"
+    subprocess.run([*uibo_command(), "simulate-bag", "--out", str(bag), "--lanes", "1",
+                    "--single-pass"], check=True, capture_output=True, timeout=300)
+    replayed = tmp_path / "replay"
+    subprocess.run([*uibo_command(), "replay", str(bag), "--imu-topic", "/imu/data",
+                    "--pose-topic", "/odometry/filtered", "--out", str(replayed), "--quiet"],
+                   check=True, capture_output=True, timeout=300)
+    config = tmp_path / "node.toml"
+    config.write_text(BAG_CONFIG)
+    session = tmp_path / "session"
+    report_path = tmp_path / "report.json"
+    unshare = shutil.which("unshare")
+    if unshare is None:
+        pytest.fail("unshare (util-linux) is needed to run the node on a loopback-only network")
+    cmd = [unshare, "--net", "--", "sh", "-c", 'ip link set lo up && exec "$0" "$@"',
+           sys.executable, str(HERE / "ros2_bag_player.py"), "--node", node_command()[0],
+           "--config", str(config), "--bag", str(bag), "--imu-topic", "/imu/data",
+           "--pose-topic", "/odometry/filtered", "--report", str(report_path), "--rate", "10",
+           f"--node-arg=--out={session}"]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0 and report_path.exists(), (done.stdout[-3000:], done.stderr[-3000:])
+    report = json.loads(report_path.read_text())
+    assert report["node_exit"] == 0, report["node_stderr"]
+    c = report["node_counters"]
+    # one 30 m lane at 0.55 m/s, IMU at 200 Hz, odometry at 20 Hz, all delivered
+    assert report["sent"] == {"imu": 10910, "poses": 1091}
+    assert (c["imu"], c["poses"]) == (10910, 1091)
+    assert c["skipped"] == {} and c["resets"] == 0 and c["goals_sent"] == 0
+    assert report["wall_s"] < 54.5 / 10 * 2, "published faster than real time"
+    ours = (session / "observations.csv").read_text()
+    theirs = (replayed / "observations.csv").read_text()
+    assert len(theirs.splitlines()) > 50
+    assert ours == theirs
+    _, obs = read_csv(replayed / "observations.csv")
+    _, grid = read_csv(session / "map.csv")
+    mu, sd = expected_se_posterior(obs, grid[:, :2], 3.0, 0.5, 0.05, 0.5)
+    np.testing.assert_allclose(grid[:, 2], mu, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(grid[:, 3], sd, rtol=0, atol=1e-6)

@@ -55,8 +55,8 @@ use foxglove::messages::{Grid, PointCloud, PosesInFrame};
 pub use uibo_sim::field::{FieldObservation, PoseSample, PoseTrack};
 
 /// The pose sample of a ROS pose with covariance at `t`: the mean's x, y and the x-y block of
-/// the 6×6 covariance (symmetrised).
-fn pose_sample(t: f64, p: &PoseWithCovariance) -> PoseSample {
+/// the 6×6 covariance (symmetrised). `uibo-node` pairs with the same.
+pub fn pose_sample(t: f64, p: &PoseWithCovariance) -> PoseSample {
     let c = &p.covariance;
     PoseSample {
         t,
@@ -64,6 +64,13 @@ fn pose_sample(t: f64, p: &PoseWithCovariance) -> PoseSample {
         y: p.pose.position.y,
         cov: [c[0], 0.5 * (c[1] + c[6]), c[7]],
     }
+}
+
+/// The speed an odometry message reports: the norm `|v|` of its twist's linear velocity.
+/// `uibo-node` uses the same.
+pub fn odometry_speed(m: &crate::ros2::cdr::Odometry) -> f64 {
+    let l = m.twist.twist.linear;
+    (l.x * l.x + l.y * l.y + l.z * l.z).sqrt()
 }
 
 /// What reading a bag produced.
@@ -231,9 +238,7 @@ pub fn read_field_data(args: &ReplayOptions) -> Result<FieldData> {
             }
             BagMessage::Odometry(m) => {
                 let t = stamp_seconds(m.header.stamp, event.log_time);
-                let l = m.twist.twist.linear;
-                let twist = (l.x * l.x + l.y * l.y + l.z * l.z).sqrt();
-                pipeline.push_pose(pose_sample(t, &m.pose), Some(twist));
+                pipeline.push_pose(pose_sample(t, &m.pose), Some(odometry_speed(&m)));
             }
             BagMessage::PoseWithCovarianceStamped(m) => {
                 let t = stamp_seconds(m.header.stamp, event.log_time);

@@ -127,9 +127,25 @@ const POSE: Token = Token(2);
 const CONTROL: Token = Token(3);
 const BRAIN: Token = Token(4);
 
+/// The state is also published this often (wall time), whatever the messages do, so that a
+/// monitor sees the counters move (the maps and the pipeline go by message time only).
+const STATE_HEARTBEAT: Duration = Duration::from_secs(1);
+
 /// How often (wall time) the node looks in discovery for writers of another type on its
 /// topics.
 const GRAPH_CHECK: Duration = Duration::from_millis(500);
+
+/// The header stamp (s) every message the node reads starts with; `-∞` if there is none (the
+/// message is then decoded first, and counted as malformed).
+fn header_stamp(raw: &RawCdr) -> f64 {
+    let Ok(mut r) = cdr::CdrReader::new(&raw.0) else {
+        return f64::NEG_INFINITY;
+    };
+    match (r.i32("header.stamp.sec"), r.u32("header.stamp.nanosec")) {
+        (Ok(sec), Ok(nanosec)) => Time { sec, nanosec }.seconds(),
+        _ => f64::NEG_INFINITY,
+    }
+}
 
 fn stamp_of(t: f64) -> Time {
     Time::from_nanoseconds((t.max(0.0) * 1e9).round() as u64)
@@ -239,8 +255,11 @@ impl Live {
                 cdr::decode_pose_with_covariance_stamped(&raw.0).map(|m| (m.header, m.pose, None))
             }
             PoseKind::Odometry => cdr::decode_odometry(&raw.0).map(|m| {
-                let v = m.twist.twist.linear;
-                (m.header, m.pose, Some(v.x.hypot(v.y)))
+                (
+                    m.header.clone(),
+                    m.pose,
+                    Some(uibo_io::replay::odometry_speed(&m)),
+                )
             }),
         };
         let (header, pose, twist) = match decoded {
@@ -252,13 +271,8 @@ impl Live {
                 });
             }
         };
-        let c = &pose.covariance;
-        let sample = PoseSample {
-            t: header.stamp.seconds(),
-            x: pose.pose.position.x,
-            y: pose.pose.position.y,
-            cov: [c[0], 0.5 * (c[1] + c[6]), c[7]],
-        };
+        // The pairing `uibo replay` does on bags, bit for bit.
+        let sample = uibo_io::replay::pose_sample(header.stamp.seconds(), &pose);
         match self.ingest.pose(&topic, sample, twist) {
             Ok((observations, reset)) => {
                 self.counters.poses += 1;
@@ -803,6 +817,7 @@ pub fn run(run: NodeRun, stop: Arc<AtomicBool>) -> Result<Counters> {
     let mut events = Events::with_capacity(16);
     let mut result = Ok(());
     let mut graph_checked = Instant::now();
+    let mut state_published = Instant::now();
     let mut wrong_writers = std::collections::BTreeSet::new();
     'outer: while !stop.load(Ordering::Relaxed) {
         if let Err(e) = poll.poll(&mut events, Some(Duration::from_millis(20)))
@@ -811,15 +826,27 @@ pub fn run(run: NodeRun, stop: Arc<AtomicBool>) -> Result<Counters> {
             result = Err(ros_error("polling")(e.to_string()));
             break;
         }
-        // IMU first: poses pair estimates already made.
-        let mut batch = 0u64;
+        // What arrived on both topics, in stamp order (a pose before an IMU sample of the same
+        // stamp, as `uibo replay` reads a bag recorded so), so that each estimate sees the
+        // speed of the poses before it whichever reader delivered first.
+        let mut incoming = Vec::new();
         while let Ok(Some(s)) = live.io.imu.try_take_one() {
-            batch += 1;
-            live.on_imu(&s.into_value());
+            let raw = s.into_value();
+            incoming.push((header_stamp(&raw), 1u8, raw));
         }
+        let batch = incoming.len() as u64;
         live.counters.imu_batch_max = live.counters.imu_batch_max.max(batch);
         while let Ok(Some(s)) = live.io.pose.try_take_one() {
-            live.on_pose(&s.into_value());
+            let raw = s.into_value();
+            incoming.push((header_stamp(&raw), 0u8, raw));
+        }
+        incoming.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        for (_, kind, raw) in incoming {
+            if kind == 0 {
+                live.on_pose(&raw);
+            } else {
+                live.on_imu(&raw);
+            }
         }
         while let Ok(Some(s)) = live.io.control.try_take_one() {
             if live.on_control(&s.into_value()) {
@@ -836,6 +863,10 @@ pub fn run(run: NodeRun, stop: Arc<AtomicBool>) -> Result<Counters> {
         if graph_checked.elapsed() >= GRAPH_CHECK {
             graph_checked = Instant::now();
             live.check_writers(&ep, &mut wrong_writers);
+        }
+        if state_published.elapsed() >= STATE_HEARTBEAT {
+            state_published = Instant::now();
+            live.publish_state();
         }
     }
     live.publish_state();
