@@ -159,6 +159,8 @@ def main() -> int:
     ap.add_argument("--rate", type=float, default=8.0, help="simulated seconds per wall second")
     ap.add_argument("--bounds", type=float, nargs=4, default=[0.0, 10.0, 0.0, 10.0])
     ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--rss-every", type=float, default=0.0,
+                    help="sample the node's resident memory every this many wall seconds")
     ap.add_argument("--node-arg", action="append", default=[],
                     help="an argument passed on to the node (repeatable)")
     args = ap.parse_args()
@@ -288,6 +290,8 @@ def run(args, rng: random.Random, report: dict, node: subprocess.Popen) -> None:
     steps = int(args.duration / IMU_DT)
     imu = Imu(header=Header(frame_id="imu_link"))
     lag_max = 0.0
+    rss: list[dict] = []
+    rss_next = time.monotonic()
     for k in range(steps):
         t = 100.0 + k * IMU_DT
         robot.step(IMU_DT)
@@ -315,6 +319,15 @@ def run(args, rng: random.Random, report: dict, node: subprocess.Popen) -> None:
             wrong_w.write(String(data="not an IMU sample"))
             sent["wrong_type"] = 1
             report["udp"] = udp_bindings()
+        if args.rss_every > 0 and time.monotonic() >= rss_next:
+            rss_next += args.rss_every
+            status = Path(f"/proc/{node.pid}/status").read_text()
+            kb = next(int(line.split()[1]) for line in status.splitlines()
+                      if line.startswith("VmRSS:"))
+            rss.append({"t": t, "rss_mb": kb / 1024,
+                        "observations": states[-1]["gp_observations"] if states else 0,
+                        "goal_latency_ms_max": states[-1]["counters"]["goal_latency_ms_max"]
+                        if states else 0.0})
         if k % 20 == 0:
             drain(t)
             ahead = (t - 100.0) / args.rate - (time.monotonic() - start)
@@ -352,6 +365,7 @@ def run(args, rng: random.Random, report: dict, node: subprocess.Popen) -> None:
         "rosout": rosout,
         "path": robot.path,
         "published": published,
+        "rss": rss,
         "groups": joined_groups(),
         "bounds": args.bounds,
     })
