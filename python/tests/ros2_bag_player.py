@@ -148,16 +148,7 @@ def main() -> int:
         control_w.write(String(data="shutdown"))
         node.wait(timeout=30)
     finally:
-        if node.poll() is None:
-            node.terminate()
-        out, err = node.communicate(timeout=30)
-        report["node_exit"] = node.returncode
-        report["node_stderr"] = err[-4000:]
-        try:
-            report["node_counters"] = json.loads(out.strip().splitlines()[-1])
-        except (ValueError, IndexError):
-            report["node_counters"] = None
-        Path(args.report).write_text(json.dumps(report, indent=1))
+        ros2_peer.end_node(node, report, Path(args.report))
     return 0
 
 

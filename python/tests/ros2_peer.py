@@ -172,22 +172,28 @@ def main() -> int:
     try:
         run(args, rng, report, node)
     finally:
-        if node.poll() is None:
-            node.terminate()
-        try:
-            out, err = node.communicate(timeout=20)
-        except subprocess.TimeoutExpired:
-            node.kill()
-            out, err = node.communicate()
-        report["node_exit"] = node.returncode
-        report["node_stdout"] = out[-4000:]
-        report["node_stderr"] = err[-4000:]
-        try:
-            report["node_counters"] = json.loads(out.strip().splitlines()[-1])
-        except (ValueError, IndexError):
-            report["node_counters"] = None
-        Path(args.report).write_text(json.dumps(report, indent=1))
+        end_node(node, report, Path(args.report))
     return 0
+
+
+def end_node(node: subprocess.Popen, report: dict, path: Path) -> None:
+    """Stops the node if it still runs (SIGTERM, then SIGKILL after 20 s), adds its exit code,
+    output and final counters (the JSON line it prints) to `report` and writes it to `path`."""
+    if node.poll() is None:
+        node.terminate()
+    try:
+        out, err = node.communicate(timeout=20)
+    except subprocess.TimeoutExpired:
+        node.kill()
+        out, err = node.communicate()
+    report["node_exit"] = node.returncode
+    report["node_stdout"] = out[-4000:]
+    report["node_stderr"] = err[-4000:]
+    try:
+        report["node_counters"] = json.loads(out.strip().splitlines()[-1])
+    except (ValueError, IndexError):
+        report["node_counters"] = None
+    path.write_text(json.dumps(report, indent=1))
 
 
 def run(args, rng: random.Random, report: dict, node: subprocess.Popen) -> None:
