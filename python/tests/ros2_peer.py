@@ -44,7 +44,15 @@ from cyclonedds.topic import Topic  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ros2_types import (  # noqa: E402
+    UUID,
     CostmapFilterInfo,
+    FeedbackMessage,
+    GetResultRequest,
+    GetResultResponse,
+    NavigateToPoseFeedback,
+    NavigateToPoseResult,
+    SendGoalRequest,
+    SendGoalResponse,
     DiagnosticArray,
     Header,
     Imu,
@@ -139,6 +147,114 @@ class Robot:
             self.goal[0] - self.x, self.goal[1] - self.y) >= 0.02 else 0.0
 
 
+# action_msgs/msg/GoalStatus
+SUCCEEDED, CANCELED, ABORTED = 4, 5, 6
+
+
+def keep_out(x: float, y: float) -> bool:
+    """Where the action server aborts goals: a corner of the box Nav2 'cannot reach'."""
+    return x > 8.0 and y > 8.0
+
+
+def refused(x: float, y: float) -> bool:
+    """Where the action server rejects goals outright."""
+    return x < 1.5 and y < 1.5
+
+
+class ActionServer:
+    """Nav2's ``navigate_to_pose`` action as ``rmw_cyclonedds`` puts it on DDS (the services'
+    request header echoed in the reply). Accepts goals (rejects those in `refused`), drives
+    the robot to the latest (a new goal preempts: the old one's result is CANCELED), publishes
+    feedback every 0.5 s, succeeds on arrival, aborts goals in `keep_out` after 1 s."""
+
+    def __init__(self, dp, name: str = "navigate_to_pose"):
+        q = Qos(Policy.Reliability.Reliable(max_blocking_time=1_000_000_000),
+                Policy.Durability.Volatile, Policy.History.KeepLast(10))
+        base = f"{name}/_action"
+        self.goal_r = DataReader(dp, Topic(dp, f"rq/{base}/send_goalRequest", SendGoalRequest), qos=q)
+        self.goal_w = DataWriter(dp, Topic(dp, f"rr/{base}/send_goalReply", SendGoalResponse), qos=q)
+        self.result_r = DataReader(dp, Topic(dp, f"rq/{base}/get_resultRequest", GetResultRequest),
+                                   qos=q)
+        self.result_w = DataWriter(dp, Topic(dp, f"rr/{base}/get_resultReply", GetResultResponse),
+                                   qos=q)
+        self.feedback_w = DataWriter(dp, Topic(dp, f"rt/{base}/feedback", FeedbackMessage), qos=q)
+        self.goals: dict[bytes, dict] = {}  # goal id -> {target, status, waiting requests}
+        self.current: bytes | None = None
+        self.next_feedback = 0.0
+        self.feedback_sent = 0
+
+    def ready(self) -> bool:
+        return bool(self.goal_r.get_matched_publications()
+                    and self.result_r.get_matched_publications())
+
+    def finish(self, gid: bytes, status: int, code: int = 0, msg: str = "") -> None:
+        g = self.goals[gid]
+        if g["status"] is None:
+            g["status"], g["code"], g["msg"] = status, code, msg
+        for req in g["waiting"]:
+            self.reply_result(req, g)
+        g["waiting"] = []
+
+    def reply_result(self, req: GetResultRequest, g: dict) -> None:
+        self.result_w.write(GetResultResponse(
+            guid=req.guid, seq_high=req.seq_high, seq_low=req.seq_low, status=g["status"],
+            result=NavigateToPoseResult(error_code=g["code"], error_msg=g["msg"])))
+
+    def poll(self, t: float, robot, record: list) -> None:
+        for req in self.goal_r.take(N=10):
+            if not isinstance(req, SendGoalRequest):
+                continue
+            gid = bytes(req.goal_id.uuid)
+            p = req.goal.pose.pose.position
+            accepted = not refused(p.x, p.y)
+            self.goal_w.write(SendGoalResponse(guid=req.guid, seq_high=req.seq_high,
+                                               seq_low=req.seq_low, accepted=accepted,
+                                               stamp=Time.of(t)))
+            record.append({"t": t, "x": p.x, "y": p.y, "frame": req.goal.pose.header.frame_id,
+                           "stamp": req.goal.pose.header.stamp.seconds(),
+                           "from": [robot.x, robot.y], "accepted": accepted,
+                           "keep_out": keep_out(p.x, p.y), "id": gid.hex()})
+            if not accepted:
+                continue
+            if self.current is not None:
+                self.finish(self.current, CANCELED)
+            self.goals[gid] = {"target": (p.x, p.y), "status": None, "code": 0, "msg": "",
+                               "waiting": [], "since": t}
+            self.current = gid
+            robot.goal = None if keep_out(p.x, p.y) else (p.x, p.y)
+        for req in self.result_r.take(N=10):
+            if not isinstance(req, GetResultRequest):
+                continue
+            g = self.goals.get(bytes(req.goal_id.uuid))
+            if g is None:
+                continue
+            if g["status"] is None:
+                g["waiting"].append(req)
+            else:
+                self.reply_result(req, g)
+
+    def step(self, t: float, robot) -> None:
+        if self.current is None:
+            return
+        g = self.goals[self.current]
+        if g["status"] is not None:
+            return
+        x, y = g["target"]
+        if keep_out(x, y):
+            if t - g["since"] >= 1.0:
+                self.finish(self.current, ABORTED, 104, "goal in a keep-out zone")
+            return
+        d = math.hypot(x - robot.x, y - robot.y)
+        if d < 0.02:
+            self.finish(self.current, SUCCEEDED)
+        elif t >= self.next_feedback:
+            self.next_feedback = t + 0.5
+            self.feedback_w.write(FeedbackMessage(
+                goal_id=UUID(uuid=list(self.current)),
+                feedback=NavigateToPoseFeedback(distance_remaining=d)))
+            self.feedback_sent += 1
+
+
 def pose_message(t: float, x: float, y: float, var: float) -> PoseWithCovarianceStamped:
     m = PoseWithCovarianceStamped(header=Header(stamp=Time.of(t), frame_id="map"))
     m.pose.pose.position.x = x
@@ -159,6 +275,8 @@ def main() -> int:
     ap.add_argument("--rate", type=float, default=8.0, help="simulated seconds per wall second")
     ap.add_argument("--bounds", type=float, nargs=4, default=[0.0, 10.0, 0.0, 10.0])
     ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--action", action="store_true",
+                    help="serve nav2's navigate_to_pose action instead of reading /goal_pose")
     ap.add_argument("--rss-every", type=float, default=0.0,
                     help="sample the node's resident memory every this many wall seconds")
     ap.add_argument("--node-arg", action="append", default=[],
@@ -230,11 +348,16 @@ def run(args, rng: random.Random, report: dict, node: subprocess.Popen) -> None:
     wrong_dp = DomainParticipant(0)
     wrong_w = None
 
+    server = ActionServer(dp) if args.action else None
+
+    def goals_ready() -> bool:
+        return server.ready() if server else len(goal_r.get_matched_publications()) > 0
+
     # Wait for the node's readers (discovery over unicast on loopback).
     deadline = time.monotonic() + 30
     while (len(imu_w.get_matched_subscriptions()) == 0
            or len(pose_w.get_matched_subscriptions()) == 0
-           or len(goal_r.get_matched_publications()) == 0):
+           or not goals_ready()):
         if node.poll() is not None or time.monotonic() > deadline:
             raise SystemExit("the node did not appear within 30 s")
         time.sleep(0.05)
@@ -256,6 +379,8 @@ def run(args, rng: random.Random, report: dict, node: subprocess.Popen) -> None:
 
     def drain(t: float) -> None:
         nonlocal last_map
+        if server:
+            server.poll(t, robot, goals)
         # (After the node leaves, its writers' disposals arrive as InvalidSample: skipped.)
         for g in goal_r.take(N=100):
             if not isinstance(g, PoseStamped):
@@ -301,6 +426,8 @@ def run(args, rng: random.Random, report: dict, node: subprocess.Popen) -> None:
     for k in range(steps):
         t = 100.0 + k * IMU_DT
         robot.step(IMU_DT)
+        if server:
+            server.step(t, robot)
         imu.header.stamp = Time.of(t)
         imu.linear_acceleration.z = GRAVITY + terrain(robot.x, robot.y) * rng.gauss(0, 1)
         imu_w.write(imu)
@@ -372,6 +499,8 @@ def run(args, rng: random.Random, report: dict, node: subprocess.Popen) -> None:
         "path": robot.path,
         "published": published,
         "rss": rss,
+        "feedback_sent": server.feedback_sent if server else 0,
+        "results": {gid.hex(): g["status"] for gid, g in server.goals.items()} if server else {},
         "groups": joined_groups(),
         "bounds": args.bounds,
     })

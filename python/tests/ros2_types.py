@@ -206,3 +206,88 @@ class Odometry(idl.IdlStruct, typename="nav_msgs::msg::dds_::Odometry_"):
     child_frame_id: str = ""
     pose: PoseWithCovariance = field(default_factory=PoseWithCovariance)
     twist: TwistWithCovariance = field(default_factory=TwistWithCovariance)
+
+
+# nav2_msgs/action/NavigateToPose (Jazzy on) as rmw_cyclonedds puts it on DDS: the goal and
+# result services carry a 16-byte request header first (the lower 8 bytes of the client's
+# GUID and the request's sequence number), which the reply echoes.
+
+
+@dataclass
+class Duration(idl.IdlStruct, typename="builtin_interfaces::msg::dds_::Duration_"):
+    sec: t.int32 = 0
+    nanosec: t.uint32 = 0
+
+
+@dataclass
+class UUID(idl.IdlStruct, typename="unique_identifier_msgs::msg::dds_::UUID_"):
+    uuid: t.array[t.uint8, 16] = field(default_factory=lambda: [0] * 16)
+
+
+@dataclass
+class NavigateToPoseGoal(idl.IdlStruct, typename="nav2_msgs::action::dds_::NavigateToPose_Goal_"):
+    pose: PoseStamped = field(default_factory=PoseStamped)
+    behavior_tree: str = ""
+
+
+@dataclass
+class NavigateToPoseResult(idl.IdlStruct,
+                           typename="nav2_msgs::action::dds_::NavigateToPose_Result_"):
+    error_code: t.uint16 = 0
+    error_msg: str = ""
+
+
+@dataclass
+class NavigateToPoseFeedback(idl.IdlStruct,
+                             typename="nav2_msgs::action::dds_::NavigateToPose_Feedback_"):
+    current_pose: PoseStamped = field(default_factory=PoseStamped)
+    navigation_time: Duration = field(default_factory=Duration)
+    estimated_time_remaining: Duration = field(default_factory=Duration)
+    number_of_recoveries: t.int16 = 0
+    distance_remaining: t.float32 = 0.0
+
+
+@dataclass
+class SendGoalRequest(idl.IdlStruct,
+                      typename="nav2_msgs::action::dds_::NavigateToPose_SendGoal_Request_"):
+    guid: t.array[t.uint8, 8] = field(default_factory=lambda: [0] * 8)
+    seq_high: t.int32 = 0
+    seq_low: t.uint32 = 0
+    goal_id: UUID = field(default_factory=UUID)
+    goal: NavigateToPoseGoal = field(default_factory=NavigateToPoseGoal)
+
+
+@dataclass
+class SendGoalResponse(idl.IdlStruct,
+                       typename="nav2_msgs::action::dds_::NavigateToPose_SendGoal_Response_"):
+    guid: t.array[t.uint8, 8] = field(default_factory=lambda: [0] * 8)
+    seq_high: t.int32 = 0
+    seq_low: t.uint32 = 0
+    accepted: bool = False
+    stamp: Time = field(default_factory=Time)
+
+
+@dataclass
+class GetResultRequest(idl.IdlStruct,
+                       typename="nav2_msgs::action::dds_::NavigateToPose_GetResult_Request_"):
+    guid: t.array[t.uint8, 8] = field(default_factory=lambda: [0] * 8)
+    seq_high: t.int32 = 0
+    seq_low: t.uint32 = 0
+    goal_id: UUID = field(default_factory=UUID)
+
+
+@dataclass
+class GetResultResponse(idl.IdlStruct,
+                        typename="nav2_msgs::action::dds_::NavigateToPose_GetResult_Response_"):
+    guid: t.array[t.uint8, 8] = field(default_factory=lambda: [0] * 8)
+    seq_high: t.int32 = 0
+    seq_low: t.uint32 = 0
+    status: t.int8 = 0
+    result: NavigateToPoseResult = field(default_factory=NavigateToPoseResult)
+
+
+@dataclass
+class FeedbackMessage(idl.IdlStruct,
+                      typename="nav2_msgs::action::dds_::NavigateToPose_FeedbackMessage_"):
+    goal_id: UUID = field(default_factory=UUID)
+    feedback: NavigateToPoseFeedback = field(default_factory=NavigateToPoseFeedback)

@@ -62,20 +62,21 @@ min_speed_percent = 30.0
 """
 
 
-def run_peer(tmp: Path, duration: float, *node_args: str) -> dict:
+def run_peer(tmp: Path, duration: float, *node_args: str, config: str = CONFIG,
+             peer_args: tuple[str, ...] = ()) -> dict:
     """Runs ros2_peer.py (and through it the node) in a new network namespace with only lo."""
     unshare = shutil.which("unshare")
     if unshare is None:
         pytest.fail("unshare (util-linux) is needed to run the node on a loopback-only network")
-    config = tmp / "node.toml"
-    config.write_text(CONFIG)
+    path = tmp / "node.toml"
+    path.write_text(config)
     out = tmp / "report.json"
     # ip(8) brings lo up in the new namespace; then the peer replaces the shell.
     script = 'ip link set lo up && exec "$0" "$@"'
     cmd = [unshare, "--net", "--", "sh", "-c", script, sys.executable, str(HERE / "ros2_peer.py"),
-           "--node", node_command()[0], "--config", str(config), "--report", str(out),
+           "--node", node_command()[0], "--config", str(path), "--report", str(out),
            "--duration", str(duration), "--rate", str(RATE),
-           "--bounds", *map(str, BOUNDS)]
+           "--bounds", *map(str, BOUNDS), *peer_args]
     for a in node_args:
         cmd.append(f"--node-arg={a}")
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
@@ -379,3 +380,62 @@ def test_a_bag_replayed_and_the_same_bag_published_to_the_node_make_the_same_obs
     mu, sd = expected_se_posterior(obs, grid[:, :2], 3.0, 0.5, 0.05, 0.5)
     np.testing.assert_allclose(grid[:, 2], mu, rtol=0, atol=1e-8)
     np.testing.assert_allclose(grid[:, 3], sd, rtol=0, atol=1e-6)
+
+
+ACTION_CONFIG = CONFIG.replace("goal_tolerance = 0.6", "goal_tolerance = 0.05") + """
+[navigation]
+mode = "action"
+service_mapping = "cyclone"
+exclusion_radius = 1.0
+"""
+
+
+@pytest.fixture(scope="module")
+def action_report(tmp_path_factory) -> dict:
+    tmp = tmp_path_factory.mktemp("action")
+    return run_peer(tmp, 150.0, "--out", str(tmp / "session"), config=ACTION_CONFIG,
+                    peer_args=("--action",))
+
+
+def test_navigate_to_pose_results_feedback_and_failures(action_report):
+    """Goals through Nav2's NavigateToPose action, served by the Cyclone peer as
+    rmw_cyclonedds maps it (ros2_peer.ActionServer): it rejects goals in one corner, aborts
+    those in another after 1 s, succeeds on arrival and sends feedback on the way. With a goal
+    tolerance of 5 cm the node moves on only when the result arrives."""
+    r = action_report
+    c = r["node_counters"]
+    goals = r["goals"]
+    assert len(goals) >= 10 and all("accepted" in g for g in goals), "all through the action"
+    assert c["goals_sent"] == len(goals)
+    statuses = r["results"]
+    succeeded = sum(1 for s in statuses.values() if s == 4)
+    aborted = sum(1 for s in statuses.values() if s == 6)
+    rejected = sum(1 for g in goals if not g["accepted"])
+    assert aborted + rejected >= 1, "the run met a failure"
+    canceled = sum(1 for s in statuses.values() if s == 5)
+    # every failure the server reported reached the node, and each goal ended once: by its
+    # result, or (rarely, with 5 cm) by the tolerance, after which the next goal preempted it
+    # (the server's CANCELED); the last goal may still be in flight
+    assert c["goals_failed"] == aborted + rejected
+    assert c["goals_timed_out"] == 0
+    ended = c["goals_reached"] + c["goals_failed"]
+    assert ended in (len(goals), len(goals) - 1)
+    assert c["goals_reached"] in (succeeded + canceled, succeeded + canceled - 1,
+                                  succeeded + canceled + 1)
+    assert succeeded >= 0.7 * c["goals_reached"], "mostly ended by the action's result"
+    assert c["feedback"] >= 0.9 * r["feedback_sent"] > 0
+    # a failed goal's surroundings are never planned again
+    failed = [g for g in goals if not g["accepted"] or statuses.get(g["id"]) == 6]
+    for f in failed:
+        later = [g for g in goals if g["t"] > f["t"]]
+        for g in later:
+            assert math.hypot(g["x"] - f["x"], g["y"] - f["y"]) > 1.0, (f, g)
+    x0, x1, y0, y1 = BOUNDS
+    for g in goals:
+        assert x0 <= g["x"] <= x1 and y0 <= g["y"] <= y1 and g["frame"] == "map", g
+    logs = r["rosout"]
+    if aborted:
+        assert any("Aborted (error 104: goal in a keep-out zone)" in line for line in logs)
+    if rejected:
+        assert any("rejected by the server" in line for line in logs)
+    assert any("excluded" in line for line in logs)

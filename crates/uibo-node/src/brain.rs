@@ -25,6 +25,9 @@ pub enum Request {
     Plan(PlanRequest, Instant),
     /// Compute the maps at message time `t`.
     Map(f64),
+    /// Exclude the surroundings of this failed goal (`navigation.exclusion_radius`) from
+    /// later goals.
+    Exclude([f64; 2]),
 }
 
 /// How a planned goal was chosen.
@@ -34,9 +37,12 @@ pub enum Choice {
     First,
     /// The acquisition's maximiser.
     Acquisition,
-    /// The acquisition chose the robot's own position (within the goal tolerance); the cell of
-    /// the largest posterior std beyond the tolerance was taken instead.
+    /// The acquisition chose the robot's own position (nearer than `mission.min_goal_distance`
+    /// and the goal tolerance); the cell of the largest posterior std beyond that was taken.
     MostUncertain,
+    /// The acquisition's maximiser lies near a goal that failed; the map cell of the largest
+    /// acquisition value outside every exclusion (and beyond the tolerance) was taken.
+    OutsideExclusions,
 }
 
 /// What the brain answers.
@@ -106,6 +112,7 @@ pub struct Brain {
     observations: Vec<FieldObservation>,
     learning: Option<Learning>,
     learnt_at: usize,
+    excluded: Vec<[f64; 2]>,
 }
 
 impl std::fmt::Debug for Brain {
@@ -144,6 +151,7 @@ impl Brain {
             observations: Vec::new(),
             learning: None,
             learnt_at: 0,
+            excluded: Vec::new(),
         })
     }
 
@@ -274,22 +282,41 @@ impl Brain {
             .planner
             .suggest_with_covariance(&[from.x, from.y], &cov)?;
         let target = [s.target[0], s.target[1]];
-        if (target[0] - from.x).hypot(target[1] - from.y) > self.config.mission.goal_tolerance {
+        let mission = &self.config.mission;
+        let tolerance = mission.goal_tolerance.max(mission.min_goal_distance);
+        let away = (target[0] - from.x).hypot(target[1] - from.y) > tolerance;
+        if away && self.allowed(target) {
             return Ok((target, Choice::Acquisition));
         }
-        let snapshot = self.map(from.t)?;
-        let tolerance = self.config.mission.goal_tolerance;
-        let far = |k: &usize| {
-            (self.cells[(*k, 0)] - from.x).hypot(self.cells[(*k, 1)] - from.y) > tolerance
+        let here = [from.x, from.y];
+        let (scores, choice) = if away {
+            let v = self.planner.map_values(&here, &mut self.map, false, true)?;
+            (v.acquisition, Choice::OutsideExclusions)
+        } else {
+            (self.map(from.t)?.std, Choice::MostUncertain)
         };
-        let best = (0..snapshot.std.len())
-            .filter(far)
-            .max_by(|&a, &b| snapshot.std[a].total_cmp(&snapshot.std[b]))
+        let usable = |k: &usize| {
+            let c = [self.cells[(*k, 0)], self.cells[(*k, 1)]];
+            (c[0] - from.x).hypot(c[1] - from.y) > tolerance && self.allowed(c)
+        };
+        let best = (0..scores.len())
+            .filter(usable)
+            .max_by(|&a, &b| scores[a].total_cmp(&scores[b]))
             .unwrap_or(0);
-        Ok((
-            [self.cells[(best, 0)], self.cells[(best, 1)]],
-            Choice::MostUncertain,
-        ))
+        Ok(([self.cells[(best, 0)], self.cells[(best, 1)]], choice))
+    }
+
+    /// Whether `p` lies outside every excluded disc.
+    fn allowed(&self, p: [f64; 2]) -> bool {
+        let r = self.config.navigation.exclusion_radius;
+        self.excluded
+            .iter()
+            .all(|e| (p[0] - e[0]).hypot(p[1] - e[1]) > r)
+    }
+
+    /// Excludes the surroundings of the failed goal `target` from later goals.
+    pub fn exclude(&mut self, target: [f64; 2]) {
+        self.excluded.push(target);
     }
 
     /// The posterior mean and std on the map's cells.
@@ -352,6 +379,7 @@ impl Brain {
                     Request::Observe(o) => observations.extend(o),
                     Request::Plan(p, at) => plans.push((p, at)),
                     Request::Map(t) => map = Some(t),
+                    Request::Exclude(target) => self.exclude(target),
                 }
             }
             // Observations made before the plan was asked are in this batch: the plan sees
@@ -533,5 +561,55 @@ mod tests {
         assert!(brain.learning.is_none(), "59 < 30 + 30");
         brain.observe(&[observation(59)]);
         assert!(brain.learning.is_some(), "60 = 30 + 30");
+    }
+
+    /// A goal near a failed one is never planned: the acquisition's maximiser there is
+    /// replaced by the best cell outside every exclusion.
+    #[test]
+    fn excluded_targets_are_not_planned_again() {
+        let config = NodeConfig::default();
+        let mut brain = Brain::new(config.clone()).unwrap();
+        let obs: Vec<FieldObservation> = (0..40).map(observation).collect();
+        brain.observe(&obs);
+        let request = PlanRequest {
+            from: PoseSample {
+                t: 50.0,
+                x: 5.0,
+                y: 5.0,
+                cov: [0.01, 0.0, 0.01],
+            },
+            reason: PlanReason::Start,
+        };
+        let (first, choice) = brain.plan(&request).unwrap();
+        assert_eq!(choice, Choice::Acquisition);
+        brain.exclude(first);
+        let (second, choice) = brain.plan(&request).unwrap();
+        let r = config.navigation.exclusion_radius;
+        assert!((second[0] - first[0]).hypot(second[1] - first[1]) > r);
+        assert_eq!(choice, Choice::OutsideExclusions);
+        // it is the best allowed cell by the acquisition
+        let v = brain
+            .planner
+            .map_values(&[5.0, 5.0], &mut brain.map, false, true)
+            .unwrap();
+        let best_allowed = (0..v.acquisition.len())
+            .filter(|&k| {
+                let c = [brain.cells[(k, 0)], brain.cells[(k, 1)]];
+                (c[0] - first[0]).hypot(c[1] - first[1]) > r
+                    && (c[0] - 5.0).hypot(c[1] - 5.0)
+                        > config
+                            .mission
+                            .goal_tolerance
+                            .max(config.mission.min_goal_distance)
+            })
+            .max_by(|&a, &b| v.acquisition[a].total_cmp(&v.acquisition[b]))
+            .unwrap();
+        assert_eq!(
+            second,
+            [
+                brain.cells[(best_allowed, 0)],
+                brain.cells[(best_allowed, 1)]
+            ]
+        );
     }
 }

@@ -37,6 +37,8 @@ pub struct NodeConfig {
     pub session: SessionSection,
     /// The Nav2 speed-filter mask.
     pub costmap_filter: CostmapFilterSection,
+    /// How goals reach Nav2.
+    pub navigation: NavigationSection,
 }
 
 /// `[ros]`.
@@ -321,6 +323,9 @@ pub struct MissionSection {
     pub max_goals: usize,
     /// Wait for a `start` command before sending the first goal (the map is made meanwhile).
     pub start_paused: bool,
+    /// A planned goal nearer than this (m, and than `goal_tolerance`) to the robot is replaced
+    /// (docs/node.md): standing still posts no estimate, so it would teach the GP nothing.
+    pub min_goal_distance: f64,
 }
 
 impl Default for MissionSection {
@@ -331,6 +336,7 @@ impl Default for MissionSection {
             first_goal: None,
             max_goals: 0,
             start_paused: false,
+            min_goal_distance: 1.0,
         }
     }
 }
@@ -405,6 +411,59 @@ impl CostmapFilterSection {
     }
 }
 
+/// How goals are sent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GoalMode {
+    /// `geometry_msgs/msg/PoseStamped` on `topics.goal` (Nav2's `/goal_pose`).
+    GoalTopic,
+    /// The `nav2_msgs/action/NavigateToPose` action (result and feedback read).
+    Action,
+}
+
+/// The RMW's mapping of services onto DDS (the action's goal and result services).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ServiceMappingName {
+    /// `rmw_cyclonedds_cpp`'s.
+    Cyclone,
+    /// The RPC-over-DDS "enhanced" mapping (`rmw_fastrtps_cpp`).
+    Enhanced,
+    /// The RPC-over-DDS "basic" mapping.
+    Basic,
+}
+
+/// `[navigation]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NavigationSection {
+    /// `"goal-topic"` or `"action"`.
+    pub mode: GoalMode,
+    /// The NavigateToPose action's name.
+    pub action: String,
+    /// The mapping of the Nav2 side's RMW.
+    pub service_mapping: ServiceMappingName,
+    /// The behaviour tree asked for (empty: Nav2's default).
+    pub behavior_tree: String,
+    /// Wall seconds the action server has to accept a goal before it counts as failed.
+    pub accept_timeout: f64,
+    /// A failed goal's surroundings (m) are excluded from later goals.
+    pub exclusion_radius: f64,
+}
+
+impl Default for NavigationSection {
+    fn default() -> Self {
+        NavigationSection {
+            mode: GoalMode::GoalTopic,
+            action: "/navigate_to_pose".into(),
+            service_mapping: ServiceMappingName::Cyclone,
+            behavior_tree: String::new(),
+            accept_timeout: 5.0,
+            exclusion_radius: 1.0,
+        }
+    }
+}
+
 /// `[session]`: written when the node stops (docs/node.md), read by `--resume`.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -468,10 +527,16 @@ impl NodeConfig {
             ("map.period", self.map.period),
             ("mission.goal_tolerance", self.mission.goal_tolerance),
             ("mission.goal_timeout", self.mission.goal_timeout),
+            ("mission.min_goal_distance", self.mission.min_goal_distance),
             ("vibration.rate_hz", self.vibration.rate_hz),
             ("vibration.jump_back", self.vibration.jump_back),
             ("vibration.future", self.vibration.future),
             ("session.path_spacing", self.session.path_spacing),
+            ("navigation.accept_timeout", self.navigation.accept_timeout),
+            (
+                "navigation.exclusion_radius",
+                self.navigation.exclusion_radius,
+            ),
         ];
         for (key, v) in positive {
             if !(v.is_finite() && v > 0.0) {

@@ -7,6 +7,7 @@ pub mod config;
 pub mod dds;
 pub mod error;
 pub mod mission;
+pub mod nav;
 pub mod node;
 
 pub use error::{NodeError, Result};

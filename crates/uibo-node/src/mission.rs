@@ -271,6 +271,8 @@ pub enum Outcome {
     Reached,
     /// Not reached within the timeout.
     TimedOut,
+    /// Navigation reported failure (rejected, aborted, canceled, no answer).
+    Failed,
 }
 
 /// Why a goal is to be planned now.
@@ -377,6 +379,23 @@ impl Mission {
         let reason = reason.unwrap_or(PlanReason::Start);
         self.waiting = true;
         Some(PlanRequest { from: *p, reason })
+    }
+
+    /// Navigation ended the current goal with `outcome` (its result arrived); the next goal is
+    /// planned from `p`, the latest pose. `None` without a current goal, or when no plan is to
+    /// be asked (paused, finished, already asked).
+    pub fn end_current(&mut self, outcome: Outcome, p: Option<&PoseSample>) -> Option<PlanRequest> {
+        let goal = self.current.take()?;
+        self.outcomes.push((goal, outcome));
+        let p = p?;
+        if self.waiting || self.paused || self.finished() {
+            return None;
+        }
+        self.waiting = true;
+        Some(PlanRequest {
+            from: *p,
+            reason: PlanReason::After(goal, outcome),
+        })
     }
 
     /// The planned goal is being sent at message time `t`.
@@ -533,6 +552,7 @@ mod tests {
             first_goal: None,
             max_goals: 3,
             start_paused: false,
+            min_goal_distance: 1.0,
         };
         let mut m = Mission::new(settings);
         let req = m.on_pose(&pose(0.0, 0.0, 0.0)).expect("start");

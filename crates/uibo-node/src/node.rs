@@ -19,10 +19,11 @@ use uibo_io::ros2::cdr::{
 use uibo_sim::field::PoseSample;
 
 use crate::brain::{Brain, Choice, MapSnapshot, Reply, Request, occupancy};
-use crate::config::{NodeConfig, PoseKind};
+use crate::config::{GoalMode, NodeConfig, PoseKind};
 use crate::dds::{self, Endpoints, RawCdr, RawReader, RawWriter};
 use crate::error::{NodeError, Result};
 use crate::mission::{Ingest, Mission, Outcome, Reset, Skip};
+use crate::nav::{NavEvent, Navigator};
 
 /// How many messages of one skip reason are logged one by one before the node logs only every
 /// hundredth (the counters count them all).
@@ -51,6 +52,11 @@ pub struct Counters {
     pub goals_reached: u64,
     /// Goals abandoned after the timeout.
     pub goals_timed_out: u64,
+    /// Goals navigation reported failed (rejected, aborted, canceled, no answer); their
+    /// surroundings are excluded from later goals.
+    pub goals_failed: u64,
+    /// NavigateToPose feedback messages read.
+    pub feedback: u64,
     /// Plans that failed.
     pub plans_failed: u64,
     /// Maps published.
@@ -101,6 +107,8 @@ struct State<'a> {
     goal: Option<[f64; 2]>,
     goal_id: Option<u64>,
     gp_observations: usize,
+    /// NavigateToPose's last feedback (m).
+    distance_remaining: Option<f32>,
     map_frame: &'a str,
     mean_range: [f64; 2],
     std_range: [f64; 2],
@@ -181,6 +189,10 @@ struct Live {
     last_imu_wall: Option<Instant>,
     /// Skips counted at the last diagnostics.
     skipped_at_diagnostics: u64,
+    /// The NavigateToPose client, with `navigation.mode = "action"`.
+    nav: Option<crate::nav::Navigator>,
+    /// The last feedback's distance remaining (m).
+    distance_remaining: Option<f32>,
 }
 
 impl Live {
@@ -314,6 +326,7 @@ impl Live {
         for (goal, outcome) in ended {
             match outcome {
                 Outcome::Reached => self.counters.goals_reached += 1,
+                Outcome::Failed => self.counters.goals_failed += 1,
                 Outcome::TimedOut => {
                     self.counters.goals_timed_out += 1;
                     self.log(
@@ -336,6 +349,46 @@ impl Live {
         if sample.t - self.last_map >= self.config.map.period || self.last_map.is_infinite() {
             self.last_map = sample.t;
             let _ = self.brain.send(Request::Map(sample.t));
+        }
+    }
+
+    /// What the NavigateToPose action reported since the last pass.
+    fn on_navigation(&mut self) {
+        let Some(nav) = &mut self.nav else {
+            return;
+        };
+        for event in nav.poll() {
+            let outcome = match event {
+                NavEvent::Accepted => continue,
+                NavEvent::Feedback(d) => {
+                    self.counters.feedback += 1;
+                    self.distance_remaining = Some(d);
+                    continue;
+                }
+                NavEvent::Succeeded => Outcome::Reached,
+                NavEvent::Failed(why) => {
+                    if let Some(goal) = self.mission.current() {
+                        let _ = self.brain.send(Request::Exclude(goal.target));
+                        let message = format!(
+                            "goal {} at ({:.2}, {:.2}) failed: {why}; its surroundings ({} m) are excluded",
+                            goal.id,
+                            goal.target[0],
+                            goal.target[1],
+                            self.config.navigation.exclusion_radius
+                        );
+                        self.log(ros2_client::log::LogLevel::Warn, &message);
+                    }
+                    Outcome::Failed
+                }
+            };
+            match outcome {
+                Outcome::Reached => self.counters.goals_reached += 1,
+                _ => self.counters.goals_failed += 1,
+            }
+            if let Some(r) = self.mission.end_current(outcome, self.last_pose.as_ref()) {
+                self.arrived_at = Some(Instant::now());
+                let _ = self.brain.send(Request::Plan(r, Instant::now()));
+            }
         }
     }
 
@@ -416,11 +469,31 @@ impl Live {
                         },
                     },
                 };
-                write(
-                    &self.io.goal,
-                    cdr::encode_pose_stamped(&message, Endianness::Little),
-                    "the goal",
-                )?;
+                match &mut self.nav {
+                    Some(nav) => nav.send(crate::nav::PoseStamped {
+                        header: crate::nav::Header {
+                            stamp: crate::nav::Stamp {
+                                sec: message.header.stamp.sec,
+                                nanosec: message.header.stamp.nanosec,
+                            },
+                            frame_id: message.header.frame_id.clone(),
+                        },
+                        pose: crate::nav::Pose {
+                            position: [target[0], target[1], 0.0],
+                            orientation: [
+                                0.0,
+                                0.0,
+                                message.pose.orientation.z,
+                                message.pose.orientation.w,
+                            ],
+                        },
+                    })?,
+                    None => write(
+                        &self.io.goal,
+                        cdr::encode_pose_stamped(&message, Endianness::Little),
+                        "the goal",
+                    )?,
+                }
                 self.counters.goals_sent += 1;
                 if let Some(at) = self.arrived_at.take() {
                     let ms = at.elapsed().as_secs_f64() * 1e3;
@@ -431,6 +504,7 @@ impl Live {
                     Choice::First => "first goal",
                     Choice::Acquisition => "acquisition maximiser",
                     Choice::MostUncertain => "most uncertain cell",
+                    Choice::OutsideExclusions => "best cell outside failed goals",
                 };
                 self.log(
                     ros2_client::log::LogLevel::Info,
@@ -648,6 +722,7 @@ impl Live {
             goal: goal.map(|g| g.target),
             goal_id: goal.map(|g| g.id),
             gp_observations: self.gp_observations,
+            distance_remaining: self.distance_remaining,
             map_frame: &self.config.frames.map,
             mean_range: self.config.map.mean_range,
             std_range: self.config.map.std_range,
@@ -703,9 +778,13 @@ pub fn run(run: NodeRun, stop: Arc<AtomicBool>) -> Result<Counters> {
         .map_err(|e| ros_error("creating the ROS 2 context")(e.to_string()))?;
     let name = NodeName::new("/", &config.ros.node_name)
         .map_err(|e| ros_error("the node name")(format!("{e:?}")))?;
-    let ros = context
+    let mut ros = context
         .new_node(name, NodeOptions::new().enable_rosout(true))
         .map_err(|e| ros_error("creating the ROS 2 node")(format!("{e:?}")))?;
+    let nav = match config.navigation.mode {
+        GoalMode::Action => Some(Navigator::new(&mut ros, &config.navigation)?),
+        GoalMode::GoalTopic => None,
+    };
     let ep = Endpoints::new(participant)?;
     let t = &config.topics;
     let mut io = Io {
@@ -788,6 +867,8 @@ pub fn run(run: NodeRun, stop: Arc<AtomicBool>) -> Result<Counters> {
         observed,
         last_imu_wall: None,
         skipped_at_diagnostics: 0,
+        nav,
+        distance_remaining: None,
     };
     if live.config.mission.start_paused {
         live.mission.set_paused(true);
@@ -848,6 +929,7 @@ pub fn run(run: NodeRun, stop: Arc<AtomicBool>) -> Result<Counters> {
                 live.on_imu(&raw);
             }
         }
+        live.on_navigation();
         while let Ok(Some(s)) = live.io.control.try_take_one() {
             if live.on_control(&s.into_value()) {
                 live.log(ros2_client::log::LogLevel::Info, "shutdown requested");
