@@ -43,6 +43,7 @@ from cyclonedds.sub import DataReader  # noqa: E402
 from cyclonedds.topic import Topic  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from ros2_world import terrain  # noqa: E402
 from ros2_types import (  # noqa: E402
     UUID,
     CostmapFilterInfo,
@@ -72,12 +73,6 @@ SPEED = 0.55  # m/s, inside the estimator's default band [0.4, 0.7]
 LOC_STD = 0.15  # m: stationary std of the localisation error
 LOC_TAU = 5.0  # s: its correlation time (an AMCL estimate wanders, it does not jitter)
 POSE_EVERY = 0.1  # m: AMCL publishes after the robot has moved this far
-
-
-def terrain(x: float, y: float) -> float:
-    """The peer's roughness: the RMS vertical acceleration (m/s^2) felt at (x, y)."""
-    return (0.45 + 0.25 * math.sin(0.6 * x) * math.cos(0.45 * y)
-            + 0.15 * math.exp(-((x - 7.0) ** 2 + (y - 3.0) ** 2) / 4.0))
 
 
 def only_loopback() -> list[str]:

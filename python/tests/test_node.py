@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import bisect
 import json
+import re
 import math
 import shutil
 import subprocess
@@ -31,6 +32,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ros2_world import terrain
 from rust_builds import node_command, uibo_command
 
 HERE = Path(__file__).resolve().parent
@@ -382,7 +384,8 @@ def test_a_bag_replayed_and_the_same_bag_published_to_the_node_make_the_same_obs
     np.testing.assert_allclose(grid[:, 3], sd, rtol=0, atol=1e-6)
 
 
-ACTION_CONFIG = CONFIG.replace("goal_tolerance = 0.6", "goal_tolerance = 0.05") + """
+ACTION_CONFIG = CONFIG.replace("goal_tolerance = 0.6", "goal_tolerance = 0.05").replace(
+    "mean = 0.45", "mean = 0.45\nrelearn_every = 60\n[planner.safety]\nthreshold = 0.75") + """
 [navigation]
 mode = "action"
 service_mapping = "cyclone"
@@ -439,3 +442,26 @@ def test_navigate_to_pose_results_feedback_and_failures(action_report):
     if rejected:
         assert any("rejected by the server" in line for line in logs)
     assert any("excluded" in line for line in logs)
+
+
+def test_relearning_and_path_safety_run_live(action_report):
+    """The action run relearns every 60 observations off the control path and plans with
+    path-aware safety (threshold 0.75 on m + 2 sqrt(v)); the IMU is still taken in full."""
+    r = action_report
+    c = r["node_counters"]
+    assert c["relearns"] >= 1
+    assert any("hyperparameters relearnt on" in line for line in r["rosout"])
+    assert c["imu"] == r["sent"]["imu"]
+    # safe goals: the peer's own terrain along the straight path there stays below the
+    # threshold (the bound holds the true roughness with high probability)
+    pattern = re.compile(r"goal (\d+) \(acquisition maximiser\) at .*, path risk ([0-9.]+)")
+    safe = [int(m.group(1)) for line in r["rosout"] if (m := pattern.search(line))]
+    assert len(safe) >= 5, r["rosout"][-20:]
+    below = 0
+    for gid in safe:
+        g = r["goals"][gid - 1]
+        (x0, y0), (x1, y1) = g["from"], (g["x"], g["y"])
+        worst = max(terrain(x0 + u * (x1 - x0), y0 + u * (y1 - y0))
+                    for u in np.linspace(0.0, 1.0, 50))
+        below += worst <= 0.75
+    assert below >= 0.9 * len(safe), (below, len(safe))

@@ -56,6 +56,10 @@ pub enum Reply {
         target: [f64; 2],
         /// How it was chosen.
         choice: Choice,
+        /// With `planner.safety`, the acquisition goal's path risk `max_t (m + β sqrt(v))` and
+        /// whether it is below the threshold (`None` without safety, and for the fallback
+        /// goals, which are not safety-checked).
+        safety: Option<(f64, bool)>,
         /// When it was asked.
         asked: Instant,
     },
@@ -113,6 +117,7 @@ pub struct Brain {
     learning: Option<Learning>,
     learnt_at: usize,
     excluded: Vec<[f64; 2]>,
+    last_safety: Option<(f64, bool)>,
 }
 
 impl std::fmt::Debug for Brain {
@@ -152,6 +157,7 @@ impl Brain {
             learning: None,
             learnt_at: 0,
             excluded: Vec::new(),
+            last_safety: None,
         })
     }
 
@@ -270,6 +276,7 @@ impl Brain {
     /// The next goal from `request.from`.
     pub fn plan(&mut self, request: &PlanRequest) -> Result<([f64; 2], Choice)> {
         let from = request.from;
+        self.last_safety = None;
         if self.planner.is_empty() {
             return Ok((
                 first_goal(&self.config.mission, &self.config.planner),
@@ -286,6 +293,7 @@ impl Brain {
         let tolerance = mission.goal_tolerance.max(mission.min_goal_distance);
         let away = (target[0] - from.x).hypot(target[1] - from.y) > tolerance;
         if away && self.allowed(target) {
+            self.last_safety = s.risk.map(|r| (r, s.safe));
             return Ok((target, Choice::Acquisition));
         }
         let here = [from.x, from.y];
@@ -397,6 +405,7 @@ impl Brain {
                         request,
                         target,
                         choice,
+                        safety: self.last_safety,
                         asked,
                     },
                     Err(e) => Reply::PlanFailed(e.to_string()),

@@ -6,6 +6,7 @@ use std::path::Path;
 
 use serde::Deserialize;
 use uibo_core::planner::{RelearnPolicy, SparseSwitch};
+use uibo_core::safety::{SafetyMode, SafetyOptions};
 use uibo_core::{Gp, GpParams, LearnOptions, Planner, PlannerConfig, SquaredExponential};
 use uibo_sim::vibration::VibrationSettings;
 
@@ -240,6 +241,66 @@ pub struct PlannerSection {
     /// Relearn the hyperparameters (maximum marginal likelihood, COBYLA) every this many
     /// observations, on a copy of the planner on a thread of its own; 0: fixed.
     pub relearn_every: usize,
+    /// Path-aware safety (docs/method.md): goals whose straight path's upper bound of the
+    /// roughness exceeds a threshold are forbidden or penalised; absent: off.
+    pub safety: Option<SafetySection>,
+}
+
+/// `[planner.safety]`: the upper bound `m + β·sqrt(v)` of the roughness at `samples` points
+/// along the path to a candidate goal (under UIBO, path points are Gaussian, blending the
+/// pose's covariance into the query distribution's) against `threshold`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetySection {
+    /// The threshold `τ` on the path's upper bound.
+    pub threshold: f64,
+    /// The confidence multiplier `β ≥ 0`.
+    pub beta: f64,
+    /// Path samples `S ≥ 1`.
+    pub samples: usize,
+    /// `"forbid"` unsafe goals while a safe one exists, or `"penalty"`.
+    pub mode: SafetyModeName,
+    /// The penalty weight `w` of `"penalty"` (`w · mean max(0, u − τ)²`).
+    pub weight: f64,
+}
+
+/// How unsafe goals are treated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SafetyModeName {
+    /// Never chosen while a safe candidate exists.
+    Forbid,
+    /// Scored down.
+    Penalty,
+}
+
+impl Default for SafetySection {
+    fn default() -> Self {
+        SafetySection {
+            threshold: 0.8,
+            beta: 2.0,
+            samples: 16,
+            mode: SafetyModeName::Forbid,
+            weight: 1.0,
+        }
+    }
+}
+
+impl SafetySection {
+    /// uibo-core's options.
+    pub fn options(&self) -> SafetyOptions {
+        SafetyOptions {
+            threshold: self.threshold,
+            beta: self.beta,
+            samples: self.samples,
+            mode: match self.mode {
+                SafetyModeName::Forbid => SafetyMode::Forbid,
+                SafetyModeName::Penalty => SafetyMode::Penalty {
+                    weight: self.weight,
+                },
+            },
+        }
+    }
 }
 
 impl Default for PlannerSection {
@@ -259,6 +320,7 @@ impl Default for PlannerSection {
             sparse_above: 3000,
             max_inducing: 1024,
             relearn_every: 0,
+            safety: None,
         }
     }
 }
@@ -292,6 +354,9 @@ impl PlannerSection {
             .with_seed(self.seed);
         pc.kappa = self.kappa;
         pc.gamma = self.gamma;
+        if let Some(safety) = &self.safety {
+            pc = pc.with_safety(safety.options());
+        }
         if self.relearn_every > 0 {
             // Never inline (RelearnPolicy::Never): the brain relearns a copy off the control
             // path (crate::brain).
@@ -626,6 +691,19 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("goal_tolerence") && e.contains("t.toml"), "{e}");
+    }
+
+    #[test]
+    fn safety_is_off_unless_its_table_is_given_and_checked_by_the_planner() {
+        assert_eq!(NodeConfig::default().planner.safety, None);
+        let c = NodeConfig::parse("[planner.safety]\nthreshold = 0.7\n", "t.toml").unwrap();
+        let s = c.planner.safety.clone().unwrap();
+        assert_eq!((s.threshold, s.beta, s.samples), (0.7, 2.0, 16));
+        assert!(c.planner.planner().unwrap().config().safety.is_some());
+        let e = NodeConfig::parse("[planner.safety]\nbeta = -1\n", "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("beta"), "{e}");
     }
 
     #[test]

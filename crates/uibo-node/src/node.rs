@@ -57,6 +57,8 @@ pub struct Counters {
     pub goals_failed: u64,
     /// NavigateToPose feedback messages read.
     pub feedback: u64,
+    /// Goals sent with `planner.safety` although no candidate path was safe (the least risky).
+    pub goals_unsafe: u64,
     /// Plans that failed.
     pub plans_failed: u64,
     /// Maps published.
@@ -358,6 +360,11 @@ impl Live {
             return;
         };
         for event in nav.poll() {
+            if self.mission.current().is_none() {
+                // The goal already ended (tolerance or timeout) while its result was on the
+                // way: the next goal will preempt it.
+                continue;
+            }
             let outcome = match event {
                 NavEvent::Accepted => continue,
                 NavEvent::Feedback(d) => {
@@ -440,6 +447,7 @@ impl Live {
                 request,
                 target,
                 choice,
+                safety,
                 asked: _,
             } => {
                 // Stamped with the pose it was planned from; its timeout counts from the
@@ -506,10 +514,22 @@ impl Live {
                     Choice::MostUncertain => "most uncertain cell",
                     Choice::OutsideExclusions => "best cell outside failed goals",
                 };
+                let risk = match safety {
+                    Some((risk, true)) => format!(", path risk {risk:.3}"),
+                    Some((risk, false)) => {
+                        self.counters.goals_unsafe += 1;
+                        format!(", no safe path: the least risky, {risk:.3}")
+                    }
+                    None => String::new(),
+                };
                 self.log(
-                    ros2_client::log::LogLevel::Info,
+                    if matches!(safety, Some((_, false))) {
+                        ros2_client::log::LogLevel::Warn
+                    } else {
+                        ros2_client::log::LogLevel::Info
+                    },
                     &format!(
-                        "goal {} ({how}) at ({:.2}, {:.2})",
+                        "goal {} ({how}) at ({:.2}, {:.2}){risk}",
                         goal.id, target[0], target[1]
                     ),
                 );
