@@ -128,6 +128,11 @@ impl std::fmt::Debug for Brain {
     }
 }
 
+/// The symmetric 2×2 matrix of an x-y covariance `[c_xx, c_xy, c_yy]`.
+fn covariance(c: [f64; 3]) -> DMatrix<f64> {
+    DMatrix::from_row_slice(2, 2, &[c[0], c[1], c[1], c[2]])
+}
+
 /// The centres of the map's cells (row-major, x fastest).
 pub fn cell_centres(config: &NodeConfig) -> DMatrix<f64> {
     let (w, h) = config.grid_shape();
@@ -205,7 +210,7 @@ impl Brain {
         };
         for o in &self.observations[learning.upto..] {
             let c = o.pose.cov;
-            let cov = DMatrix::from_row_slice(2, 2, &[c[0], c[1], c[1], c[2]]);
+            let cov = covariance(c);
             if let Err(e) = copy.observe_with_covariance(&[o.pose.x, o.pose.y], &cov, o.vibration) {
                 return Some(Reply::RelearnFailed(e.to_string()));
             }
@@ -257,7 +262,7 @@ impl Brain {
         let mut refused = (0, None);
         for o in observations {
             let c = o.pose.cov;
-            let cov = DMatrix::from_row_slice(2, 2, &[c[0], c[1], c[1], c[2]]);
+            let cov = covariance(c);
             match self
                 .planner
                 .observe_with_covariance(&[o.pose.x, o.pose.y], &cov, o.vibration)
@@ -284,7 +289,7 @@ impl Brain {
             ));
         }
         let c = from.cov;
-        let cov = DMatrix::from_row_slice(2, 2, &[c[0], c[1], c[1], c[2]]);
+        let cov = covariance(c);
         let s = self
             .planner
             .suggest_with_covariance(&[from.x, from.y], &cov)?;
