@@ -73,6 +73,20 @@ fn bench_gp(c: &mut Criterion) {
             group.bench_with_input(BenchmarkId::new("fit_predict_10k", n), &n, |b, _| {
                 b.iter(|| gp.fit(black_box(&inputs), &z).unwrap().predict(&q).unwrap())
             });
+            // One query with its gradients: the acquisition optimiser's unit of work (a
+            // triangular solve with three right-hand sides).
+            let one = queries(1);
+            group.bench_with_input(
+                BenchmarkId::new("predict_with_gradients_1", n),
+                &n,
+                |b, _| {
+                    b.iter(|| {
+                        fitted
+                            .predict_with_gradients(&[black_box(&one).get(0)])
+                            .unwrap()
+                    })
+                },
+            );
             let (extra, ez) = data(1, gaussian, 7);
             let new = extra.gaussian(0).unwrap();
             group.bench_with_input(BenchmarkId::new("add_one", n), &n, |b, _| {

@@ -18,6 +18,7 @@ use std::str::FromStr;
 use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 
 use crate::acquisition::Objective;
 use crate::error::{Error, Result, check_dim, check_finite};
@@ -333,20 +334,27 @@ pub fn refine_from_scan(
             starts.push(j);
         }
     }
-    for &s in &starts {
-        let x0: Vec<f64> = scan.row(s).iter().copied().collect();
-        let refined = minimize_bounded(
-            |x, g| match objective.value_and_gradient(x, g) {
-                Ok(v) => {
-                    g.iter_mut().for_each(|gq| *gq = -*gq);
-                    -v
-                }
-                Err(_) => f64::INFINITY,
-            },
-            &x0,
-            bounds,
-            &options.local,
-        );
+    // The starts are independent: refined in parallel, then taken in start order, so the
+    // result is the sequential one whatever the number of threads.
+    let refined: Vec<_> = starts
+        .par_iter()
+        .map(|&s| {
+            let x0: Vec<f64> = scan.row(s).iter().copied().collect();
+            minimize_bounded(
+                |x, g| match objective.value_and_gradient(x, g) {
+                    Ok(v) => {
+                        g.iter_mut().for_each(|gq| *gq = -*gq);
+                        -v
+                    }
+                    Err(_) => f64::INFINITY,
+                },
+                &x0,
+                bounds,
+                &options.local,
+            )
+        })
+        .collect();
+    for refined in refined {
         let Some(r) = refined else {
             result.evaluations += 1;
             continue;

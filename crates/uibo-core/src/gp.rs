@@ -841,6 +841,11 @@ impl QueryCache {
         }
     }
 
+    /// Observations the cached rows cover (those of the posterior it was last updated with).
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
     /// The cached queries.
     pub fn queries(&self) -> &Inputs {
         &self.queries
@@ -951,18 +956,27 @@ impl QueryCache {
         }
     }
 
-    /// Posterior mean and latent variance (clamped to `[0, k_p(P*, P*)]`) at every cached query
-    /// under `post`, updating the cache first.
-    pub fn moments<K: ExpectedKernelGradient>(
-        &mut self,
-        post: &FittedGp<K>,
-    ) -> Result<(Vec<f64>, Vec<f64>)> {
+    /// Brings the cache up to date with `post`, as [`QueryCache::moments`] does first: rebuilt
+    /// (`O(n² q)`) if `post`'s hyperparameters or earlier observations differ from the cached
+    /// ones, extended by its new observations (`O(n q)` each) otherwise. The rows are the same
+    /// whether they are added here or by a later `moments`.
+    pub fn update<K: ExpectedKernelGradient>(&mut self, post: &FittedGp<K>) -> Result<()> {
         check_dim("query dimension", post.gp.dim(), self.queries.dim())?;
         if !self.still_valid(post) {
             self.rebuild(post);
         } else if self.rows < post.len() {
             self.extend(post);
         }
+        Ok(())
+    }
+
+    /// Posterior mean and latent variance (clamped to `[0, k_p(P*, P*)]`) at every cached query
+    /// under `post`, updating the cache first.
+    pub fn moments<K: ExpectedKernelGradient>(
+        &mut self,
+        post: &FittedGp<K>,
+    ) -> Result<(Vec<f64>, Vec<f64>)> {
+        self.update(post)?;
         // A slice: nalgebra's own iterator is strided and several times slower here.
         let beta_vector = post.beta();
         let beta = beta_vector.as_slice();

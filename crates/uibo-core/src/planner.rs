@@ -1037,6 +1037,30 @@ impl<K: ExpectedKernelGradient> Planner<K> {
             let values = acq.values(&scan)?;
             return refine_from_scan(acq, bounds, &scan, &values, None, options);
         }
+        let mut values = self.with_scan(
+            options,
+            |cand| acq.query_inputs(cand),
+            |cand, cache| {
+                let (mean, var) = cached_moments(cache, post)?;
+                acq.values_from_moments(cand, &mean, &var)
+            },
+        )?;
+        let scan = scan_points(bounds, &[here.to_vec()], options)?;
+        let last = scan.nrows() - 1;
+        values.push(acq.values(&scan.rows(last, 1).into_owned())?[0]);
+        refine_from_scan(acq, bounds, &scan, &values, None, options)
+    }
+
+    /// Runs `f` on the candidate scan's points and cache for `options` (same bounds, count,
+    /// set and seed: the same cache), creating them first if needed, with `queries` giving the
+    /// GP queries of the candidates.
+    fn with_scan<R>(
+        &self,
+        options: &AcqOptimOptions,
+        queries: impl FnOnce(&DMatrix<f64>) -> Result<Inputs>,
+        f: impl FnOnce(&DMatrix<f64>, &mut QueryCache) -> Result<R>,
+    ) -> Result<R> {
+        let bounds = &self.config.bounds;
         let key = ScanKey {
             bounds: bounds.clone(),
             count: options.candidates,
@@ -1053,7 +1077,7 @@ impl<K: ExpectedKernelGradient> Planner<K> {
                 options.candidate_set,
                 options.seed,
             )?;
-            let cache = QueryCache::new(acq.query_inputs(&cand)?);
+            let cache = QueryCache::new(queries(&cand)?);
             *guard = Some((key, cand, cache));
         }
         let Some((_, cand, cache)) = guard.as_mut() else {
@@ -1061,12 +1085,43 @@ impl<K: ExpectedKernelGradient> Planner<K> {
                 what: "scan cache".into(),
             });
         };
-        let (mean, var) = cached_moments(cache, post)?;
-        let mut values = acq.values_from_moments(cand, &mean, &var)?;
-        let scan = scan_points(bounds, &[here.to_vec()], options)?;
-        let last = scan.nrows() - 1;
-        values.push(acq.values(&scan.rows(last, 1).into_owned())?[0]);
-        refine_from_scan(acq, bounds, &scan, &values, None, options)
+        f(cand, cache)
+    }
+
+    /// Brings the cache of [`Planner::suggest`]'s candidate scan up to date with every
+    /// observation, so that the next suggestion pays only for the observations added after
+    /// this call: `O(n q)` per new observation for `q` candidates (`O(n² q)` after the
+    /// hyperparameters changed). A robot stack calls it while it drives, between
+    /// observations; the suggestions are the same bits with or without it. Does nothing
+    /// before the first observation, on the sparse GP (it predicts the candidates directly),
+    /// or when the acquisition's queries move with the estimate (a target-dependent arrival
+    /// model, information reduction).
+    pub fn prepare(&self) -> Result<()> {
+        let Some(Model::Exact(exact)) = &self.posterior else {
+            return Ok(());
+        };
+        let moving = self
+            .config
+            .arrival
+            .as_ref()
+            .is_some_and(|m| m.get().constant().is_none());
+        if moving || self.config.information == Information::Reduction {
+            return Ok(());
+        }
+        let options = AcqOptimOptions {
+            seed: self.config.seed,
+            ..self.config.optimiser.clone()
+        };
+        let post = self.posterior.as_ref().ok_or_else(|| Error::Empty {
+            what: "observations".into(),
+        })?;
+        // The candidates' queries depend on the query model only, not on the point acquisition.
+        let acq = Acquisition::new(post, Variance, self.query.clone())?;
+        self.with_scan(
+            &options,
+            |cand| acq.query_inputs(cand),
+            |_, cache| cache.update(exact),
+        )
     }
 
     /// The acquisition `h(x)` that [`Planner::suggest`] maximises from the location estimate
@@ -1361,6 +1416,73 @@ mod tests {
             out.push(s);
         }
         out
+    }
+
+    /// `prepare` does the scan's catch-up ahead of `suggest` (the cache covers every
+    /// observation afterwards) and changes no bit of any suggestion, for each method and
+    /// acquisition, including after the hyperparameters change.
+    #[test]
+    fn prepare_catches_the_scan_up_and_leaves_suggestions_unchanged() {
+        let gp = GpParams::new(SquaredExponential::isotropic(2, 0.2, 1.0).unwrap(), 0.1)
+            .with_mean(3.0)
+            .check()
+            .unwrap();
+        let f = |x: &[f64]| 3.0 + (6.0 * x[0]).sin() * (4.0 * x[1]).cos();
+        let cov = DMatrix::from_diagonal_element(2, 2, 0.03 * 0.03);
+        for (method, acq) in [
+            ("uibo", "ducb"),
+            ("bo", "ei"),
+            ("ubo", "es"),
+            ("uibo", "ucb"),
+        ] {
+            let config = PlannerConfig::new(gp.clone(), vec![(0.0, 1.0), (0.0, 1.0)])
+                .with_method_name(method)
+                .unwrap()
+                .with_acquisition_name(acq)
+                .unwrap()
+                .with_learning(
+                    crate::LearnOptions::for_gp(&gp).with_restarts(1, 3),
+                    RelearnPolicy::Never,
+                );
+            let mut plain = Planner::new(config.clone()).unwrap();
+            let mut prepared = Planner::new(config).unwrap();
+            prepared.prepare().unwrap(); // no observation: nothing to do
+            let rows = |p: &Planner<SquaredExponential>| {
+                p.scan.0.lock().unwrap().as_ref().map(|(_, _, c)| c.rows())
+            };
+            let mut here = vec![0.3, 0.6];
+            for step in 0..10 {
+                let a = plain.suggest_with_covariance(&here, &cov).unwrap();
+                let b = prepared.suggest_with_covariance(&here, &cov).unwrap();
+                assert_eq!(a, b, "{method}-{acq} step {step}");
+                // two observations per step (the second on the way), then prepare
+                for x in [
+                    a.target.clone(),
+                    vec![0.5 * (a.target[0] + here[0]), here[1]],
+                ] {
+                    for p in [&mut plain, &mut prepared] {
+                        p.observe_with_covariance(&x, &cov, f(&x)).unwrap();
+                    }
+                }
+                if step == 5 {
+                    // new hyperparameters: the cache is rebuilt by prepare
+                    for p in [&mut plain, &mut prepared] {
+                        p.relearn().unwrap();
+                    }
+                    assert_ne!(
+                        plain.gp().kernel().lengthscales(),
+                        gp.kernel().lengthscales()
+                    );
+                }
+                prepared.prepare().unwrap();
+                assert_eq!(rows(&prepared), Some(prepared.len()), "{method}-{acq}");
+                assert!(
+                    rows(&plain) < Some(plain.len()),
+                    "suggest alone catches up later"
+                );
+                here = a.target;
+            }
+        }
     }
 
     #[test]
