@@ -266,6 +266,40 @@ def test_the_session_is_written_on_shutdown_in_replays_formats(report):
     assert topics == {"/map", "/observations", "/path"}
 
 
+def read_goals(session: Path) -> list[dict]:
+    import csv
+
+    with open(session / "goals.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_the_session_logs_every_goal_the_peer_received(report):
+    """goals.csv: one row per goal, the same targets the peer received (f64 through CDR and
+    CSV, bit for bit), stamped with the pose they were planned from, each outcome counted as
+    the node counted it, and the latency split into parts that add up to at most the whole."""
+    rows = read_goals(Path(report["session"]))
+    goals = report["goals"]
+    c = report["node_counters"]
+    assert len(rows) == len(goals) == c["goals_sent"]
+    for k, (row, g) in enumerate(zip(rows, goals)):
+        assert int(row["goal"]) == k + 1
+        assert (float(row["x"]), float(row["y"])) == (g["x"], g["y"]), (row, g)
+        assert abs(float(row["t"]) - g["stamp"]) < 1e-6, (row, g)
+        assert row["choice"] in ("first", "acquisition", "most_uncertain", "outside_exclusions")
+        latency, queued, planning = (float(row[n]) for n in ("latency_ms", "queued_ms",
+                                                             "planning_ms"))
+        assert 0 <= queued and 0 < planning and queued + planning <= latency + 1e-3, row
+        assert row["path_risk"] == ""
+    assert rows[0]["choice"] == "first" and rows[0]["observations"] == "0"
+    counts = [int(r["observations"]) for r in rows]
+    assert counts == sorted(counts) and counts[-1] > 0
+    outcomes = [r["outcome"] for r in rows]
+    assert outcomes.count("reached") == c["goals_reached"]
+    assert outcomes.count("timed_out") == c["goals_timed_out"]
+    assert outcomes.count("failed") == c["goals_failed"] == 0
+    assert set(outcomes[:-1]) <= {"reached", "timed_out"}, "only the last may be open"
+
+
 def test_resume_starts_from_the_saved_session(report, resumed):
     _, first = read_csv(Path(report["session"]) / "observations.csv")
     _, second = read_csv(Path(resumed["session"]) / "observations.csv")
@@ -396,8 +430,10 @@ exclusion_radius = 1.0
 @pytest.fixture(scope="module")
 def action_report(tmp_path_factory) -> dict:
     tmp = tmp_path_factory.mktemp("action")
-    return run_peer(tmp, 150.0, "--out", str(tmp / "session"), config=ACTION_CONFIG,
-                    peer_args=("--action",))
+    r = run_peer(tmp, 150.0, "--out", str(tmp / "session"), config=ACTION_CONFIG,
+                 peer_args=("--action",))
+    r["session"] = str(tmp / "session")
+    return r
 
 
 def test_navigate_to_pose_results_feedback_and_failures(action_report):
@@ -442,6 +478,13 @@ def test_navigate_to_pose_results_feedback_and_failures(action_report):
     if rejected:
         assert any("rejected by the server" in line for line in logs)
     assert any("excluded" in line for line in logs)
+    rows = read_goals(Path(r["session"]))
+    assert [r["outcome"] for r in rows].count("failed") == c["goals_failed"]
+    # with safety on, each acquisition goal carries its path risk (the fallbacks none), and
+    # those above the threshold are the goals the node counted unsafe
+    risks = [float(row["path_risk"]) for row in rows if row["choice"] == "acquisition"]
+    assert all(row["path_risk"] == "" for row in rows if row["choice"] != "acquisition")
+    assert risks and sum(v > 0.75 for v in risks) == c["goals_unsafe"]
 
 
 def test_relearning_and_path_safety_run_live(action_report):

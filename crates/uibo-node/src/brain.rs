@@ -60,8 +60,8 @@ pub enum Reply {
         /// whether it is below the threshold (`None` without safety, and for the fallback
         /// goals, which are not safety-checked).
         safety: Option<(f64, bool)>,
-        /// When it was asked.
-        asked: Instant,
+        /// When it was asked and how long it took.
+        timing: PlanTiming,
     },
     /// Planning failed (the next pose asks again).
     PlanFailed(String),
@@ -85,6 +85,21 @@ pub enum Reply {
     RelearnFailed(String),
 }
 
+/// Where a plan's time went (wall clock), for the goal log: the end-to-end latency is
+/// `queued + planning` plus the reply's way back to the control loop and the goal's write.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanTiming {
+    /// When the control loop asked.
+    pub asked: Instant,
+    /// From the request to the start of the plan: the work in progress when it came, and the
+    /// observations sent before it (the plan sees them).
+    pub queued: Duration,
+    /// The plan itself ([`Brain::plan`]).
+    pub planning: Duration,
+    /// Observations in the GP it was planned on.
+    pub observations: usize,
+}
+
 /// The posterior on the map's cells.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MapSnapshot {
@@ -102,7 +117,9 @@ pub struct MapSnapshot {
 
 /// A relearn running on a copy of the planner.
 struct Learning {
-    handle: JoinHandle<std::result::Result<Planner<SquaredExponential>, String>>,
+    /// The relearnt planner, its scan cache and a map cache already built for the new
+    /// hyperparameters (so that neither the next plan nor the next map rebuilds them).
+    handle: JoinHandle<std::result::Result<(Planner<SquaredExponential>, MapCache), String>>,
     /// Observations the copy holds.
     upto: usize,
 }
@@ -180,13 +197,28 @@ impl Brain {
             return;
         }
         let mut copy = self.planner.clone();
-        let spawned =
-            std::thread::Builder::new()
-                .name("uibo-learn".into())
-                .spawn(move || match copy.relearn() {
-                    Ok(_) => Ok(copy),
-                    Err(e) => Err(e.to_string()),
-                });
+        let cells = self.cells.clone();
+        let spawned = std::thread::Builder::new()
+            .name("uibo-learn".into())
+            .spawn(move || {
+                // On one core (a pool of one thread, so every solve in it is sequential): the
+                // others stay with the brain's plans and the control loop. The result does not
+                // depend on the number of threads.
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(1)
+                    .thread_name(|_| "uibo-learn-pool".into())
+                    .build()
+                    .map_err(|e| e.to_string())?;
+                pool.install(|| {
+                    copy.relearn().map_err(|e| e.to_string())?;
+                    copy.prepare().map_err(|e| e.to_string())?;
+                    let mut map = MapCache::new(&cells).map_err(|e| e.to_string())?;
+                    let here = [cells[(0, 0)], cells[(0, 1)]];
+                    copy.map_values(&here, &mut map, true, false)
+                        .map_err(|e| e.to_string())?;
+                    Ok((copy, map))
+                })
+            });
         if let Ok(handle) = spawned {
             self.learning = Some(Learning { handle, upto: n });
             self.learnt_at = n;
@@ -204,8 +236,8 @@ impl Brain {
             .handle
             .join()
             .unwrap_or_else(|_| Err("the learning thread panicked".into()));
-        let mut copy = match result {
-            Ok(copy) => copy,
+        let (mut copy, map) = match result {
+            Ok(learnt) => learnt,
             Err(e) => return Some(Reply::RelearnFailed(e)),
         };
         for o in &self.observations[learning.upto..] {
@@ -223,6 +255,7 @@ impl Brain {
             gp.noise_std()
         );
         self.planner = copy;
+        self.map = map;
         Some(Reply::Relearnt {
             observations: learning.upto,
             params,
@@ -405,13 +438,21 @@ impl Brain {
                 });
             }
             for (request, asked) in plans {
-                let reply = match self.plan(&request) {
+                let started = Instant::now();
+                let planned = self.plan(&request);
+                let timing = PlanTiming {
+                    asked,
+                    queued: started.saturating_duration_since(asked),
+                    planning: started.elapsed(),
+                    observations: self.planner.len(),
+                };
+                let reply = match planned {
                     Ok((target, choice)) => Reply::Planned {
                         request,
                         target,
                         choice,
                         safety: self.last_safety,
-                        asked,
+                        timing,
                     },
                     Err(e) => Reply::PlanFailed(e.to_string()),
                 };
@@ -427,6 +468,11 @@ impl Brain {
                 if !send(reply) {
                     return;
                 }
+            }
+            // While the robot drives: the next plan then pays only for the observations made
+            // after this (an error here is the next plan's to report).
+            if !observations.is_empty() {
+                let _ = self.planner.prepare();
             }
         }
     }

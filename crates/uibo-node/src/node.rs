@@ -181,7 +181,8 @@ struct Live {
     counters: Counters,
     last_map: f64,
     last_pose: Option<PoseSample>,
-    arrived_at: Option<Instant>,
+    /// Every goal sent, for the session's `goals.csv` (outcomes filled in when it is written).
+    goal_log: Vec<uibo_io::session::GoalRow>,
     gp_observations: usize,
     /// The pose estimates every `session.path_spacing` metres, for the session's `/path`.
     path: Vec<PoseSample>,
@@ -315,6 +316,27 @@ impl Live {
         self.counters.unpaired = self.ingest.unpaired();
     }
 
+    /// The goal log with each goal's outcome (`open` if it has none yet).
+    fn goal_rows(&self) -> Vec<uibo_io::session::GoalRow> {
+        let ended: BTreeMap<u64, Outcome> = self
+            .mission
+            .outcomes()
+            .iter()
+            .map(|(g, o)| (g.id, *o))
+            .collect();
+        let mut rows = self.goal_log.clone();
+        for row in &mut rows {
+            row.outcome = match ended.get(&row.goal) {
+                Some(Outcome::Reached) => "reached",
+                Some(Outcome::TimedOut) => "timed_out",
+                Some(Outcome::Failed) => "failed",
+                None => "open",
+            }
+            .into();
+        }
+        rows
+    }
+
     fn after_pose(&mut self, sample: &PoseSample) {
         let before = self.mission.outcomes().len();
         let request = self.mission.on_pose(sample);
@@ -345,7 +367,6 @@ impl Live {
             }
         }
         if let Some(r) = request {
-            self.arrived_at = Some(Instant::now());
             let _ = self.brain.send(Request::Plan(r, Instant::now()));
         }
         if sample.t - self.last_map >= self.config.map.period || self.last_map.is_infinite() {
@@ -393,7 +414,6 @@ impl Live {
                 _ => self.counters.goals_failed += 1,
             }
             if let Some(r) = self.mission.end_current(outcome, self.last_pose.as_ref()) {
-                self.arrived_at = Some(Instant::now());
                 let _ = self.brain.send(Request::Plan(r, Instant::now()));
             }
         }
@@ -448,7 +468,7 @@ impl Live {
                 target,
                 choice,
                 safety,
-                asked: _,
+                timing,
             } => {
                 // Stamped with the pose it was planned from; its timeout counts from the
                 // node's clock now.
@@ -503,17 +523,30 @@ impl Live {
                     )?,
                 }
                 self.counters.goals_sent += 1;
-                if let Some(at) = self.arrived_at.take() {
-                    let ms = at.elapsed().as_secs_f64() * 1e3;
-                    self.counters.goal_latency_ms = ms;
-                    self.counters.goal_latency_ms_max = self.counters.goal_latency_ms_max.max(ms);
-                }
-                let how = match choice {
-                    Choice::First => "first goal",
-                    Choice::Acquisition => "acquisition maximiser",
-                    Choice::MostUncertain => "most uncertain cell",
-                    Choice::OutsideExclusions => "best cell outside failed goals",
+                let ms = timing.asked.elapsed().as_secs_f64() * 1e3;
+                self.counters.goal_latency_ms = ms;
+                self.counters.goal_latency_ms_max = self.counters.goal_latency_ms_max.max(ms);
+                let (how, name) = match choice {
+                    Choice::First => ("first goal", "first"),
+                    Choice::Acquisition => ("acquisition maximiser", "acquisition"),
+                    Choice::MostUncertain => ("most uncertain cell", "most_uncertain"),
+                    Choice::OutsideExclusions => {
+                        ("best cell outside failed goals", "outside_exclusions")
+                    }
                 };
+                self.goal_log.push(uibo_io::session::GoalRow {
+                    goal: goal.id,
+                    t,
+                    x: target[0],
+                    y: target[1],
+                    choice: name.into(),
+                    observations: timing.observations,
+                    latency_ms: ms,
+                    queued_ms: timing.queued.as_secs_f64() * 1e3,
+                    planning_ms: timing.planning.as_secs_f64() * 1e3,
+                    path_risk: safety.map(|(risk, _)| risk),
+                    outcome: "open".into(),
+                });
                 let risk = match safety {
                     Some((risk, true)) => format!(", path risk {risk:.3}"),
                     Some((risk, false)) => {
@@ -529,8 +562,13 @@ impl Live {
                         ros2_client::log::LogLevel::Info
                     },
                     &format!(
-                        "goal {} ({how}) at ({:.2}, {:.2}){risk}",
-                        goal.id, target[0], target[1]
+                        "goal {} ({how}) at ({:.2}, {:.2}){risk}; planned in {:.1} ms on {} observations, sent {:.1} ms after the arrival",
+                        goal.id,
+                        target[0],
+                        target[1],
+                        timing.planning.as_secs_f64() * 1e3,
+                        timing.observations,
+                        ms
                     ),
                 );
                 self.publish_state();
@@ -881,7 +919,7 @@ pub fn run(run: NodeRun, stop: Arc<AtomicBool>) -> Result<Counters> {
         },
         last_map: f64::NEG_INFINITY,
         last_pose: None,
-        arrived_at: None,
+        goal_log: Vec::new(),
         gp_observations: resumed as usize,
         path: Vec::new(),
         observed,
@@ -975,6 +1013,7 @@ pub fn run(run: NodeRun, stop: Arc<AtomicBool>) -> Result<Counters> {
     result?;
     // The end of the stream: the estimates still waiting are paired, the brain gets them, then
     // the session is written from the brain's final state.
+    let goals = live.goal_rows();
     let Live {
         ingest,
         brain: requests,
@@ -1008,6 +1047,7 @@ pub fn run(run: NodeRun, stop: Arc<AtomicBool>) -> Result<Counters> {
         config.session.grid,
         mean,
         std,
+        &goals,
     )?;
     eprintln!(
         "[uibo-node] session written to {} ({} observations)",
