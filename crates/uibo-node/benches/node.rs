@@ -6,6 +6,9 @@
 //! - `goal/plan_at_2000`: the next goal after an arrival with 2,000 observations in the GP
 //!   (the brain's `plan`, DUCB under UIBO on the default 20 m box). Target: ≤ 50 ms (the
 //!   control loop adds the encoding and one DDS write, microseconds).
+//! - `goal/plan_after_a_40_observation_leg[_prepared]`: the plan on arrival after a leg of 40
+//!   observations, with the candidate scan's cache still to catch up on them, and after
+//!   `Planner::prepare` did that while the robot drove (what the brain does).
 //!
 //! `cargo bench -p uibo-node`; the end-to-end figures over DDS (goal latency measured by the
 //! node, memory over a 2-hour mission) come from `bench/node_mission.py`.
@@ -91,33 +94,33 @@ fn ingest(c: &mut Criterion) {
     group.finish();
 }
 
+/// Observation `k` of a lawnmower-like track over the 20 m box, 0.55 m apart.
+fn lawnmower(k: usize) -> FieldObservation {
+    let s = 0.55 * k as f64;
+    let lane = (s / 20.0).floor();
+    let along = s - 20.0 * lane;
+    let x = if lane as i64 % 2 == 0 {
+        along
+    } else {
+        20.0 - along
+    };
+    let y = (0.4 * lane) % 20.0;
+    FieldObservation {
+        t: 0.5 * k as f64,
+        pose: PoseSample {
+            t: 0.5 * k as f64,
+            x,
+            y,
+            cov: [0.02, 0.0, 0.02],
+        },
+        vibration: 0.5 + 0.3 * (0.3 * x).sin() * (0.2 * y).cos(),
+    }
+}
+
 fn goal(c: &mut Criterion) {
     let config = NodeConfig::default();
     let mut brain = Brain::new(config).unwrap();
-    let observations: Vec<FieldObservation> = (0..2000)
-        .map(|k| {
-            // a lawnmower-like track over the 20 m box, 0.55 m apart
-            let s = 0.55 * k as f64;
-            let lane = (s / 20.0).floor();
-            let along = s - 20.0 * lane;
-            let x = if lane as i64 % 2 == 0 {
-                along
-            } else {
-                20.0 - along
-            };
-            let y = (0.4 * lane) % 20.0;
-            FieldObservation {
-                t: 0.5 * k as f64,
-                pose: PoseSample {
-                    t: 0.5 * k as f64,
-                    x,
-                    y,
-                    cov: [0.02, 0.0, 0.02],
-                },
-                vibration: 0.5 + 0.3 * (0.3 * x).sin() * (0.2 * y).cos(),
-            }
-        })
-        .collect();
+    let observations: Vec<FieldObservation> = (0..2000).map(lawnmower).collect();
     assert_eq!(brain.observe(&observations).0, 0);
     let last = observations.last().unwrap().pose;
     let request = PlanRequest {
@@ -129,6 +132,45 @@ fn goal(c: &mut Criterion) {
     group.bench_function("plan_at_2000", |b| {
         b.iter(|| black_box(brain.plan(&request).unwrap()))
     });
+    // A leg of 40 observations between two goals: planned on arrival with the candidate
+    // scan still to catch up (O(40 n q)), or after the brain prepared it while driving.
+    let leg: Vec<FieldObservation> = (2000..2040).map(lawnmower).collect();
+    let from = leg.last().unwrap().pose;
+    let cov = nalgebra::DMatrix::from_row_slice(2, 2, &[0.02, 0.0, 0.0, 0.02]);
+    for prepared in [false, true] {
+        let name = if prepared {
+            "plan_after_a_40_observation_leg_prepared"
+        } else {
+            "plan_after_a_40_observation_leg"
+        };
+        group.bench_function(name, |b| {
+            b.iter_batched(
+                || {
+                    let mut planner = brain.planner().clone();
+                    for o in &leg {
+                        let c = o.pose.cov;
+                        let cov =
+                            nalgebra::DMatrix::from_row_slice(2, 2, &[c[0], c[1], c[1], c[2]]);
+                        planner
+                            .observe_with_covariance(&[o.pose.x, o.pose.y], &cov, o.vibration)
+                            .unwrap();
+                    }
+                    if prepared {
+                        planner.prepare().unwrap();
+                    }
+                    planner
+                },
+                |planner| {
+                    black_box(
+                        planner
+                            .suggest_with_covariance(&[from.x, from.y], &cov)
+                            .unwrap(),
+                    )
+                },
+                criterion::BatchSize::LargeInput,
+            );
+        });
+    }
     group.finish();
 }
 
