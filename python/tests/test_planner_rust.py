@@ -210,3 +210,28 @@ def test_the_old_signature_warns_and_still_works():
     assert kw.model.mean == 2.0 and kw.model.diagonal == "embedding"
     with pytest.warns(DeprecationWarning), pytest.raises(TypeError, match="multiple values"):
         uibo.Planner([[0, 1]], "uibo", method="bo")
+
+
+def test_prepare_leaves_every_suggestion_unchanged():
+    """``Planner.prepare`` catches the candidate scan up ahead of ``suggest`` (the Rust tests
+    check the cache it fills); a planner prepared after every pair of observations suggests
+    the same targets and values, to the bit, as one that is never prepared."""
+    bounds = [[0.0, 1.0], [0.0, 1.0]]
+    plain = uibo.Planner(uibo.GaussianProcess(lengthscale=0.2), bounds)
+    prepared = uibo.Planner(uibo.GaussianProcess(lengthscale=0.2), bounds)
+    prepared.prepare()  # no observation yet: nothing to do
+    here = np.array([0.3, 0.6])
+    cov = [0.001, 0.002]
+    for _ in range(8):
+        a = plain.suggest(here, estimate_cov=cov)
+        b = prepared.suggest(here, estimate_cov=cov)
+        np.testing.assert_array_equal(a.target, b.target)
+        assert a.value == b.value
+        midway = 0.5 * (here + np.asarray(a.target))
+        for x in (midway, np.asarray(a.target)):
+            y = float(np.sin(6.0 * x[0]) * np.cos(4.0 * x[1]))
+            plain.observe(x, y, x_cov=cov)
+            prepared.observe(x, y, x_cov=cov)
+        prepared.prepare()
+        here = np.asarray(a.target)
+    assert plain.n_observations == prepared.n_observations == 16

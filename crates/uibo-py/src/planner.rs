@@ -546,6 +546,33 @@ impl Planner {
         Ok(())
     }
 
+    /// Brings the cache of the candidate scan up to date with every observation.
+    ///
+    /// :meth:`suggest` keeps the posterior at its fixed candidates and extends it by one row
+    /// per new observation (O(n q) each). ``prepare`` does that ahead of time, for instance
+    /// while the robot drives, so that the next :meth:`suggest` pays only for the observations
+    /// added after it. The suggestions are the same, to the bit, with or without it. It does
+    /// nothing before the first observation, on the sparse GP, or when the queries move with
+    /// the target (an ``arrival`` model that depends on it, ``information="reduction"``).
+    ///
+    /// See Also
+    /// --------
+    /// Planner.suggest : The call it prepares.
+    ///
+    /// Examples
+    /// --------
+    /// >>> import uibo
+    /// >>> planner = uibo.Planner(uibo.GaussianProcess(lengthscale=0.1), [[0.0, 1.0], [0.0, 1.0]])
+    /// >>> planner.observe([0.5, 0.5], 3.2)
+    /// >>> planner.prepare()
+    /// >>> len(planner.suggest([0.5, 0.5]).target)
+    /// 2
+    fn prepare(&self, py: Python<'_>) -> Result<()> {
+        let planner = &self.inner;
+        crate::threads::run(py, || planner.prepare())?;
+        Ok(())
+    }
+
     /// Predicts the posterior of the planner's GP at the inputs ``N(X[i], X_cov[i])``.
     ///
     /// This is the posterior the acquisition reads: under BO and UBO it is fitted on the means
