@@ -1097,7 +1097,7 @@ impl<K: ExpectedKernelGradient> Planner<K> {
     /// or when the acquisition's queries move with the estimate (a target-dependent arrival
     /// model, information reduction).
     pub fn prepare(&self) -> Result<()> {
-        let Some(Model::Exact(exact)) = &self.posterior else {
+        let Some(post @ Model::Exact(exact)) = &self.posterior else {
             return Ok(());
         };
         let moving = self
@@ -1112,9 +1112,6 @@ impl<K: ExpectedKernelGradient> Planner<K> {
             seed: self.config.seed,
             ..self.config.optimiser.clone()
         };
-        let post = self.posterior.as_ref().ok_or_else(|| Error::Empty {
-            what: "observations".into(),
-        })?;
         // The candidates' queries depend on the query model only, not on the point acquisition.
         let acq = Acquisition::new(post, Variance, self.query.clone())?;
         self.with_scan(
